@@ -1,0 +1,73 @@
+#ifndef VKVOL_SHADING_GLSL
+#define VKVOL_SHADING_GLSL
+
+// Expects gradients.glsl, SPECULAR_MODEL and P.
+//
+// Blinn/Phong: I = ka Ma Ia + sum_lights (kd Md Id max(<l,n>, 0) + ks Ms Is spec), with
+// spec = max(<h,n>, 0)^s (Blinn, h = (v + l) / |v + l|) or max(<r,v>, 0)^s (Phong,
+// r = 2 <l,n> n - l). Ma = Md = the transfer-function colour. The specular term is dropped where
+// <l,n> <= 0 so a light behind a surface leaves no highlight on it. l points from the sample
+// toward the light, v toward the eye, n is the unit normal -g/|g| (out of larger values).
+
+// Unit vector toward light i and its colour (attenuated for point lights) at world point pw.
+void light_at(int i, vec3 pw, out vec3 l, out vec3 color)
+{
+    Light L = P.lights[i];
+    color = L.color.rgb;
+    if (L.position.w > 0.5) {
+        vec3 d = L.position.xyz - pw;
+        float dist = length(d);
+        l = d / max(dist, 1e-20);
+        color /= L.attenuation.x + L.attenuation.y * dist + L.attenuation.z * dist * dist;
+    } else {
+        l = L.position.xyz;
+    }
+}
+
+float specular_power(float x)
+{
+    return pow(max(x, 0.0), P.shading.w);
+}
+
+// n: unit normal, already turned toward the viewer when lighting is two-sided.
+vec3 shade_normal(vec3 base, vec3 n, vec3 pw, vec3 v)
+{
+    vec3 color = P.shading.x * base * P.ambient.rgb;
+    for (int i = 0; i < P.flags.x; ++i) {
+        vec3 l, lc;
+        light_at(i, pw, l, lc);
+        float ndl = dot(n, l);
+        if (ndl <= 0.0) continue;
+        float spec = SPECULAR_MODEL == SPECULAR_PHONG ? specular_power(dot(2.0 * ndl * n - l, v))
+                                                      : specular_power(dot(normalize(v + l), n));
+        color += lc * (P.shading.y * base * ndl + P.shading.z * P.specular_color.rgb * spec);
+    }
+    return color;
+}
+
+// Directional-derivative shading: <n, x> ~ -<g, x> / scale with the per-volume gradient scale
+// P.gradient.z, so the dot products grow with |grad f| (no normalization). Two-sided lighting
+// takes |<g, x>|.
+float directional_dot(vec3 p, vec4 s, vec3 x)
+{
+    float d = -gradient_directional(p, s, x) / P.gradient.z;
+    return P.flags.y != 0 ? abs(d) : d;
+}
+
+vec3 shade_directional(vec3 base, vec3 p, vec4 s, vec3 pw, vec3 v)
+{
+    vec3 color = P.shading.x * base * P.ambient.rgb;
+    float ndv = SPECULAR_MODEL == SPECULAR_PHONG ? directional_dot(p, s, v) : 0.0;
+    for (int i = 0; i < P.flags.x; ++i) {
+        vec3 l, lc;
+        light_at(i, pw, l, lc);
+        float ndl = directional_dot(p, s, l);
+        if (ndl <= 0.0) continue;
+        float spec = SPECULAR_MODEL == SPECULAR_PHONG ? specular_power(2.0 * ndl * ndv - dot(l, v))
+                                                      : specular_power(directional_dot(p, s, normalize(v + l)));
+        color += lc * (P.shading.y * base * min(ndl, 1.0) + P.shading.z * P.specular_color.rgb * spec);
+    }
+    return color;
+}
+
+#endif

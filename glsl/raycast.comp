@@ -1,0 +1,256 @@
+#version 450
+#extension GL_GOOGLE_include_directive : require
+// The ray caster: one invocation per pixel. Rays are marched in index space (voxel centres at
+// integer coordinates) with a fixed step in voxels; every variant is a specialization constant.
+#include "layout.glsl"
+
+layout(local_size_x_id = SPEC_LOCAL_SIZE_X, local_size_y_id = SPEC_LOCAL_SIZE_Y) in;
+
+layout(constant_id = SPEC_RENDER_MODE) const int RENDER_MODE = RENDER_DVR;
+layout(constant_id = SPEC_GRADIENT_MODE) const int GRADIENT_MODE = GRADIENT_NONE;
+layout(constant_id = SPEC_SPECULAR_MODEL) const int SPECULAR_MODEL = SPECULAR_BLINN;
+layout(constant_id = SPEC_LIGHTING) const bool LIGHTING = true;
+layout(constant_id = SPEC_AOV) const bool AOV = false;
+layout(constant_id = SPEC_COUNT) const bool COUNT = false;
+layout(constant_id = SPEC_GRADIENT_OF) const int GRADIENT_OF = GRADIENT_OF_VALUE;
+layout(constant_id = SPEC_GRADIENT_OPACITY) const bool GRADIENT_OPACITY = false;
+layout(constant_id = SPEC_ENV_LIGHTING) const bool ENV_LIGHTING = false;
+
+layout(std140, set = SET_MAIN, binding = BINDING_PARAMS) readonly buffer ParamsBlock { RenderParams P; };
+layout(set = SET_MAIN, binding = BINDING_VOLUME) uniform sampler3D volume_tex;
+layout(set = SET_MAIN, binding = BINDING_GRADIENT) uniform sampler3D gradient_tex;
+layout(set = SET_MAIN, binding = BINDING_TF) uniform sampler2D tf_tex;
+layout(set = SET_MAIN, binding = BINDING_OUTPUT, rgba32f) uniform writeonly image2D out_image;
+layout(set = SET_MAIN, binding = BINDING_AOV_NZ, rgba32f) uniform writeonly image2D aov_nz_image;
+layout(set = SET_MAIN, binding = BINDING_AOV_P, rgba32f) uniform writeonly image2D aov_p_image;
+layout(std430, set = SET_MAIN, binding = BINDING_COUNTERS) buffer CounterBlock { uint counters[N_COUNTERS]; };
+layout(set = SET_MAIN, binding = BINDING_ENV_IRRADIANCE) uniform samplerCube env_irradiance;
+layout(set = SET_MAIN, binding = BINDING_ENV_REFLECTION) uniform samplerCube env_reflection;
+
+// Per-invocation counts, summed into the counters buffer once per ray (COUNT only).
+uint n_fetch = 0u;
+uint n_samples = 0u;
+uint n_shaded = 0u;
+uint n_shaded_fetch = 0u;
+
+#include "raybox.glsl"
+#include "hash.glsl"
+#include "sampling.glsl"
+#include "transfer.glsl"
+#include "gradients.glsl"
+#include "shading.glsl"
+#include "envmap.glsl"
+
+// Samples whose classified opacity is below this cost one fetch and nothing else.
+const float ALPHA_EPS = 1e-5;
+
+// The first sample that makes a surface (iso hit, or DVR alpha passing 0.5) fills the AOVs.
+bool aov_done = false;
+vec3 aov_normal;
+vec3 aov_position;
+float aov_depth;
+
+vec3 index_to_world(vec3 p)
+{
+    return P.origin.xyz + P.spacing.xyz * p;
+}
+
+vec3 normal_for_aov(vec3 p, vec4 s, vec3 g, bool have_g)
+{
+    if (!have_g) g = gradient_central(p, s);
+    float m = length(g);
+    return m > 0.0 ? -g / m : vec3(0.0);
+}
+
+void record_aov(vec3 p, vec4 s, vec3 g, bool have_g)
+{
+    if (!AOV || aov_done) return;
+    aov_done = true;
+    aov_normal = normal_for_aov(p, s, g, have_g);
+    aov_position = index_to_world(p);
+    aov_depth = length(aov_position - P.eye.xyz);
+    if (P.eye.w > 0.5)  // orthographic: distance from the image plane
+        aov_depth = dot(aov_position - P.eye.xyz, P.cam_forward.xyz);
+}
+
+// Shades a sample of base colour `base`; `alpha` may be modulated by gradient opacity.
+// Returns the lit colour; g receives the gradient when one was estimated.
+vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, out vec3 g, out bool have_g)
+{
+    have_g = false;
+    g = vec3(0.0);
+    bool lit = LIGHTING || ENV_LIGHTING;
+    if (GRADIENT_MODE == GRADIENT_NONE || !(lit || GRADIENT_OPACITY)) return base;
+    uint fetch_before = n_fetch - 1u;  // the sample's own fetch counts toward its shading cost
+    n_shaded += 1u;
+    vec3 pw = index_to_world(p);
+    vec3 color = base;
+    if (directional_mode()) {
+        if (LIGHTING) color = shade_directional(base, p, s, pw, v);
+    } else {
+        g = estimate_gradient(p, s);
+        have_g = true;
+        float m = length(g);
+        if (GRADIENT_OPACITY) alpha *= gradient_opacity(m);
+        // RGBA8 gradients keep no magnitude: only an all-zero gradient (stored as 0.5) is gated.
+        float gate = GRADIENT_MODE == GRADIENT_PRECOMPUTED ? 0.5 : P.gradient.y;
+        if (lit && m > gate) {
+            vec3 n = -g / m;
+            if (P.flags.y != 0 && dot(n, v) < 0.0) n = -n;
+            color = LIGHTING ? shade_normal(base, n, pw, v) : vec3(0.0);
+            if (ENV_LIGHTING) color += env_light(base, n, v);
+        }
+    }
+    n_shaded_fetch += n_fetch - fetch_before;
+    return color;
+}
+
+// Front-to-back "over": acc is premultiplied, (rgb, a) straight.
+void composite(inout vec4 acc, vec3 rgb, float a)
+{
+    acc.rgb += (1.0 - acc.a) * a * rgb;
+    acc.a += (1.0 - acc.a) * a;
+}
+
+float iso_value(int k)
+{
+    return P.iso_value[k / 4][k % 4];
+}
+
+// Bisection of the crossing of iso value `iso` between t0 (value u0) and t1 along the ray, to
+// 1/1024 of the step.
+float refine_crossing(vec3 ro, vec3 rd, float t0, float u0, float t1, float iso)
+{
+    bool below0 = u0 < iso;
+    for (int i = 0; i < 10; ++i) {
+        float tm = 0.5 * (t0 + t1);
+        bool below = value_at(ro + tm * rd) < iso;
+        if (below == below0) t0 = tm; else t1 = tm;
+    }
+    return 0.5 * (t0 + t1);
+}
+
+// Composites, in ray order, the first crossing of every iso value not yet hit that lies
+// between the previous sample (t - step, u_prev) and this one (t, u).
+void composite_iso(inout vec4 acc, inout uint hit_mask, vec3 ro, vec3 rd, float t, float step,
+                   float u_prev, float u, vec3 v)
+{
+    float t_hit[MAX_ISO];
+    uint pending = 0u;
+    for (int k = 0; k < P.flags.z; ++k) {
+        float iso = iso_value(k);
+        if ((hit_mask & (1u << k)) == 0u && ((u_prev < iso) != (u < iso))) {
+            t_hit[k] = refine_crossing(ro, rd, t - step, u_prev, t, iso);
+            pending |= 1u << k;
+        }
+    }
+    while (pending != 0u) {
+        int best = -1;
+        for (int k = 0; k < P.flags.z; ++k)
+            if ((pending & (1u << k)) != 0u && (best < 0 || t_hit[k] < t_hit[best])) best = k;
+        pending &= ~(1u << best);
+        hit_mask |= 1u << best;
+        vec3 p = ro + t_hit[best] * rd;
+        vec4 s = fetch_sample(p);
+        vec4 c = P.iso_color[best];
+        vec3 g;
+        bool have_g;
+        vec3 rgb = shade(c.rgb, c.a, p, s, v, g, have_g);
+        composite(acc, rgb, c.a);
+        record_aov(p, s, g, have_g);
+    }
+}
+
+void main()
+{
+    ivec2 pix = ivec2(gl_GlobalInvocationID.xy);
+    if (pix.x >= P.frame.x || pix.y >= P.frame.y) return;
+
+    // Pixel centre in [-1, 1]^2, row 0 at the top.
+    vec2 ndc = vec2(2.0 * (float(pix.x) + 0.5) / float(P.frame.x) - 1.0,
+                    1.0 - 2.0 * (float(pix.y) + 0.5) / float(P.frame.y));
+    vec3 ro_w, rd_w;
+    if (P.eye.w > 0.5) {
+        ro_w = P.eye.xyz + ndc.x * P.cam_right.xyz + ndc.y * P.cam_up.xyz;
+        rd_w = P.cam_forward.xyz;
+    } else {
+        ro_w = P.eye.xyz;
+        rd_w = normalize(P.cam_forward.xyz + ndc.x * P.cam_right.xyz + ndc.y * P.cam_up.xyz);
+    }
+    vec3 v = -rd_w;
+    // The ray in index space, with a unit-length direction there: t counts voxels.
+    vec3 ro = (ro_w - P.origin.xyz) / P.spacing.xyz;
+    vec3 rd = normalize(rd_w / P.spacing.xyz);
+    vec2 tb = intersect_box(ro, rd, vec3(0.0), vec3(P.dims.xyz - 1));
+    tb.x = max(tb.x, 0.0);
+
+    vec4 acc = vec4(0.0);
+    bool hit_box = tb.x <= tb.y;
+    if (hit_box) {
+        float step = P.march.x;
+        // Sample k stands for the segment [k, k + 1) * step; without jitter it sits at the segment's
+        // middle, so a path of L voxels gets L / step samples and alpha 1 - (1 - a)^L.
+        float jitter = P.frame.w != 0 ? jitter01(uvec2(pix), uint(P.frame.x), uint(P.frame.z)) : 0.5;
+        float u_prev = 0.0;
+        uint iso_hits = 0u;
+        float u_acc = RENDER_MODE == RENDER_MINIP ? 3.0e38 : (RENDER_MODE == RENDER_MIP ? -3.0e38 : 0.0);
+        uint n_ray = 0u;
+        float t0 = tb.x + jitter * step;
+        // t from an integer count, not a running sum, so sample positions carry no drift.
+        for (uint k = 0u; ; ++k) {
+            float t = t0 + float(k) * step;
+            if (t > tb.y) break;
+            vec3 p = ro + t * rd;
+            vec4 s = fetch_sample(p);
+            n_samples += 1u;
+            n_ray += 1u;
+            if (P.flags.z > 0 && n_ray > 1u) {
+                composite_iso(acc, iso_hits, ro, rd, t, step, u_prev, s.w, v);
+                if (acc.a >= P.march.y) break;
+            }
+            u_prev = s.w;
+            if (RENDER_MODE == RENDER_DVR) {
+                vec4 c = classify(s.w);
+                float a = c.a;
+                if (a < ALPHA_EPS) continue;
+                vec3 g;
+                bool have_g;
+                vec3 rgb = shade(c.rgb, a, p, s, v, g, have_g);
+                composite(acc, rgb, correct_opacity(a, step));
+                if (acc.a >= 0.5) record_aov(p, s, g, have_g);
+                if (acc.a >= P.march.y) break;
+            } else if (RENDER_MODE == RENDER_MIP) {
+                u_acc = max(u_acc, s.w);
+            } else if (RENDER_MODE == RENDER_MINIP) {
+                u_acc = min(u_acc, s.w);
+            } else if (RENDER_MODE == RENDER_AVERAGE) {
+                u_acc += s.w;
+            }
+        }
+        if (RENDER_MODE == RENDER_MIP || RENDER_MODE == RENDER_MINIP || RENDER_MODE == RENDER_AVERAGE) {
+            if (n_ray > 0u) {
+                vec4 c = classify(RENDER_MODE == RENDER_AVERAGE ? u_acc / float(n_ray) : u_acc);
+                acc = vec4(c.rgb * c.a, c.a);
+            }
+        }
+    }
+    if (ENV_LIGHTING && P.flags.w != 0) {  // --env-background: the environment behind the volume
+        vec3 bg = textureLod(env_reflection, mat3(P.world_to_env) * rd_w, 0.0).rgb * P.env.x;
+        acc = vec4(acc.rgb + (1.0 - acc.a) * bg, 1.0);
+    }
+    imageStore(out_image, pix, acc);
+
+    if (AOV) {
+        float nan = uintBitsToFloat(0x7fc00000u);
+        float inf = uintBitsToFloat(0x7f800000u);
+        imageStore(aov_nz_image, pix, aov_done ? vec4(aov_normal, aov_depth) : vec4(nan, nan, nan, inf));
+        imageStore(aov_p_image, pix, aov_done ? vec4(aov_position, 1.0) : vec4(nan, nan, nan, 0.0));
+    }
+    if (COUNT) {
+        atomicAdd(counters[COUNTER_RAYS], hit_box ? 1u : 0u);
+        atomicAdd(counters[COUNTER_SAMPLES], n_samples);
+        atomicAdd(counters[COUNTER_SHADED], n_shaded);
+        atomicAdd(counters[COUNTER_FETCHES], n_fetch);
+        atomicAdd(counters[COUNTER_SHADED_FETCHES], n_shaded_fetch);
+    }
+}

@@ -1,0 +1,182 @@
+"""layout.py is the single source of truth: std140 rules, generated GLSL, and the compiled SPIR-V's
+decorations (Offset, Binding, DescriptorSet, SpecId) must all agree with it."""
+
+from __future__ import annotations
+
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vkvol import layout
+from vkvol.layout import Field, Kind, Struct
+
+ROOT = Path(__file__).resolve().parent.parent
+SPV = ROOT / "spv"
+
+# SPIR-V opcodes and decorations used below (SPIR-V spec, section 3).
+OP_NAME, OP_MEMBER_NAME, OP_TYPE_IMAGE, OP_TYPE_SAMPLED_IMAGE = 5, 6, 25, 27
+OP_TYPE_ARRAY, OP_TYPE_RUNTIME_ARRAY, OP_TYPE_STRUCT, OP_TYPE_POINTER = 28, 29, 30, 32
+OP_SPEC_CONSTANT_TRUE, OP_SPEC_CONSTANT_FALSE, OP_SPEC_CONSTANT = 48, 49, 50
+OP_VARIABLE, OP_DECORATE, OP_MEMBER_DECORATE = 59, 71, 72
+DEC_SPEC_ID, DEC_BLOCK, DEC_BUFFER_BLOCK, DEC_ARRAY_STRIDE = 1, 2, 3, 6
+DEC_BINDING, DEC_SET, DEC_OFFSET = 33, 34, 35
+SC_UNIFORM_CONSTANT, SC_UNIFORM, SC_STORAGE_BUFFER = 0, 2, 12
+
+
+class Module:
+    """The few facts of a SPIR-V module these tests need, parsed from the binary."""
+
+    def __init__(self, path: Path):
+        words = struct.unpack(f"<{path.stat().st_size // 4}I", path.read_bytes())
+        assert words[0] == 0x07230203, "not SPIR-V"
+        self.names, self.member_names, self.decorations = {}, {}, {}
+        self.member_offsets, self.types, self.variables, self.spec_consts = {}, {}, {}, []
+        i = 5
+        while i < len(words):
+            op, count = words[i] & 0xFFFF, words[i] >> 16
+            args = words[i + 1:i + count]
+            if op == OP_NAME:
+                self.names[args[0]] = _string(args[1:])
+            elif op == OP_MEMBER_NAME:
+                self.member_names[(args[0], args[1])] = _string(args[2:])
+            elif op == OP_DECORATE:
+                self.decorations.setdefault(args[0], {})[args[1]] = args[2] if len(args) > 2 else True
+            elif op == OP_MEMBER_DECORATE and args[2] == DEC_OFFSET:
+                self.member_offsets[(args[0], args[1])] = args[3]
+            elif op in (OP_TYPE_IMAGE, OP_TYPE_SAMPLED_IMAGE, OP_TYPE_STRUCT, OP_TYPE_POINTER,
+                        OP_TYPE_ARRAY, OP_TYPE_RUNTIME_ARRAY):
+                self.types[args[0]] = (op, args[1:])
+            elif op == OP_VARIABLE:
+                self.variables[args[1]] = (args[0], args[2])
+            elif op in (OP_SPEC_CONSTANT_TRUE, OP_SPEC_CONSTANT_FALSE, OP_SPEC_CONSTANT):
+                self.spec_consts.append(args[1])
+            i += count
+
+    def struct_id(self, name: str) -> int:
+        # Only the block-layout copy carries Offsets; a function-local copy of the struct is a
+        # second, undecorated type of the same name.
+        ids = [k for k, v in self.names.items() if v == name and self.types.get(k, (0,))[0] == OP_TYPE_STRUCT
+               and any(s == k for s, _ in self.member_offsets)]
+        assert len(ids) == 1, f"struct {name} with offsets not found once in the module"
+        return ids[0]
+
+    def struct_offsets(self, sid: int) -> dict[str, int]:
+        return {self.member_names[(s, m)]: off for (s, m), off in self.member_offsets.items() if s == sid}
+
+    def bindings(self) -> dict[tuple[int, int], Kind]:
+        """(set, binding) -> descriptor kind, derived from each variable's storage class and type."""
+        out = {}
+        for var, dec in self.decorations.items():
+            if DEC_BINDING not in dec or var not in self.variables:
+                continue
+            ptr_type, storage = self.variables[var]
+            pointee = self.types[ptr_type][1][1]
+            op = self.types[pointee][0]
+            block = self.decorations.get(pointee, {})
+            if storage == SC_UNIFORM and DEC_BLOCK in block:
+                kind = Kind.UNIFORM
+            elif storage == SC_STORAGE_BUFFER or (storage == SC_UNIFORM and DEC_BUFFER_BLOCK in block):
+                kind = Kind.STORAGE_BUFFER
+            elif op == OP_TYPE_SAMPLED_IMAGE:
+                kind = Kind.SAMPLED
+            elif op == OP_TYPE_IMAGE:
+                kind = Kind.STORAGE_IMAGE
+            else:
+                raise AssertionError(f"unexpected descriptor type for variable {var}")
+            out[(dec.get(DEC_SET, 0), dec[DEC_BINDING])] = kind
+        return out
+
+
+def _string(words) -> str:
+    raw = b"".join(struct.pack("<I", w) for w in words)
+    return raw.split(b"\0", 1)[0].decode()
+
+
+SHADERS = {
+    "raycast.spv": layout.RAYCAST,
+    "precompute_gradients_rgba8.spv": layout.PRECOMPUTE,
+    "precompute_gradients_rgba16f.spv": layout.PRECOMPUTE,
+    "fetch_probe.spv": layout.PROBE,
+    "gradient_probe.spv": layout.GRADIENT_ORACLE,
+}
+
+
+def test_std140_vec3_followed_by_vec3_is_at_16():
+    """std140: vec3 aligns to 16, so a second vec3 lands at byte 16 (not 12); a float packs into
+    the vec3's tail; vec4 arrays stride 16; mat4 is 64 bytes; struct size rounds up to 16."""
+    s = Struct("T", [Field("a", "vec3"), Field("b", "vec3"), Field("c", "float"), Field("d", "vec4", count=2),
+                     Field("m", "mat4"), Field("e", "float")])
+    assert s.offsets == {"a": 0, "b": 16, "c": 28, "d": 32, "m": 64, "e": 128}
+    assert s.dtype.itemsize == 144
+
+
+def test_generated_glsl_header_is_current():
+    """glsl/include/layout.glsl is exactly what layout.py generates, and spv/ is not stale."""
+    assert (ROOT / "glsl" / "include" / "layout.glsl").read_text() == layout.glsl_header()
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "compile_shaders.py"), "--check"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.parametrize("name", sorted(SHADERS))
+def test_spirv_bindings_match_layout(name):
+    """Every descriptor a shader declares has the set, binding and kind layout.py gives it."""
+    module = Module(SPV / name)
+    want = {(b.set, b.binding): b.kind for b in SHADERS[name].bindings}
+    got = module.bindings()
+    assert got == want
+
+
+@pytest.mark.parametrize("struct", layout.STRUCTS, ids=lambda s: s.name)
+def test_spirv_struct_offsets_match_layout(struct):
+    """Each std140 struct's member Offsets in the SPIR-V equal the numpy dtype's offsets."""
+    found = 0
+    for path in sorted(SPV.glob("*.spv")):
+        module = Module(path)
+        if struct.name not in module.names.values():
+            continue
+        sid = module.struct_id(struct.name)
+        offsets = module.struct_offsets(sid)
+        assert offsets == struct.offsets, path.name
+        found += 1
+    assert found, f"no shader uses {struct.name}"
+
+
+def test_spirv_array_strides_match_layout():
+    """Arrays in RenderParams (vec4 iso values/colours, Light[8]) stride as the dtype does."""
+    module = Module(SPV / "raycast.spv")
+    strides = {}
+    for tid, (op, args) in module.types.items():
+        if op == OP_TYPE_ARRAY and DEC_ARRAY_STRIDE in module.decorations.get(tid, {}):
+            strides[args[0]] = module.decorations[tid][DEC_ARRAY_STRIDE]
+    light = module.struct_id("Light")
+    assert strides[light] == layout.LIGHT.dtype.itemsize == 48
+    rp = layout.RENDER_PARAMS.dtype
+    assert rp["lights"].base.itemsize == 48 and rp.fields["lights"][1] == layout.RENDER_PARAMS.offsets["lights"]
+
+
+def test_spirv_spec_ids_match_layout():
+    """Every named specialization constant in raycast.spv has the SpecId layout.SPEC gives it,
+    and every variant constant of layout.SPEC exists in the shader."""
+    module = Module(SPV / "raycast.spv")
+    named = {module.names[c]: module.decorations[c][DEC_SPEC_ID] for c in module.spec_consts
+             if c in module.names and DEC_SPEC_ID in module.decorations.get(c, {})}
+    variants = {k: v[0] for k, v in layout.SPEC.items() if not k.startswith("LOCAL_SIZE")}
+    assert named == variants
+    local = sorted(module.decorations[c][DEC_SPEC_ID] for c in module.spec_consts
+                   if DEC_SPEC_ID in module.decorations.get(c, {}) and c not in module.names)
+    assert local == sorted(layout.SPEC[k][0] for k in ("LOCAL_SIZE_X", "LOCAL_SIZE_Y"))
+
+
+def test_render_params_dtype_packs_as_declared():
+    """Writing a field through the dtype puts its bytes at the declared std140 offset."""
+    p = layout.render_params()
+    p["march"][1] = 0.75
+    raw = p.tobytes()
+    off = layout.RENDER_PARAMS.offsets["march"] + 4
+    assert np.frombuffer(raw[off:off + 4], "<f4")[0] == 0.75
+    assert len(raw) == layout.RENDER_PARAMS.dtype.itemsize

@@ -1,0 +1,139 @@
+#!/usr/bin/env python3
+"""Regenerate glsl/include/layout.glsl from vkvol/layout.py and compile glsl/ into spv/.
+
+    python tools/compile_shaders.py           # regenerate + compile what is stale
+    python tools/compile_shaders.py --force   # compile everything
+    python tools/compile_shaders.py --check   # exit 1 when layout.glsl or any .spv is stale
+
+spv/manifest.json records, for every .spv, the hash of everything it was built from (its
+source, every include, its defines) and the hash of the .spv itself, so --check needs no
+compiler: users and CI can verify the shipped SPIR-V without glslang.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+GLSL = ROOT / "glsl"
+INCLUDE = GLSL / "include"
+SPV = ROOT / "spv"
+MANIFEST = SPV / "manifest.json"
+sys.path.insert(0, str(ROOT))
+
+from vkvol import layout  # noqa: E402  (needs ROOT on the path)
+
+# output name -> (source, defines). One source may build several variants whose difference
+# cannot be a specialization constant (a storage-image format qualifier).
+TARGETS = {
+    "raycast.spv": ("raycast.comp", {}),
+    "precompute_gradients_rgba8.spv": ("precompute_gradients.comp", {"OUT_FORMAT": "rgba8", "PACK_UNIT": "1"}),
+    "precompute_gradients_rgba16f.spv": ("precompute_gradients.comp", {"OUT_FORMAT": "rgba16f"}),
+    "fetch_probe.spv": ("fetch_probe.comp", {}),
+    "gradient_probe.spv": ("gradient_probe.comp", {}),
+}
+
+
+def sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def input_hash(source: str, defines: dict[str, str], layout_text: str) -> str:
+    h = hashlib.sha256()
+    h.update((GLSL / source).read_bytes())
+    for inc in sorted(INCLUDE.glob("*.glsl")):
+        if inc.name != "layout.glsl":
+            h.update(inc.name.encode() + b"\0" + inc.read_bytes())
+    h.update(layout_text.encode())
+    h.update(json.dumps(defines, sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def load_manifest() -> dict:
+    try:
+        return json.loads(MANIFEST.read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def stale_targets(layout_text: str) -> list[str]:
+    manifest = load_manifest()
+    stale = []
+    for out, (src, defines) in TARGETS.items():
+        entry = manifest.get(out)
+        spv = SPV / out
+        if (entry is None or not spv.exists() or entry.get("inputs") != input_hash(src, defines, layout_text)
+                or entry.get("spv") != sha256(spv.read_bytes())):
+            stale.append(out)
+    return stale
+
+
+def compile_target(out: str, tmp: Path) -> bytes:
+    src, defines = TARGETS[out]
+    glslang = shutil.which("glslangValidator")
+    if glslang is None:
+        sys.exit("compile_shaders: glslangValidator not found; install Debian's glslang-tools")
+    target = tmp / out
+    cmd = [glslang, "-V", "--target-env", "vulkan1.0", f"-I{INCLUDE}", "-o", str(target)]
+    cmd += [f"-D{k}={v}" for k, v in defines.items()]
+    cmd.append(str(GLSL / src))
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        sys.exit(f"compile_shaders: {src} failed to compile:\n{proc.stdout}{proc.stderr}")
+    return target.read_bytes()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true", help="fail when spv/ or layout.glsl is stale")
+    ap.add_argument("--force", action="store_true", help="recompile every shader")
+    args = ap.parse_args(argv)
+
+    layout_text = layout.glsl_header()
+    layout_file = INCLUDE / "layout.glsl"
+    layout_stale = not layout_file.exists() or layout_file.read_text() != layout_text
+    if args.check:
+        problems = (["glsl/include/layout.glsl is not what vkvol/layout.py generates"] if layout_stale else [])
+        problems += [f"spv/{name} is stale or missing" for name in stale_targets(layout_text)]
+        for p in problems:
+            print(f"compile_shaders --check: {p}", file=sys.stderr)
+        if problems:
+            print("run: python tools/compile_shaders.py", file=sys.stderr)
+            return 1
+        print(f"compile_shaders --check: {len(TARGETS)} shaders up to date")
+        return 0
+
+    if layout_stale:
+        layout_file.write_text(layout_text)
+    todo = list(TARGETS) if args.force else stale_targets(layout_text)
+    manifest = load_manifest()
+    SPV.mkdir(exist_ok=True)
+    # Compile into a temporary folder outside the tree; only finished files are moved in.
+    with tempfile.TemporaryDirectory(prefix="vkvol-spv-") as tmp:
+        for out in todo:
+            code = compile_target(out, Path(tmp))
+            part = SPV / (out + ".part")
+            part.write_bytes(code)
+            os.replace(part, SPV / out)
+            src, defines = TARGETS[out]
+            manifest[out] = {"source": src, "defines": defines,
+                             "inputs": input_hash(src, defines, layout_text), "spv": sha256(code)}
+            print(f"compiled spv/{out}")
+    manifest = {k: v for k, v in sorted(manifest.items()) if k in TARGETS}
+    MANIFEST.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    for stray in SPV.glob("*.spv"):
+        if stray.name not in TARGETS:
+            stray.unlink()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,56 @@
+"""vkvol: volume ray casting with Vulkan compute shaders, on any Vulkan device (lavapipe too).
+
+Importing vkvol does not load libvulkan; the GPU code loads when a :class:`Renderer` is made.
+
+>>> import vkvol
+>>> vol = vkvol.phantom("sphere", 64)
+>>> with vkvol.Renderer() as r:                                   # doctest: +SKIP
+...     result = r.render(vol, size=(256, 256))
+>>> vkvol.save("sphere.png", result)                               # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from .errors import DeviceError, VkvolError
+from .phantoms import phantom
+from .renderer import Environment, Renderer, RenderResult, default_camera
+from .scene import Camera, Iso, Light, Shading
+from .transfer import TransferFunction
+from .volume import Volume
+
+
+def save(path, result: RenderResult, *, background=None, aov=None, metadata=None) -> None:
+    """Write a :class:`RenderResult` to ``path`` (.png, .exr, .tif), atomically.
+
+    PNG and TIFF are sRGB-encoded and composited over ``background`` (default: the render's);
+    EXR is linear, premultiplied float with the result's AOVs as extra channels.
+    """
+    from .imageio import write_image
+    bg = result.background if background is None else background
+    meta = dict(result.metadata)
+    meta.update(metadata or {})
+    meta.setdefault("vkvol:version", __version__)
+    if aov is None:
+        # AOVs go into EXR only; "A" is the image's own alpha channel there already.
+        is_exr = str(path).lower().endswith(".exr")
+        aov = {k: v for k, v in result.aov.items() if k != "A"} if is_exr else None
+    write_image(path, result.rgba, background=bg, aov=aov or None, metadata=meta)
+
+
+def load(path, **kwargs) -> Volume:
+    """Read a volume file (see :mod:`vkvol.formats`)."""
+    from .formats import load as _load
+    return _load(path, **kwargs)
+
+
+def render(volume, **kwargs) -> RenderResult:
+    """One-call convenience: open a renderer, render, close it."""
+    with Renderer() as r:
+        return r.render(volume, **kwargs)
+
+
+__all__ = ["Camera", "DeviceError", "Environment", "Iso", "Light", "Renderer", "RenderResult", "Shading",
+           "TransferFunction", "Volume", "VkvolError", "default_camera", "load", "phantom", "render", "save",
+           "__version__"]

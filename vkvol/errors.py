@@ -1,0 +1,13 @@
+"""The one exception type vkvol raises for problems the user can fix.
+
+The CLI catches :class:`VkvolError` and prints its message as one line; anything else escaping is
+a bug in vkvol and shows a traceback only under ``--debug``.
+"""
+
+
+class VkvolError(Exception):
+    """A problem with the user's input, files or machine, described in words the user can act on."""
+
+
+class DeviceError(VkvolError):
+    """The Vulkan driver is missing, refused a request, or the validation layer reported an error."""

@@ -1,0 +1,142 @@
+"""Read volume files into :class:`vkvol.volume.Volume` (data ``[z, y, x]``, x fastest).
+
+One module per format; the libraries for NRRD, NIfTI, DICOM and TIFF are optional extras imported
+only when such a file is read. Every problem with an input file is raised as :class:`VkvolError`
+naming the file.
+
+World frames: NIfTI comes out in RAS+, DICOM and NRRD in the file's own patient/space frame (LPS
+for DICOM); flipped or permuted axes are undone so spacing is positive and nothing is mirrored.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import VkvolError
+from ..volume import Volume
+from . import dicom, nifti, npy, nrrd, raw, tiff, vti
+from ._common import fail, one_line
+
+__all__ = ["SUPPORTED", "describe_formats", "load"]
+
+# (suffixes, reader module, what it is, library module, pip extra); the order is the help order.
+_FORMATS = (
+    ((".npy", ".npz"), npy, "NumPy array (npz: the single array or key volume/data)", None, None),
+    ((".nrrd", ".nhdr"), nrrd, "NRRD, attached or detached data", "nrrd", "nrrd"),
+    ((".nii", ".nii.gz"), nifti, "NIfTI-1/2 (4D: frame picks one volume)", "nibabel", "nifti"),
+    (("<folder>", ".dcm"), dicom, "DICOM series (a folder of slices)", "pydicom", "dicom"),
+    ((".tif", ".tiff"), tiff, "TIFF stack: multi-page file or folder of slices", "tifffile", "tiff"),
+    ((".raw", ".dat"), raw, "headerless voxels: needs shape=(X,Y,Z) and dtype", None, None),
+    ((".vti",), vti, "VTK XML ImageData", None, None),
+)
+
+SUPPORTED = "\n".join(f"  {', '.join(suffixes):<16} {what}" + (f"  [vkvol[{extra}]]" if extra else "")
+                      for suffixes, _, what, _, extra in _FORMATS)
+
+
+def describe_formats() -> str:
+    """The table of readable formats, each marked with whether its library is installed.
+
+    Returns
+    -------
+    str
+        One line per format: suffixes, description, and ``ok`` or the pip command that enables it.
+    """
+    lines = []
+    for suffixes, _, what, library, extra in _FORMATS:
+        ready = library is None or importlib.util.find_spec(library) is not None
+        status = "ok" if ready else f"missing: pip install 'vkvol[{extra}]'"
+        lines.append(f"  {', '.join(suffixes):<16} {what:<50} {status}")
+    return "\n".join(lines)
+
+
+def load(path, *, spacing=None, origin=None, shape=None, dtype=None, endian="little", frame=0) -> Volume:
+    """Read a volume file or DICOM/TIFF folder, choosing the reader by suffix or folder contents.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A file with a suffix from :data:`SUPPORTED`, or a folder of DICOM or TIFF slices.
+    spacing, origin : float or 3 floats, optional
+        Override the voxel spacing / origin (x, y, z) the file records (default 1 and 0 when it
+        records none).
+    shape : 3 ints, optional
+        ``(X, Y, Z)`` voxel counts; raw files only.
+    dtype : str or numpy dtype, optional
+        Voxel type such as ``"uint16"``; raw files only.
+    endian : {"little", "big"}
+        Byte order; raw files only.
+    frame : int
+        Which volume of a 4D NIfTI image to read.
+
+    Returns
+    -------
+    Volume
+        Data ``[z, y, x]`` in the file's dtype and value range (DICOM and scaled NIfTI: the rescaled
+        values), memory-mapped where the format stores raw voxels.
+
+    Raises
+    ------
+    VkvolError
+        The file is missing, of unknown type, damaged, not 3D, or an option does not fit it.
+    """
+    path = Path(os.fspath(path)).expanduser()
+    if not path.exists():
+        raise fail(path, "no such file or folder")
+    module = _reader(path)
+    if endian not in ("little", "big"):
+        raise VkvolError(f"endian must be 'little' or 'big', got {endian!r}")
+    if module is not raw and (shape is not None or dtype is not None or endian != "little"):
+        raise fail(path, "shape, dtype and endian apply only to .raw/.dat files; this file records its own")
+    if not isinstance(frame, (int, np.integer)) or isinstance(frame, bool) or frame < 0:
+        raise VkvolError(f"frame must be a non-negative integer, got {frame!r}")
+    if module is not nifti and frame != 0:
+        raise fail(path, "frame selects a volume of a 4D NIfTI image; this file holds one volume")
+    try:
+        if module is raw:
+            loaded = raw.read(path, shape, dtype, endian)
+        elif module is nifti:
+            loaded = nifti.read(path, int(frame))
+        else:
+            loaded = module.read(path)
+        data = loaded.data
+        if data.ndim != 3:
+            raise fail(path, f"holds an array of shape {data.shape}; vkvol needs a 3D volume")
+        if not data.dtype.isnative:
+            data = data.astype(data.dtype.newbyteorder("="))  # GPU upload wants host byte order
+    except VkvolError:
+        raise
+    except Exception as exc:  # the boundary: library errors on damaged files become one-line messages
+        cause = one_line(" ".join(str(exc).split()))[:200] or "no detail"
+        raise fail(path, f"damaged or not a valid {module.__name__.rsplit('.', 1)[-1]} file "
+                         f"({type(exc).__name__}: {cause})") from exc
+    try:
+        return Volume(data,
+                      spacing=spacing if spacing is not None else loaded.spacing or (1.0, 1.0, 1.0),
+                      origin=origin if origin is not None else loaded.origin or (0.0, 0.0, 0.0),
+                      name=path.name)
+    except VkvolError as exc:  # dtype, NaN or spacing problems: say which file
+        raise fail(path, str(exc)) from None
+
+
+def _reader(path: Path):
+    if path.is_dir():
+        files = [p for p in path.iterdir() if p.is_file()]
+        if any(dicom.is_dicom(p) for p in files):
+            return dicom
+        if any(p.suffix.lower() in tiff.SUFFIXES for p in files):
+            return tiff
+        raise fail(path, "is a folder without DICOM files or .tif slices")
+    name = path.name.lower()
+    for suffixes, module, *_ in _FORMATS:
+        if any(name.endswith(s) for s in suffixes if s.startswith(".")):
+            return module
+    if dicom.is_dicom(path):  # DICOM slices often have no suffix at all
+        return dicom
+    known = ", ".join(s for suffixes, *_ in _FORMATS for s in suffixes if s.startswith("."))
+    raise fail(path, f"unknown volume format; vkvol reads {known} "
+                     "(headerless data: name it .raw and give shape and dtype)")

@@ -1,0 +1,36 @@
+"""NIfTI-1/2 ``.nii`` (memory-mapped) and ``.nii.gz`` files, read with nibabel.
+
+The result is in RAS+ world coordinates: the affine's axis flips and permutations are undone so
+every index axis runs along +x (right), +y (anterior), +z (superior) and nothing is mirrored.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._common import Loaded, axis_aligned, check_size, fail, require, rescale
+
+
+def read(path, frame: int) -> Loaded:
+    """Read volume ``frame`` of a NIfTI image, scaled by scl_slope / scl_inter."""
+    nib = require("nibabel", "nibabel", ".nii", "nifti")
+    img = nib.load(path)
+    if not isinstance(img, (nib.Nifti1Image, nib.Nifti2Image)):
+        raise fail(path, f"is a {type(img).__name__}, not a NIfTI image")
+    shape = tuple(int(n) for n in img.shape)
+    if len(shape) not in (3, 4):
+        raise fail(path, f"holds a {len(shape)}D image of shape {shape}; vkvol needs 3D or 4D (one frame)")
+    frames = shape[3] if len(shape) == 4 else 1
+    if not 0 <= frame < frames:
+        raise fail(path, f"frame {frame} is out of range: the file holds {frames} frame(s), 0..{frames - 1}")
+    proxy = img.dataobj
+    if not path.name.lower().endswith(".gz"):
+        # nibabel memory-maps .nii; say plainly when the header promises more bytes than exist.
+        nbytes = int(np.prod(shape, dtype=np.int64)) * img.get_data_dtype().itemsize
+        check_size(path, nbytes, path.stat().st_size - int(proxy.offset),
+                   f"{img.get_data_dtype()} image of shape {shape}", exact=False)
+    raw = np.asanyarray(proxy.get_unscaled())
+    if raw.ndim == 4:
+        raw = raw[..., frame]
+    data = rescale(raw.T, proxy.slope, proxy.inter)    # nibabel indexes [x, y, z]
+    return axis_aligned(path, data, img.affine[:3, :3], img.affine[:3, 3])

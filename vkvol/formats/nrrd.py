@@ -1,0 +1,110 @@
+"""NRRD ``.nrrd`` and detached-header ``.nhdr`` files, read with pynrrd.
+
+NRRD axis 0 is the fastest (x); ``space directions`` row ``n`` is the world step along axis ``n``.
+Raw-encoded data is memory-mapped and gzip data inflated here (so a cut stream is caught);
+pynrrd parses the header and decodes the other encodings (ascii, bzip2).
+"""
+
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+
+from ._common import Loaded, axis_aligned, check_size, fail, require
+
+# NRRD type names (spec section "type") to numpy kinds; byte order comes from the "endian" field.
+_TYPES = {}
+for _names, _kind in (
+        ("signed char|int8|int8_t", "i1"),
+        ("uchar|unsigned char|uint8|uint8_t", "u1"),
+        ("short|short int|signed short|signed short int|int16|int16_t", "i2"),
+        ("ushort|unsigned short|unsigned short int|uint16|uint16_t", "u2"),
+        ("int|signed int|int32|int32_t", "i4"),
+        ("uint|unsigned int|uint32|uint32_t", "u4"),
+        ("longlong|long long|long long int|signed long long|signed long long int|int64|int64_t", "i8"),
+        ("ulonglong|unsigned long long|unsigned long long int|uint64|uint64_t", "u8"),
+        ("float", "f4"),
+        ("double", "f8")):
+    _TYPES.update(dict.fromkeys(_names.split("|"), _kind))
+
+
+def read(path) -> Loaded:
+    """Read an NRRD volume; spacing and origin from ``space directions`` / ``spacings`` / ``space origin``."""
+    pynrrd = require("nrrd", "pynrrd", ".nrrd", "nrrd")
+    with open(path, "rb") as fh:
+        header = pynrrd.read_header(fh)
+        data = _read_raw_or_gzip(path, header, fh)
+        if data is None:  # ascii, bzip2, line skips: pynrrd decodes those
+            data = pynrrd.read_data(header, fh, str(path), index_order="C")
+    if data.ndim != 3:
+        raise fail(path, f"holds a {data.ndim}D array of sizes {list(header['sizes'])}; vkvol needs 3D")
+    directions = header.get("space directions")
+    if directions is not None:
+        directions = np.asarray(directions, dtype=np.float64)
+        if directions.shape != (3, 3) or not np.all(np.isfinite(directions)):
+            raise fail(path, f"space directions {directions.tolist()} are not three 3D vectors")
+        origin = header.get("space origin", np.zeros(3))
+        return axis_aligned(path, data, directions.T, origin)
+    spacing = header.get("spacings")
+    if spacing is not None:
+        spacing = tuple(float(s) if np.isfinite(s) else 1.0 for s in spacing)
+    origin = header.get("space origin")
+    return Loaded(data, spacing, None if origin is None else tuple(float(v) for v in origin))
+
+
+def _read_raw_or_gzip(path, header, fh):
+    """Memory-map raw data, inflate gzip data checking the stream is complete; None for the rest.
+
+    pynrrd accepts a gzip stream that stops after the last data byte (no CRC check), so vkvol
+    inflates gzip itself to catch truncated files.
+    """
+    encoding = header.get("encoding")
+    line_skip = header.get("line skip", header.get("lineskip", 0))
+    if encoding not in ("raw", "gzip", "gz") or line_skip != 0:
+        return None
+    kind = _TYPES.get(header.get("type", ""))
+    if kind is None:
+        raise fail(path, f"NRRD type {header.get('type')!r} is not a scalar type vkvol reads")
+    dtype = np.dtype(kind).newbyteorder(">" if header.get("endian") == "big" else "<")
+    sizes = tuple(int(n) for n in header["sizes"])
+    if not sizes or min(sizes) < 1:
+        raise fail(path, f"sizes {list(sizes)} must be positive")
+    data_file = header.get("data file", header.get("datafile"))
+    data_path = path if data_file is None else path.parent / data_file
+    if not data_path.is_file():
+        raise fail(path, f"detached data file {data_path} not found")
+    start = fh.tell() if data_file is None else 0
+    nbytes = int(np.prod(sizes, dtype=np.int64)) * dtype.itemsize
+    byte_skip = header.get("byte skip", header.get("byteskip", 0))
+    if byte_skip < -1:
+        raise fail(path, f"byte skip {byte_skip} is invalid (must be -1 or >= 0)")
+    what = f"{dtype.name} data of sizes {list(sizes)}"
+    if encoding == "raw":
+        available = data_path.stat().st_size
+        start = available - nbytes if byte_skip == -1 else start + byte_skip  # -1: data end the file
+        check_size(data_path, nbytes, available - max(start, 0), what)
+        return np.memmap(data_path, dtype=dtype, mode="r", offset=start, shape=sizes[::-1])
+    with open(data_path, "rb") as src:
+        src.seek(start)
+        inflated = _gunzip(data_path, src, nbytes + max(byte_skip, 0))
+    skip = len(inflated) - nbytes if byte_skip == -1 else byte_skip  # byte skip counts inflated bytes
+    check_size(data_path, nbytes, len(inflated) - skip, what)
+    return np.frombuffer(inflated, dtype=dtype, offset=skip).reshape(sizes[::-1])
+
+
+def _gunzip(path, src, limit: int) -> bytearray:
+    """Inflate a whole gzip stream, refusing one cut short or inflating past ``limit`` bytes."""
+    inflater = zlib.decompressobj(zlib.MAX_WBITS | 16)
+    out = bytearray()
+    while not inflater.eof:
+        chunk = inflater.unconsumed_tail or src.read(1 << 20)
+        if not chunk:
+            raise fail(path, "gzip data end early (truncated file)")
+        try:
+            out += inflater.decompress(chunk, limit + 1 - len(out))
+        except zlib.error as exc:
+            raise fail(path, f"gzip data are damaged ({exc})") from None
+        if len(out) > limit:
+            raise fail(path, f"gzip data inflate to more than the {limit} bytes the header describes")
+    return out

@@ -1,0 +1,305 @@
+"""The Vulkan instance, device and queue, and the registry of every object created on them.
+
+A :class:`Context` owns the instance, the debug messenger, the logical device, one compute
+queue and a command pool. Every other Vulkan object is a :class:`Resource` registered with the
+context that created it: the resource destroys itself (idempotently, handle swapped out first),
+and ``Context.close()`` destroys whatever is still alive, newest first, before the device.
+``Context.live_counts()`` tells how many objects of each kind exist, which the lifetime tests use.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import weakref
+from collections import Counter
+
+from ..errors import DeviceError
+
+try:  # the cffi binding dlopens libvulkan at import time
+    import vulkan as vk
+except OSError as exc:  # pragma: no cover - depends on the machine
+    vk = None
+    _IMPORT_ERROR = str(exc)
+else:
+    _IMPORT_ERROR = ""
+
+NO_DRIVER = ("no Vulkan loader found (libvulkan.so.1); on Debian install libvulkan1 and "
+             "mesa-vulkan-drivers (CPU rendering with lavapipe)")
+VALIDATION_LAYER = "VK_LAYER_KHRONOS_validation"
+
+_DEVICE_TYPE_RANK = {  # lower is preferred when VKVOL_DEVICE is not set
+    "discrete": 0, "integrated": 1, "virtual": 2, "cpu": 3, "other": 4}
+
+
+def _require_vulkan():
+    if vk is None:
+        raise DeviceError(NO_DRIVER)
+
+
+def _device_type_name(t: int) -> str:
+    return {vk.VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU: "discrete",
+            vk.VK_PHYSICAL_DEVICE_TYPE_INTEGRATED_GPU: "integrated",
+            vk.VK_PHYSICAL_DEVICE_TYPE_VIRTUAL_GPU: "virtual",
+            vk.VK_PHYSICAL_DEVICE_TYPE_CPU: "cpu"}.get(t, "other")
+
+
+class Resource:
+    """Base of every Vulkan object vkvol creates: one owner, destroyed once.
+
+    Subclasses set ``self._handles`` (a list of ``(destroy_fn, handle)`` pairs, destroyed in
+    reverse order) and call ``ctx.register(self)`` once the handles exist.
+    """
+
+    kind = "resource"
+
+    def __init__(self, ctx: "Context"):
+        self.ctx = ctx
+        self._handles: list[tuple] = []
+
+    def destroy(self) -> None:
+        handles, self._handles = self._handles, []
+        if not handles:
+            return
+        for destroy_fn, handle in reversed(handles):
+            destroy_fn(self.ctx.device, handle, None)
+        self.ctx.unregister(self)
+
+    def __del__(self):  # safety net only; owners call destroy()
+        try:
+            if self._handles and not self.ctx.closed:
+                self.destroy()
+        except Exception:
+            pass
+
+
+class Context:
+    """Instance, physical device, logical device, compute queue and command pool.
+
+    Parameters
+    ----------
+    validation : bool, optional
+        Enable ``VK_LAYER_KHRONOS_validation`` with a debug-utils messenger. Default: the
+        ``VKVOL_VALIDATION`` environment variable (``1`` turns it on).
+    device : str, optional
+        Index or case-insensitive name substring of the physical device. Default: the
+        ``VKVOL_DEVICE`` environment variable, else the first discrete or integrated GPU, else
+        whatever exists (lavapipe on a machine without a GPU).
+    """
+
+    def __init__(self, validation: bool | None = None, device: str | None = None):
+        _require_vulkan()
+        if validation is None:
+            validation = os.environ.get("VKVOL_VALIDATION", "") not in ("", "0")
+        self.validation = bool(validation)
+        self.closed = False
+        self.messages: list[tuple[str, str]] = []  # (severity, text) from the validation layer
+        self._registry: "weakref.WeakValueDictionary[int, Resource]" = weakref.WeakValueDictionary()
+        self._order = itertools.count()
+        self._live: Counter = Counter()
+        self.instance = None
+        self.device = None
+        self._messenger = None
+        try:
+            self._create_instance()
+            self._pick_physical_device(device if device is not None else os.environ.get("VKVOL_DEVICE"))
+            self._create_device()
+        except Exception:
+            self.close()
+            raise
+
+    # -- creation -----------------------------------------------------------------------------
+
+    def _create_instance(self):
+        layers = []
+        extensions = []
+        if self.validation:
+            available = {p.layerName for p in vk.vkEnumerateInstanceLayerProperties()}
+            if VALIDATION_LAYER not in available:
+                raise DeviceError("the Vulkan validation layer is not installed; on Debian install "
+                                  "vulkan-validationlayers (or render without --validate)")
+            layers = [VALIDATION_LAYER]
+            extensions = [vk.VK_EXT_DEBUG_UTILS_EXTENSION_NAME]
+        app = vk.VkApplicationInfo(pApplicationName="vkvol", applicationVersion=1,
+                                   pEngineName="vkvol", engineVersion=1,
+                                   apiVersion=vk.VK_MAKE_VERSION(1, 1, 0))
+        info = vk.VkInstanceCreateInfo(pApplicationInfo=app,
+                                       enabledLayerCount=len(layers), ppEnabledLayerNames=layers,
+                                       enabledExtensionCount=len(extensions),
+                                       ppEnabledExtensionNames=extensions)
+        try:
+            self.instance = vk.vkCreateInstance(info, None)
+        except vk.VkErrorIncompatibleDriver:
+            raise DeviceError("no Vulkan driver found; on Debian install mesa-vulkan-drivers "
+                              "(lavapipe renders on the CPU)") from None
+        if self.validation:
+            self._callback = self._on_message  # kept alive: the driver calls it for our lifetime
+            severity = (vk.VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT
+                        | vk.VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT)
+            types = (vk.VK_DEBUG_UTILS_MESSAGE_TYPE_GENERAL_BIT_EXT
+                     | vk.VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT
+                     | vk.VK_DEBUG_UTILS_MESSAGE_TYPE_PERFORMANCE_BIT_EXT)
+            minfo = vk.VkDebugUtilsMessengerCreateInfoEXT(messageSeverity=severity, messageType=types,
+                                                          pfnUserCallback=self._callback)
+            create = vk.vkGetInstanceProcAddr(self.instance, "vkCreateDebugUtilsMessengerEXT")
+            self._destroy_messenger = vk.vkGetInstanceProcAddr(self.instance,
+                                                               "vkDestroyDebugUtilsMessengerEXT")
+            self._messenger = create(self.instance, minfo, None)
+
+    def _on_message(self, severity, types, data, user_data):
+        text = vk.ffi.string(data.pMessage).decode("utf-8", "replace")
+        level = "error" if severity & vk.VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT else "warning"
+        self.messages.append((level, text))
+        return vk.VK_FALSE  # the binding needs an int; VK_FALSE: do not abort the call
+
+    def _pick_physical_device(self, wanted):
+        try:
+            devices = list(vk.vkEnumeratePhysicalDevices(self.instance))
+        except vk.VkError:
+            devices = []
+        if not devices:
+            raise DeviceError("no Vulkan device found; on Debian install mesa-vulkan-drivers "
+                              "(lavapipe renders on the CPU)")
+        props = [vk.vkGetPhysicalDeviceProperties(d) for d in devices]
+        names = [p.deviceName for p in props]
+        if wanted not in (None, ""):
+            if str(wanted).isdigit():
+                index = int(wanted)
+                if index >= len(devices):
+                    raise DeviceError(f"VKVOL_DEVICE={wanted}: only {len(devices)} device(s): "
+                                      + ", ".join(f"{i}: {n}" for i, n in enumerate(names)))
+            else:
+                matches = [i for i, n in enumerate(names) if str(wanted).lower() in n.lower()]
+                if not matches:
+                    raise DeviceError(f"VKVOL_DEVICE={wanted!r} matches no device; have: "
+                                      + ", ".join(names))
+                index = matches[0]
+        else:
+            index = min(range(len(devices)),
+                        key=lambda i: (_DEVICE_TYPE_RANK[_device_type_name(props[i].deviceType)], i))
+        self.physical_device = devices[index]
+        self.properties = props[index]
+        self.limits = props[index].limits
+        self.device_name = names[index]
+        self.device_type = _device_type_name(props[index].deviceType)
+        self.memory_properties = vk.vkGetPhysicalDeviceMemoryProperties(self.physical_device)
+        families = vk.vkGetPhysicalDeviceQueueFamilyProperties(self.physical_device)
+        compute = [i for i, f in enumerate(families) if f.queueFlags & vk.VK_QUEUE_COMPUTE_BIT]
+        if not compute:
+            raise DeviceError(f"device {self.device_name} has no compute queue")
+        self.queue_family = compute[0]
+        self.timestamp_bits = families[self.queue_family].timestampValidBits
+
+    def _create_device(self):
+        priorities = [1.0]
+        qinfo = vk.VkDeviceQueueCreateInfo(queueFamilyIndex=self.queue_family, queueCount=1,
+                                           pQueuePriorities=priorities)
+        qinfos = [qinfo]
+        features = vk.VkPhysicalDeviceFeatures()
+        info = vk.VkDeviceCreateInfo(queueCreateInfoCount=1, pQueueCreateInfos=qinfos,
+                                     pEnabledFeatures=features)
+        self.device = vk.vkCreateDevice(self.physical_device, info, None)
+        self.queue = vk.vkGetDeviceQueue(self.device, self.queue_family, 0)
+        pinfo = vk.VkCommandPoolCreateInfo(
+            flags=vk.VK_COMMAND_POOL_CREATE_RESET_COMMAND_BUFFER_BIT, queueFamilyIndex=self.queue_family)
+        self.command_pool = vk.vkCreateCommandPool(self.device, pinfo, None)
+
+    # -- facts ----------------------------------------------------------------------------------
+
+    @property
+    def driver_version(self) -> str:
+        v = self.properties.driverVersion
+        return f"{vk.VK_VERSION_MAJOR(v)}.{vk.VK_VERSION_MINOR(v)}.{vk.VK_VERSION_PATCH(v)}"
+
+    @property
+    def api_version(self) -> str:
+        v = self.properties.apiVersion
+        return f"{vk.VK_VERSION_MAJOR(v)}.{vk.VK_VERSION_MINOR(v)}.{vk.VK_VERSION_PATCH(v)}"
+
+    @property
+    def max_image_dimension_3d(self) -> int:
+        return int(self.limits.maxImageDimension3D)
+
+    @property
+    def timestamp_period_ns(self) -> float:
+        return float(self.limits.timestampPeriod)
+
+    def device_local_heap_bytes(self) -> int:
+        """Size of the largest device-local memory heap (all memory on lavapipe)."""
+        mp = self.memory_properties
+        sizes = [mp.memoryHeaps[i].size for i in range(mp.memoryHeapCount)
+                 if mp.memoryHeaps[i].flags & vk.VK_MEMORY_HEAP_DEVICE_LOCAL_BIT]
+        return int(max(sizes or [mp.memoryHeaps[0].size]))
+
+    def memory_type(self, type_bits: int, wanted: int, fallback: int = 0) -> int:
+        """Index of a memory type allowed by ``type_bits`` with the ``wanted`` property flags."""
+        mp = self.memory_properties
+        for flags in (wanted, fallback):
+            for i in range(mp.memoryTypeCount):
+                if type_bits & (1 << i) and (mp.memoryTypes[i].propertyFlags & flags) == flags:
+                    return i
+        raise DeviceError(f"device {self.device_name} has no suitable memory type")
+
+    # -- registry -------------------------------------------------------------------------------
+
+    def register(self, res: Resource) -> None:
+        res._order = next(self._order)
+        self._registry[res._order] = res
+        self._live[res.kind] += 1
+
+    def unregister(self, res: Resource) -> None:
+        self._registry.pop(getattr(res, "_order", -1), None)
+        self._live[res.kind] -= 1
+
+    def live_counts(self) -> dict[str, int]:
+        """Number of live Vulkan objects by kind (buffer, image, pipeline, ...)."""
+        return {k: v for k, v in self._live.items() if v}
+
+    # -- validation -----------------------------------------------------------------------------
+
+    def check(self) -> None:
+        """Raise DeviceError if the validation layer reported an error since the last check."""
+        errors = [m for level, m in self.messages if level == "error"]
+        self.messages.clear()
+        if errors:
+            raise DeviceError(f"Vulkan validation error: {errors[0]}"
+                              + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""))
+
+    def wait_idle(self) -> None:
+        if self.device is not None:
+            vk.vkDeviceWaitIdle(self.device)
+
+    # -- teardown -------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Destroy every object still alive (newest first), then the device and instance."""
+        if self.closed:
+            return
+        self.closed = True
+        if self.device is not None:
+            vk.vkDeviceWaitIdle(self.device)
+            for key in sorted(self._registry.keys(), reverse=True):
+                res = self._registry.get(key)
+                if res is not None:
+                    res.destroy()
+            vk.vkDestroyCommandPool(self.device, self.command_pool, None)
+            vk.vkDestroyDevice(self.device, None)
+            self.device = None
+        if self._messenger is not None:
+            self._destroy_messenger(self.instance, self._messenger, None)
+            self._messenger = None
+        if self.instance is not None:
+            vk.vkDestroyInstance(self.instance, None)
+            self.instance = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass

@@ -1,0 +1,192 @@
+"""Images: 3D volumes, 2D outputs, thin 2D tables and cube maps, with views and samplers.
+
+Formats are named by strings ("r32f", "rgba8", ...) so code outside gpu/ never sees a VkFormat.
+An image tracks its current layout; uploads and the renderer's barriers keep it current.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import vulkan as vk
+
+from ..errors import DeviceError
+from .commands import Submitter, image_barrier
+from .context import Context, Resource
+from .memory import DEVICE, Buffer, allocate
+
+# name -> (VkFormat, bytes per texel, numpy dtype of one channel, channels)
+FORMATS = {
+    "r8": (vk.VK_FORMAT_R8_UNORM, 1, np.uint8, 1),
+    "r16": (vk.VK_FORMAT_R16_UNORM, 2, np.uint16, 1),
+    "r16f": (vk.VK_FORMAT_R16_SFLOAT, 2, np.float16, 1),
+    "r32f": (vk.VK_FORMAT_R32_SFLOAT, 4, np.float32, 1),
+    "rgba8": (vk.VK_FORMAT_R8G8B8A8_UNORM, 4, np.uint8, 4),
+    "rgba16f": (vk.VK_FORMAT_R16G16B16A16_SFLOAT, 8, np.float16, 4),
+    "rgba32f": (vk.VK_FORMAT_R32G32B32A32_SFLOAT, 16, np.float32, 4),
+}
+
+SAMPLED = vk.VK_IMAGE_USAGE_SAMPLED_BIT | vk.VK_IMAGE_USAGE_TRANSFER_DST_BIT
+STORAGE = vk.VK_IMAGE_USAGE_STORAGE_BIT | vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT
+STORAGE_SAMPLED = vk.VK_IMAGE_USAGE_STORAGE_BIT | vk.VK_IMAGE_USAGE_SAMPLED_BIT
+
+
+class Image(Resource):
+    """A device-local image with one view.
+
+    Parameters
+    ----------
+    extent : (width, height, depth)
+        Texel counts; depth is 1 unless ``view == "3d"``.
+    view : str
+        ``"2d"``, ``"3d"`` or ``"cube"`` (six square 2D layers, cube-compatible).
+    fmt : str
+        A key of :data:`FORMATS`.
+    usage : int
+        ``SAMPLED`` (uploaded, read by shaders), ``STORAGE`` (written by shaders, copied out) or
+        ``STORAGE_SAMPLED`` (written by one pass, sampled by the next).
+    """
+
+    kind = "image"
+
+    def __init__(self, ctx: Context, extent, fmt: str, usage: int, *, view: str = "2d",
+                 mips: int = 1):
+        super().__init__(ctx)
+        self.extent = tuple(int(e) for e in extent)
+        self.fmt = fmt
+        self.vk_format, self.texel_bytes, self.channel_dtype, self.channels = FORMATS[fmt]
+        cube = view == "cube"
+        self.cube = cube
+        self.layers = 6 if cube else 1
+        self.mips = mips
+        self.layout = vk.VK_IMAGE_LAYOUT_UNDEFINED
+        w, h, d = self.extent
+        self.is_3d = view == "3d"
+        image_type = vk.VK_IMAGE_TYPE_3D if self.is_3d else vk.VK_IMAGE_TYPE_2D
+        info = vk.VkImageCreateInfo(
+            flags=vk.VK_IMAGE_CREATE_CUBE_COMPATIBLE_BIT if cube else 0,
+            imageType=image_type, format=self.vk_format,
+            extent=vk.VkExtent3D(width=w, height=h, depth=d if self.is_3d else 1),
+            mipLevels=mips, arrayLayers=self.layers, samples=vk.VK_SAMPLE_COUNT_1_BIT,
+            tiling=vk.VK_IMAGE_TILING_OPTIMAL, usage=usage,
+            sharingMode=vk.VK_SHARING_MODE_EXCLUSIVE, initialLayout=vk.VK_IMAGE_LAYOUT_UNDEFINED)
+        self.handle = vk.vkCreateImage(ctx.device, info, None)
+        self._handles.append((vk.vkDestroyImage, self.handle))
+        try:
+            req = vk.vkGetImageMemoryRequirements(ctx.device, self.handle)
+            self.memory_bytes = int(req.size)
+            self.memory = allocate(ctx, req, DEVICE)
+            self._handles.insert(0, (vk.vkFreeMemory, self.memory))
+            vk.vkBindImageMemory(ctx.device, self.handle, self.memory, 0)
+            view_type = (vk.VK_IMAGE_VIEW_TYPE_CUBE if cube else
+                         vk.VK_IMAGE_VIEW_TYPE_3D if self.is_3d else vk.VK_IMAGE_VIEW_TYPE_2D)
+            rng = vk.VkImageSubresourceRange(aspectMask=vk.VK_IMAGE_ASPECT_COLOR_BIT, baseMipLevel=0,
+                                             levelCount=mips, baseArrayLayer=0, layerCount=self.layers)
+            vinfo = vk.VkImageViewCreateInfo(image=self.handle, viewType=view_type,
+                                             format=self.vk_format, subresourceRange=rng)
+            self.view = vk.vkCreateImageView(ctx.device, vinfo, None)
+            self._handles.append((vk.vkDestroyImageView, self.view))
+        except Exception:
+            for fn, h in reversed(self._handles):
+                fn(ctx.device, h, None)
+            self._handles = []
+            raise
+        ctx.register(self)
+
+    def transition(self, cmd, new_layout, src_access, dst_access, src_stage, dst_stage) -> None:
+        image_barrier(cmd, self.handle, self.layout, new_layout, src_access, dst_access, src_stage,
+                      dst_stage, layers=self.layers, mips=self.mips)
+        self.layout = new_layout
+
+    def upload(self, submitter: Submitter, levels: list[np.ndarray]) -> None:
+        """Fill every mip level from host arrays and leave the image ready for sampling.
+
+        ``levels[m]`` holds mip ``m``: shape (d, h, w[, c]) for 3D, (layers, h, w[, c]) for a
+        cube, (h, w[, c]) for 2D, of the format's channel dtype.
+        """
+        arrays = [np.ascontiguousarray(a, dtype=self.channel_dtype) for a in levels]
+        if len(arrays) != self.mips:
+            raise ValueError("one array per mip level")
+        total = sum(a.nbytes for a in arrays)
+        staging = Buffer(self.ctx, total, vk.VK_BUFFER_USAGE_TRANSFER_SRC_BIT)
+        try:
+            offsets, off = [], 0
+            for a in arrays:
+                staging.write(a, off)
+                offsets.append(off)
+                off += a.nbytes
+            with submitter.record() as cmd:
+                # host write -> transfer read is ordered by the submission itself;
+                # undefined -> transfer-dst before the copy.
+                self.transition(cmd, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0,
+                                vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT,
+                                vk.VK_PIPELINE_STAGE_TRANSFER_BIT)
+                regions = []
+                w, h, d = self.extent
+                for m, off in enumerate(offsets):
+                    sub = vk.VkImageSubresourceLayers(aspectMask=vk.VK_IMAGE_ASPECT_COLOR_BIT,
+                                                      mipLevel=m, baseArrayLayer=0,
+                                                      layerCount=self.layers)
+                    ext = vk.VkExtent3D(width=max(w >> m, 1), height=max(h >> m, 1),
+                                        depth=max(d >> m, 1) if self.is_3d else 1)
+                    regions.append(vk.VkBufferImageCopy(bufferOffset=off, imageSubresource=sub,
+                                                        imageOffset=vk.VkOffset3D(x=0, y=0, z=0),
+                                                        imageExtent=ext))
+                vk.vkCmdCopyBufferToImage(cmd, staging.handle, self.handle,
+                                          vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, len(regions), regions)
+                # transfer write -> compute shader read
+                self.transition(cmd, vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL,
+                                vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_ACCESS_SHADER_READ_BIT,
+                                vk.VK_PIPELINE_STAGE_TRANSFER_BIT, vk.VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT)
+        finally:
+            staging.destroy()
+
+    def record_copy_to_buffer(self, cmd, buffer: Buffer) -> None:
+        """Copy mip 0, layer 0 into ``buffer`` (tightly packed); the image must be TRANSFER_SRC."""
+        w, h, d = self.extent
+        sub = vk.VkImageSubresourceLayers(aspectMask=vk.VK_IMAGE_ASPECT_COLOR_BIT, mipLevel=0,
+                                          baseArrayLayer=0, layerCount=1)
+        region = vk.VkBufferImageCopy(bufferOffset=0, imageSubresource=sub,
+                                      imageOffset=vk.VkOffset3D(x=0, y=0, z=0),
+                                      imageExtent=vk.VkExtent3D(width=w, height=h,
+                                                                depth=d if self.is_3d else 1))
+        regions = [region]
+        vk.vkCmdCopyImageToBuffer(cmd, self.handle, vk.VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL,
+                                  buffer.handle, 1, regions)
+
+
+class Sampler(Resource):
+    """Linear (or nearest) filtering, clamp-to-edge, unnormalized coordinates off."""
+
+    kind = "sampler"
+
+    def __init__(self, ctx: Context, linear: bool = True, max_lod: float = 0.0):
+        super().__init__(ctx)
+        f = vk.VK_FILTER_LINEAR if linear else vk.VK_FILTER_NEAREST
+        clamp = vk.VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE
+        info = vk.VkSamplerCreateInfo(
+            magFilter=f, minFilter=f,
+            mipmapMode=vk.VK_SAMPLER_MIPMAP_MODE_LINEAR if linear else vk.VK_SAMPLER_MIPMAP_MODE_NEAREST,
+            addressModeU=clamp, addressModeV=clamp, addressModeW=clamp,
+            minLod=0.0, maxLod=float(max_lod), borderColor=vk.VK_BORDER_COLOR_FLOAT_TRANSPARENT_BLACK)
+        self.handle = vk.vkCreateSampler(ctx.device, info, None)
+        self._handles.append((vk.vkDestroySampler, self.handle))
+        ctx.register(self)
+
+
+def format_supported(ctx: Context, fmt: str, usage: int, is_3d: bool) -> bool:
+    """Whether the device can create an image of this format and usage."""
+    try:
+        vk.vkGetPhysicalDeviceImageFormatProperties(
+            ctx.physical_device, FORMATS[fmt][0],
+            vk.VK_IMAGE_TYPE_3D if is_3d else vk.VK_IMAGE_TYPE_2D, vk.VK_IMAGE_TILING_OPTIMAL, usage, 0)
+    except vk.VkErrorFormatNotSupported:
+        return False
+    return True
+
+
+def check_extent_3d(ctx: Context, extent) -> None:
+    """Refuse volumes beyond maxImageDimension3D (the per-format query can claim more)."""
+    limit = ctx.max_image_dimension_3d
+    if max(extent) > limit:
+        raise DeviceError(f"volume of {extent[0]}x{extent[1]}x{extent[2]} voxels exceeds this "
+                          f"device's maximum 3D image size of {limit} per axis; downsample or crop it")

@@ -1,0 +1,167 @@
+"""Descriptor-set layouts, pipeline layouts and compute pipelines built from vkvol.layout."""
+
+from __future__ import annotations
+
+import vulkan as vk
+
+from ..layout import Kind, ShaderLayout
+from .context import Context, Resource
+from .shader import Specialization, load_spirv
+
+DESCRIPTOR_TYPE = {
+    Kind.UNIFORM: vk.VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,
+    Kind.SAMPLED: vk.VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
+    Kind.STORAGE_IMAGE: vk.VK_DESCRIPTOR_TYPE_STORAGE_IMAGE,
+    Kind.STORAGE_BUFFER: vk.VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
+}
+
+
+class Program(Resource):
+    """A shader module with its descriptor-set layout and pipeline layout.
+
+    Pipelines for each specialization are created on demand and cached; they are children of
+    the program and destroyed with it.
+    """
+
+    kind = "program"
+
+    def __init__(self, ctx: Context, shader_layout: ShaderLayout, spv_name: str, cache=None):
+        super().__init__(ctx)
+        self.shader_layout = shader_layout
+        self.cache = cache
+        code = load_spirv(spv_name)
+        minfo = vk.VkShaderModuleCreateInfo(codeSize=len(code), pCode=code)
+        self.module = vk.vkCreateShaderModule(ctx.device, minfo, None)
+        self._handles.append((vk.vkDestroyShaderModule, self.module))
+        bindings = [vk.VkDescriptorSetLayoutBinding(binding=b.binding, descriptorType=DESCRIPTOR_TYPE[b.kind],
+                                                    descriptorCount=1,
+                                                    stageFlags=vk.VK_SHADER_STAGE_COMPUTE_BIT)
+                    for b in shader_layout.bindings]
+        linfo = vk.VkDescriptorSetLayoutCreateInfo(bindingCount=len(bindings), pBindings=bindings)
+        self.set_layout = vk.vkCreateDescriptorSetLayout(ctx.device, linfo, None)
+        self._handles.append((vk.vkDestroyDescriptorSetLayout, self.set_layout))
+        set_layouts = [self.set_layout]
+        plinfo = vk.VkPipelineLayoutCreateInfo(setLayoutCount=1, pSetLayouts=set_layouts)
+        self.pipeline_layout = vk.vkCreatePipelineLayout(ctx.device, plinfo, None)
+        self._handles.append((vk.vkDestroyPipelineLayout, self.pipeline_layout))
+        self._pipelines: dict[tuple, object] = {}
+        ctx.register(self)
+
+    def pipeline(self, constants: dict[int, int]):
+        """The compute pipeline for these specialization constants (created once)."""
+        key = tuple(sorted(constants.items()))
+        if key not in self._pipelines:
+            spec = Specialization(constants)
+            name = b"main"
+            stage = vk.VkPipelineShaderStageCreateInfo(stage=vk.VK_SHADER_STAGE_COMPUTE_BIT,
+                                                       module=self.module, pName=name,
+                                                       pSpecializationInfo=spec.info)
+            info = vk.VkComputePipelineCreateInfo(stage=stage, layout=self.pipeline_layout,
+                                                  basePipelineIndex=-1)
+            infos = [info]
+            cache = self.cache.handle if self.cache is not None else vk.VK_NULL_HANDLE
+            handle = vk.vkCreateComputePipelines(self.ctx.device, cache, 1, infos, None)[0]
+            self._handles.append((vk.vkDestroyPipeline, handle))
+            self._pipelines[key] = handle
+            self.ctx._live["pipeline"] += 1
+            del spec, stage, info, infos  # kept alive until here on purpose
+        return self._pipelines[key]
+
+    @property
+    def pipeline_count(self) -> int:
+        return len(self._pipelines)
+
+    def destroy(self) -> None:
+        if self._handles:
+            self.ctx._live["pipeline"] -= len(self._pipelines)
+            self._pipelines = {}
+        super().destroy()
+
+
+class PipelineCache(Resource):
+    """A VkPipelineCache seeded from and saved to a file, so a second process skips compilation."""
+
+    kind = "pipeline_cache"
+
+    def __init__(self, ctx: Context, initial: bytes = b""):
+        super().__init__(ctx)
+        data = vk.ffi.from_buffer(initial) if initial else vk.ffi.NULL
+        info = vk.VkPipelineCacheCreateInfo(initialDataSize=len(initial), pInitialData=data)
+        try:
+            self.handle = vk.vkCreatePipelineCache(ctx.device, info, None)
+        except vk.VkError:  # a cache from another driver or a corrupt file: start empty
+            info = vk.VkPipelineCacheCreateInfo()
+            self.handle = vk.vkCreatePipelineCache(ctx.device, info, None)
+        self._handles.append((vk.vkDestroyPipelineCache, self.handle))
+        ctx.register(self)
+
+    def data(self) -> bytes:
+        size = vk.ffi.new("size_t*")
+        fn = vk.lib.vkGetPipelineCacheData
+        fn(self.ctx.device, self.handle, size, vk.ffi.NULL)
+        buf = vk.ffi.new("char[]", size[0])
+        fn(self.ctx.device, self.handle, size, buf)
+        return bytes(vk.ffi.buffer(buf, size[0]))
+
+
+class DescriptorSet(Resource):
+    """One descriptor set of a program's layout, in a pool of its own."""
+
+    kind = "descriptor_set"
+
+    def __init__(self, program: Program):
+        ctx = program.ctx
+        super().__init__(ctx)
+        self.program = program
+        counts: dict[int, int] = {}
+        for b in program.shader_layout.bindings:
+            t = DESCRIPTOR_TYPE[b.kind]
+            counts[t] = counts.get(t, 0) + 1
+        sizes = [vk.VkDescriptorPoolSize(type=t, descriptorCount=n) for t, n in counts.items()]
+        pinfo = vk.VkDescriptorPoolCreateInfo(maxSets=1, poolSizeCount=len(sizes), pPoolSizes=sizes)
+        self.pool = vk.vkCreateDescriptorPool(ctx.device, pinfo, None)
+        self._handles.append((vk.vkDestroyDescriptorPool, self.pool))
+        set_layouts = [program.set_layout]
+        ainfo = vk.VkDescriptorSetAllocateInfo(descriptorPool=self.pool, descriptorSetCount=1,
+                                               pSetLayouts=set_layouts)
+        self.handle = vk.vkAllocateDescriptorSets(ctx.device, ainfo)[0]
+        self._bound: dict[int, tuple] = {}
+        ctx.register(self)
+
+    def update(self, resources: dict[str, tuple]) -> None:
+        """Point bindings at resources; ``resources[name]`` is ``(buffer,)``, ``(image, sampler)``
+        or ``(image,)`` for storage images. Unchanged bindings are not rewritten."""
+        writes, keep = [], []
+        for name, res in resources.items():
+            b = self.program.shader_layout[name]
+            key = tuple(r._order for r in res)  # unique per resource, unlike id() or handles
+            if self._bound.get(b.binding) == key:
+                continue
+            self._bound[b.binding] = key
+            t = DESCRIPTOR_TYPE[b.kind]
+            if b.kind in (Kind.UNIFORM, Kind.STORAGE_BUFFER):
+                info = [vk.VkDescriptorBufferInfo(buffer=res[0].handle, offset=0, range=res[0].size)]
+                w = vk.VkWriteDescriptorSet(dstSet=self.handle, dstBinding=b.binding, descriptorCount=1,
+                                            descriptorType=t, pBufferInfo=info)
+            else:
+                image = res[0]
+                sampler = res[1].handle if len(res) > 1 else None
+                layout = (vk.VK_IMAGE_LAYOUT_GENERAL if b.kind == Kind.STORAGE_IMAGE
+                          else vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL)
+                info = [vk.VkDescriptorImageInfo(sampler=sampler, imageView=image.view, imageLayout=layout)]
+                w = vk.VkWriteDescriptorSet(dstSet=self.handle, dstBinding=b.binding, descriptorCount=1,
+                                            descriptorType=t, pImageInfo=info)
+            keep.append(info)
+            writes.append(w)
+        if writes:
+            vk.vkUpdateDescriptorSets(self.ctx.device, len(writes), writes, 0, None)
+
+    def bind(self, cmd) -> None:
+        sets = [self.handle]
+        vk.vkCmdBindDescriptorSets(cmd, vk.VK_PIPELINE_BIND_POINT_COMPUTE, self.program.pipeline_layout,
+                                   0, 1, sets, 0, None)
+
+
+def dispatch(cmd, pipeline, groups) -> None:
+    vk.vkCmdBindPipeline(cmd, vk.VK_PIPELINE_BIND_POINT_COMPUTE, pipeline)
+    vk.vkCmdDispatch(cmd, *[int(g) for g in groups])

@@ -1,0 +1,327 @@
+"""The single source of truth for everything that crosses the host/shader boundary.
+
+Every std140 struct, descriptor binding, set index, specialization-constant id and shader enum is
+written here once. ``tools/compile_shaders.py`` emits ``glsl/include/layout.glsl`` from this module,
+the host packs uniform buffers through the numpy dtypes computed here, and
+``tests/test_layout.py`` checks the compiled SPIR-V's ``Offset``, ``Binding``, ``DescriptorSet``
+and ``SpecId`` decorations against it. Nothing else in vkvol may spell a binding number.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+# --------------------------------------------------------------------------------------------
+# std140 structs
+# --------------------------------------------------------------------------------------------
+
+# (base alignment, size, numpy element format) of each GLSL type std140 places.
+_SCALARS = {
+    "float": (4, 4, ("<f4", ())),
+    "int": (4, 4, ("<i4", ())),
+    "uint": (4, 4, ("<u4", ())),
+    "vec2": (8, 8, ("<f4", (2,))),
+    "vec3": (16, 12, ("<f4", (3,))),
+    "vec4": (16, 16, ("<f4", (4,))),
+    "ivec4": (16, 16, ("<i4", (4,))),
+    "uvec4": (16, 16, ("<u4", (4,))),
+    # mat4 is four vec4 columns; numpy index [col, row], so pack ``m.T`` of a row-major matrix.
+    "mat4": (16, 64, ("<f4", (4, 4))),
+}
+
+
+def _round_up(x: int, a: int) -> int:
+    return (x + a - 1) // a * a
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    type: "str | Struct"
+    count: int = 0  # 0: not an array
+    doc: str = ""
+
+
+class Struct:
+    """A GLSL struct laid out by std140 rules, with its numpy dtype and GLSL text."""
+
+    def __init__(self, name: str, fields: list[Field], doc: str = ""):
+        self.name = name
+        self.fields = fields
+        self.doc = doc
+        names, formats, offsets = [], [], []
+        offset = 0
+        for f in fields:
+            if isinstance(f.type, Struct):
+                align, size, fmt = 16, f.type.dtype.itemsize, (f.type.dtype, ())
+            else:
+                align, size, fmt = _SCALARS[f.type]
+            if f.count:
+                # std140: array elements are aligned and strided to a multiple of 16 bytes.
+                align = max(align, 16)
+                stride = _round_up(size, 16)
+                if stride != size:
+                    raise ValueError(f"{name}.{f.name}: arrays of padded types are not supported; "
+                                     "use vec4 arrays")
+                size = stride * f.count
+                fmt = (fmt[0], (f.count,) + fmt[1])
+            offset = _round_up(offset, align)
+            names.append(f.name)
+            formats.append(fmt if fmt[1] else fmt[0])
+            offsets.append(offset)
+            offset += size
+        self.offsets = dict(zip(names, offsets))
+        # A struct's size is rounded up to its alignment (16) so arrays of it stride correctly.
+        self.dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets,
+                               "itemsize": _round_up(offset, 16)})
+
+    def zeros(self) -> np.ndarray:
+        """A zeroed one-element record, ready to fill and upload with ``.tobytes()``."""
+        return np.zeros(1, dtype=self.dtype)[0]
+
+    def glsl(self) -> str:
+        lines = [f"// {self.doc}"] if self.doc else []
+        lines.append(f"struct {self.name} {{")
+        for f in self.fields:
+            t = f.type.name if isinstance(f.type, Struct) else f.type
+            arr = f"[{f.count}]" if f.count else ""
+            comment = f"  // {f.doc}" if f.doc else ""
+            lines.append(f"    {t} {f.name}{arr};  // offset {self.offsets[f.name]}{comment}")
+        lines.append("};")
+        return "\n".join(lines)
+
+
+MAX_LIGHTS = 8
+MAX_ISO = 8
+
+LIGHT = Struct("Light", [
+    Field("position", "vec4", doc="w = 0: xyz is the unit vector toward the light; w = 1: world position"),
+    Field("color", "vec4", doc="rgb = colour * intensity"),
+    Field("attenuation", "vec4", doc="point lights: 1 / (x + y d + z d^2)"),
+], doc="One light in world space (the host resolves headlights and camera-space lights).")
+
+RENDER_PARAMS = Struct("RenderParams", [
+    Field("eye", "vec4", doc="world camera position; w = 1 for orthographic"),
+    Field("cam_right", "vec4", doc="world, scaled to the half-width of the view at distance 1 (ortho: half-width)"),
+    Field("cam_up", "vec4", doc="world, scaled to the half-height likewise"),
+    Field("cam_forward", "vec4", doc="world unit view direction"),
+    Field("origin", "vec4", doc="world position of the centre of voxel (0, 0, 0)"),
+    Field("spacing", "vec4", doc="xyz voxel spacing, w = min spacing"),
+    Field("dims", "ivec4", doc="voxel counts x, y, z"),
+    Field("frame", "ivec4", doc="image width, height, jitter seed, jitter on"),
+    Field("value_map", "vec4", doc="u = t * x + y (value texel t); u = s * z + w (stored alpha s)"),
+    Field("march", "vec4", doc="step (voxels), early-termination alpha, stored-gradient-to-u scale, -"),
+    Field("shading", "vec4", doc="ka, kd, ks, shininess"),
+    Field("gradient", "vec4", doc="difference step h (voxels), |grad| gate, directional scale, grad-opacity max"),
+    Field("ambient", "vec4", doc="ambient light colour Ia"),
+    Field("specular_color", "vec4", doc="Ms"),
+    Field("flags", "ivec4", doc="light count, two-sided, iso count, environment as background"),
+    Field("iso_value", "vec4", count=MAX_ISO // 4, doc="iso values in window units u, 4 per vec4"),
+    Field("iso_color", "vec4", count=MAX_ISO, doc="straight rgb + opacity of each iso value"),
+    Field("lights", LIGHT, count=MAX_LIGHTS),
+    Field("env", "vec4", doc="environment intensity, reflection mip level, mip count, emission mode"),
+    Field("world_to_env", "mat4", doc="rotation of world directions into environment space (+y up)"),
+], doc="Everything one frame of raycast.comp needs; one uniform buffer.")
+
+GRADIENT_PARAMS = Struct("GradientParams", [
+    Field("dims", "ivec4", doc="voxel counts x, y, z"),
+    Field("scale", "vec4", doc="xyz: min spacing / spacing per axis; w: t -> stored alpha scale"),
+    Field("offset", "vec4", doc="x: t -> stored alpha offset"),
+], doc="precompute_gradients.comp: central differences of the value image.")
+
+PROBE_PARAMS = Struct("ProbeParams", [
+    Field("dims", "ivec4", doc="voxel counts of the probed image; w = fetches per invocation"),
+    Field("frame", "ivec4", doc="invocation grid width, height"),
+], doc="fetch_probe.comp: raw trilinear fetch throughput.")
+
+STRUCTS = [LIGHT, RENDER_PARAMS, GRADIENT_PARAMS, PROBE_PARAMS]
+
+# --------------------------------------------------------------------------------------------
+# Enums shared with the shaders
+# --------------------------------------------------------------------------------------------
+
+
+class RenderMode(IntEnum):
+    DVR = 0
+    MIP = 1
+    MINIP = 2
+    AVERAGE = 3
+    ISO = 4
+
+
+class GradientMode(IntEnum):
+    NONE = 0
+    CENTRAL = 1
+    FORWARD = 2
+    BACKWARD = 3
+    CENTRAL4 = 4
+    PRECOMPUTED = 5
+    PRECOMPUTED16 = 6
+    DIRECTIONAL_FORWARD = 7
+    DIRECTIONAL_BACKWARD = 8
+    DIRECTIONAL_CENTRAL = 9
+
+
+class SpecularModel(IntEnum):
+    BLINN = 0
+    PHONG = 1
+
+
+class GradientOf(IntEnum):
+    VALUE = 0
+    OPACITY = 1
+
+
+class Counter(IntEnum):
+    """Slots of the counters buffer a counting pipeline fills (see ``SPEC_COUNT``)."""
+    RAYS = 0
+    SAMPLES = 1
+    SHADED = 2
+    FETCHES = 3
+    SHADED_FETCHES = 4
+
+
+N_COUNTERS = 8
+
+ENUMS = {"RENDER": RenderMode, "GRADIENT": GradientMode, "SPECULAR": SpecularModel,
+         "GRADIENT_OF": GradientOf, "COUNTER": Counter}
+
+# --------------------------------------------------------------------------------------------
+# Descriptor bindings and specialization constants
+# --------------------------------------------------------------------------------------------
+
+
+class Kind(IntEnum):
+    """Descriptor kinds; gpu/pipeline.py maps them to VkDescriptorType."""
+    UNIFORM = 0
+    SAMPLED = 1        # combined image sampler
+    STORAGE_IMAGE = 2
+    STORAGE_BUFFER = 3
+
+
+@dataclass(frozen=True)
+class Binding:
+    name: str
+    binding: int
+    kind: Kind
+    set: int = 0
+
+
+SET_MAIN = 0
+
+# Per-frame parameters are std140 *readonly storage* buffers, not uniform buffers: Mesa 22.3's
+# lavapipe (Debian 12) "inlines" uniform-buffer values that steer control flow by recompiling
+# the shader at every dispatch, and never frees the copies (about 0.4 MB and a recompile per
+# frame of raycast.comp, measured). Storage buffers are never inlined. Kind.UNIFORM stays for
+# completeness.
+
+
+@dataclass(frozen=True)
+class ShaderLayout:
+    """The descriptor bindings one compute shader declares, all in set ``SET_MAIN``."""
+    name: str
+    bindings: tuple[Binding, ...]
+
+    def __getitem__(self, name: str) -> Binding:
+        for b in self.bindings:
+            if b.name == name:
+                return b
+        raise KeyError(name)
+
+
+RAYCAST = ShaderLayout("raycast", (
+    Binding("PARAMS", 0, Kind.STORAGE_BUFFER),
+    Binding("VOLUME", 1, Kind.SAMPLED),
+    Binding("GRADIENT", 2, Kind.SAMPLED),
+    Binding("TF", 3, Kind.SAMPLED),
+    Binding("OUTPUT", 4, Kind.STORAGE_IMAGE),
+    Binding("AOV_NZ", 5, Kind.STORAGE_IMAGE),
+    Binding("AOV_P", 6, Kind.STORAGE_IMAGE),
+    Binding("COUNTERS", 7, Kind.STORAGE_BUFFER),
+    Binding("ENV_IRRADIANCE", 8, Kind.SAMPLED),
+    Binding("ENV_REFLECTION", 9, Kind.SAMPLED),
+))
+
+PRECOMPUTE = ShaderLayout("precompute", (
+    Binding("GP_PARAMS", 0, Kind.STORAGE_BUFFER),
+    Binding("GP_VALUE", 1, Kind.SAMPLED),
+    Binding("GP_OUT", 2, Kind.STORAGE_IMAGE),
+))
+
+PROBE = ShaderLayout("probe", (
+    Binding("PR_PARAMS", 0, Kind.STORAGE_BUFFER),
+    Binding("PR_VOLUME", 1, Kind.SAMPLED),
+    Binding("PR_OUT", 2, Kind.STORAGE_BUFFER),
+))
+
+GRADIENT_ORACLE = ShaderLayout("gradient_probe", (
+    Binding("GO_PARAMS", 0, Kind.STORAGE_BUFFER),
+    Binding("GO_VOLUME", 1, Kind.SAMPLED),
+    Binding("GO_GRADIENT", 2, Kind.SAMPLED),
+    Binding("GO_TF", 3, Kind.SAMPLED),
+    Binding("GO_POINTS", 4, Kind.STORAGE_BUFFER),
+    Binding("GO_RESULTS", 5, Kind.STORAGE_BUFFER),
+))
+
+SHADER_LAYOUTS = [RAYCAST, PRECOMPUTE, PROBE, GRADIENT_ORACLE]
+
+# name -> (constant_id, default). Defaults here are the GLSL defaults as well.
+SPEC = {
+    "LOCAL_SIZE_X": (0, 8),
+    "LOCAL_SIZE_Y": (1, 8),
+    "RENDER_MODE": (2, int(RenderMode.DVR)),
+    "GRADIENT_MODE": (3, int(GradientMode.NONE)),
+    "SPECULAR_MODEL": (4, int(SpecularModel.BLINN)),
+    "LIGHTING": (5, 1),          # Blinn/Phong lights on (0: --lights none)
+    "AOV": (6, 0),               # write the normal/position/depth images
+    "COUNT": (7, 0),             # count rays, samples and fetches into the counters buffer
+    "GRADIENT_OF": (8, int(GradientOf.VALUE)),
+    "GRADIENT_OPACITY": (9, 0),  # modulate opacity by g(|grad f|) (TF image row 1)
+    "ENV_LIGHTING": (10, 0),     # irradiance + reflection cube maps
+}
+
+# The TF texture: row 0 holds the RGBA transfer function, row 1 the gradient-opacity curve (in r).
+TF_WIDTH = 256
+TF_ROWS = 2
+
+
+def spec_id(name: str) -> int:
+    return SPEC[name][0]
+
+
+def render_params() -> np.ndarray:
+    return RENDER_PARAMS.zeros()
+
+
+# --------------------------------------------------------------------------------------------
+# GLSL emission
+# --------------------------------------------------------------------------------------------
+
+
+def glsl_header() -> str:
+    """The text of glsl/include/layout.glsl."""
+    out = ["// GENERATED by tools/compile_shaders.py from vkvol/layout.py. Do not edit.",
+           "#ifndef VKVOL_LAYOUT_GLSL", "#define VKVOL_LAYOUT_GLSL", "",
+           f"#define SET_MAIN {SET_MAIN}", f"#define MAX_LIGHTS {MAX_LIGHTS}",
+           f"#define MAX_ISO {MAX_ISO}", f"#define TF_WIDTH {TF_WIDTH}",
+           f"#define TF_ROWS {TF_ROWS}", f"#define N_COUNTERS {N_COUNTERS}", ""]
+    for layout in SHADER_LAYOUTS:
+        out.append(f"// bindings of {layout.name}")
+        for b in layout.bindings:
+            out.append(f"#define BINDING_{b.name} {b.binding}")
+        out.append("")
+    for name, (sid, _) in SPEC.items():
+        out.append(f"#define SPEC_{name} {sid}")
+    out.append("")
+    for prefix, enum in ENUMS.items():
+        for member in enum:
+            out.append(f"#define {prefix}_{member.name} {int(member)}")
+        out.append("")
+    for s in STRUCTS:
+        out.append(s.glsl())
+        out.append("")
+    out.append("#endif")
+    return "\n".join(out) + "\n"

@@ -1,0 +1,145 @@
+"""Built-in volumes: analytic phantoms with known value and gradient, and the MRI head.
+
+Analytic phantoms are sampled on ``size^3`` voxel centres spanning ``[-1, 1]^3`` in the
+phantom's own coordinates ``q``, with spacing 1 and origin 0, so world = index and
+``q = -1 + 2 * world / (size - 1)``. Each carries an :class:`AnalyticField` whose ``value`` and
+``gradient`` take world positions, so tests and the benchmark can compare against exact normals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+from typing import Callable
+
+import numpy as np
+
+from .errors import VkvolError
+from .volume import Volume
+
+ML_FM = 6.0
+ML_ALPHA = 0.25
+
+
+@dataclass
+class AnalyticField:
+    """A phantom's field in world space: ``value(p)`` and ``gradient(p)`` for ``p`` (..., 3)."""
+
+    size: int
+    q_value: Callable[[np.ndarray], np.ndarray]
+    q_gradient: Callable[[np.ndarray], np.ndarray]
+    iso: float  # the iso value that makes the phantom's characteristic surface
+
+    def _to_q(self, world) -> np.ndarray:
+        return -1.0 + 2.0 * np.asarray(world, dtype=np.float64) / (self.size - 1)
+
+    def value(self, world) -> np.ndarray:
+        return self.q_value(self._to_q(world))
+
+    def gradient(self, world) -> np.ndarray:
+        """World-space gradient (chain rule: dq/dworld = 2 / (size - 1))."""
+        return self.q_gradient(self._to_q(world)) * (2.0 / (self.size - 1))
+
+    def normal(self, world) -> np.ndarray:
+        """The renderer's normal convention: -grad / |grad| (out of larger values)."""
+        g = self.gradient(world)
+        return -g / np.linalg.norm(g, axis=-1, keepdims=True)
+
+
+def _sphere_value(q):
+    return 1.0 - np.linalg.norm(q, axis=-1)
+
+
+def _sphere_gradient(q):
+    r = np.linalg.norm(q, axis=-1, keepdims=True)
+    return -q / np.where(r == 0, 1.0, r)
+
+
+def _ml_value(q):
+    x, y, z = q[..., 0], q[..., 1], q[..., 2]
+    r = np.sqrt(x * x + y * y)
+    return ((1.0 - np.sin(np.pi * z / 2.0) + ML_ALPHA * (1.0 + np.cos(2 * np.pi * ML_FM * np.cos(np.pi * r / 2.0))))
+            / (2.0 * (1.0 + ML_ALPHA)))
+
+
+def _ml_gradient(q):
+    x, y, z = q[..., 0], q[..., 1], q[..., 2]
+    r = np.sqrt(x * x + y * y)
+    # d/dr of alpha * cos(2 pi fM cos(pi r / 2)) = alpha * sin(2 pi fM cos(pi r/2)) * 2 pi fM * sin(pi r/2) * pi/2
+    dr = ML_ALPHA * np.sin(2 * np.pi * ML_FM * np.cos(np.pi * r / 2)) * 2 * np.pi * ML_FM * np.sin(np.pi * r / 2) * np.pi / 2
+    safe = np.where(r == 0, 1.0, r)
+    k = 1.0 / (2.0 * (1.0 + ML_ALPHA))
+    gx = k * dr * x / safe
+    gy = k * dr * y / safe
+    gz = k * (-np.cos(np.pi * z / 2.0) * np.pi / 2.0)
+    return np.stack([gx, gy, gz], axis=-1)
+
+
+TORUS_R = 0.55
+TORUS_TUBE = 0.25
+
+
+def _torus_value(q):
+    x, y, z = q[..., 0], q[..., 1], q[..., 2]
+    ring = np.sqrt(x * x + y * y) - TORUS_R
+    return 0.5 + TORUS_TUBE - np.sqrt(ring * ring + z * z)
+
+
+def _torus_gradient(q):
+    x, y, z = q[..., 0], q[..., 1], q[..., 2]
+    rho = np.sqrt(x * x + y * y)
+    ring = rho - TORUS_R
+    d = np.sqrt(ring * ring + z * z)
+    d = np.where(d == 0, 1.0, d)
+    rho = np.where(rho == 0, 1.0, rho)
+    return -np.stack([ring / d * x / rho, ring / d * y / rho, z / d], axis=-1)
+
+
+ANALYTIC = {
+    "sphere": (_sphere_value, _sphere_gradient, 0.5),
+    "marschner-lobb": (_ml_value, _ml_gradient, 0.5),
+    "torus": (_torus_value, _torus_gradient, 0.5),
+}
+NAMES = ("head", "sphere", "marschner-lobb", "torus")
+DEFAULT = "head"
+MAX_PHANTOM_SIZE = 1024
+
+
+def analytic_field(name: str, size: int) -> AnalyticField:
+    v, g, iso = ANALYTIC[name]
+    return AnalyticField(size, v, g, iso)
+
+
+def phantom(name: str = DEFAULT, size: int | None = None) -> Volume:
+    """A built-in volume.
+
+    Parameters
+    ----------
+    name : str
+        ``head`` (the MRI scan shipped with vkvol; ``size`` ignored), ``sphere`` (distance
+        field ``1 - |q|``: iso 0.5 is a sphere of radius 0.5), ``marschner-lobb`` (Marschner &
+        Lobb 1994, fM = 6, alpha = 0.25) or ``torus``.
+    size : int
+        Voxels per axis of an analytic phantom (default 64).
+    """
+    if name == "head":
+        with resources.files("vkvol.data").joinpath("mri-head.npz").open("rb") as f:
+            data = np.load(f)["volume"]
+        # The scan is stored as sagittal slices ([x = left-right, y = superior->inferior,
+        # z = anterior->posterior] in numpy [z, y, x] terms). Turn it (a proper rotation, so
+        # nothing is mirrored) into x = left-right, y = posterior->anterior, z = inferior->superior,
+        # so that world +z is up like every other built-in scene.
+        data = np.ascontiguousarray(np.transpose(data, (1, 2, 0))[::-1, ::-1, :])
+        return Volume(data, name="head")
+    if name not in ANALYTIC:
+        raise VkvolError(f"unknown phantom {name!r}; choose one of {', '.join(NAMES)}")
+    size = 64 if size is None else int(size)
+    if not 2 <= size <= MAX_PHANTOM_SIZE:
+        raise VkvolError(f"phantom size must be between 2 and {MAX_PHANTOM_SIZE}, got {size}")
+    field = analytic_field(name, size)
+    idx = np.arange(size, dtype=np.float64)
+    y, x = np.meshgrid(idx, idx, indexing="ij")
+    data = np.empty((size, size, size), dtype=np.float32)
+    for k in range(size):  # slice by slice: a 512^3 phantom must not need gigabytes of temporaries
+        data[k] = field.value(np.stack([x, y, np.full_like(x, k)], axis=-1))
+    return Volume(data, name=name, analytic=field)

@@ -1,0 +1,111 @@
+"""Volumes: a 3D scalar array with its place in the world.
+
+Conventions (the README repeats them):
+
+* ``Volume.data`` is indexed ``[z, y, x]`` (x fastest, the order a GPU 3D image lays out texels).
+* The centre of voxel ``(x, y, z)`` lies at world position ``origin + spacing * (x, y, z)``.
+* The volume's world box is the hull of voxel centres: ``[origin, origin + spacing * (dims - 1)]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import VkvolError
+
+# dtypes the GPU upload knows how to store without losing range (see gpu format choice in renderer).
+SUPPORTED_DTYPES = (np.uint8, np.int8, np.uint16, np.int16, np.float32, np.float64,
+                    np.int32, np.uint32, np.bool_)
+
+
+def _triple(name: str, value, positive: bool) -> tuple[float, float, float]:
+    try:
+        arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise VkvolError(f"{name} must be three numbers, got {value!r}") from None
+    if arr.size == 1:
+        arr = np.repeat(arr, 3)
+    if arr.size != 3 or not np.all(np.isfinite(arr)):
+        raise VkvolError(f"{name} must be three finite numbers, got {value!r}")
+    if positive and np.any(arr <= 0):
+        raise VkvolError(f"{name} must be positive, got {tuple(arr.tolist())}")
+    return tuple(float(v) for v in arr)
+
+
+@dataclass(eq=False)
+class Volume:
+    """A 3D scalar field sampled on a regular, axis-aligned grid.
+
+    Parameters
+    ----------
+    data : array_like, shape (nz, ny, nx)
+        Scalar values indexed ``[z, y, x]``. Integer data keeps its range (int16 CT stays in HU).
+    spacing : float or 3 floats
+        World distance between neighbouring voxel centres along x, y, z.
+    origin : 3 floats
+        World position of the centre of voxel ``(0, 0, 0)``.
+    name : str
+        Shown in messages and image metadata.
+    """
+
+    data: np.ndarray
+    spacing: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    name: str = "volume"
+    # Phantoms carry their analytic field (value and gradient in world space) for tests and bench.
+    analytic: object = field(default=None, repr=False)
+    # Cached statistics; computed lazily because a 512^3 scan makes them cost a second.
+    _range: tuple[float, float] | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        data = np.asarray(self.data)
+        if data.ndim != 3:
+            raise VkvolError(f"volume '{self.name}' must be a 3D array, got shape {data.shape}")
+        if min(data.shape) < 1:
+            raise VkvolError(f"volume '{self.name}' is empty (shape {data.shape})")
+        if not any(data.dtype == np.dtype(t) for t in SUPPORTED_DTYPES):
+            raise VkvolError(
+                f"volume '{self.name}' has unsupported dtype {data.dtype}; use uint8, int8, uint16, "
+                "int16, int32, uint32, float32 or float64")
+        if data.dtype == np.bool_:
+            data = data.astype(np.uint8)
+        if data.dtype.kind == "f" and not np.all(np.isfinite(data)):
+            raise VkvolError(f"volume '{self.name}' contains NaN or Inf values; replace them "
+                             "(e.g. numpy.nan_to_num) before rendering")
+        self.data = data
+        self.spacing = _triple("spacing", self.spacing, positive=True)
+        self.origin = _triple("origin", self.origin, positive=False)
+
+    @property
+    def dims(self) -> tuple[int, int, int]:
+        """Voxel counts ``(nx, ny, nz)`` in x, y, z order."""
+        nz, ny, nx = self.data.shape
+        return (nx, ny, nz)
+
+    @property
+    def world_min(self) -> np.ndarray:
+        return np.asarray(self.origin)
+
+    @property
+    def world_max(self) -> np.ndarray:
+        return np.asarray(self.origin) + np.asarray(self.spacing) * (np.asarray(self.dims) - 1)
+
+    @property
+    def center(self) -> np.ndarray:
+        return 0.5 * (self.world_min + self.world_max)
+
+    @property
+    def value_range(self) -> tuple[float, float]:
+        """``(min, max)`` of the data, cached."""
+        if self._range is None:
+            self._range = (float(self.data.min()), float(self.data.max()))
+        return self._range
+
+    def index_to_world(self, index_xyz) -> np.ndarray:
+        """Voxel index coordinates ``(..., 3)`` in x, y, z order to world positions."""
+        return np.asarray(self.origin) + np.asarray(self.spacing) * np.asarray(index_xyz)
+
+    def world_to_index(self, world_xyz) -> np.ndarray:
+        return (np.asarray(world_xyz) - np.asarray(self.origin)) / np.asarray(self.spacing)
