@@ -129,6 +129,8 @@ def add_scene_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--env", help="environment: sky, studio, white, a lat-long/cross image or a folder of faces")
     g.add_argument("--env-intensity", type=float, default=1.0)
     g.add_argument("--env-rotate", type=float, default=0.0, help="degrees about the up axis")
+    g.add_argument("--env-up", type=_floats(3, "--env-up"), default=(0.0, 0.0, 1.0), metavar="X,Y,Z",
+                   help="world direction of the environment's up (default 0,0,1)")
     g.add_argument("--env-blur", type=float, default=0.0, help="reflection roughness 0..1 (mip level)")
     g.add_argument("--env-background", action="store_true", help="show the environment behind the volume")
     g.add_argument("--env-emission", action="store_true",
@@ -156,18 +158,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--background", type=_floats(3, "--background"), default=(0.0, 0.0, 0.0),
                    metavar="R,G,B", help="linear background colour for PNG/TIFF (default black)")
     r.add_argument("--aov", help="extra EXR channels: any of normal,position,depth,alpha")
-    r.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
+    r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     add_scene_arguments(r)
 
     b = sub.add_parser("bench", help="compare gradient modes on speed, memory and accuracy",
                        description="Compare gradient modes side by side (see docs/benchmarks.md).")
     from .bench import add_arguments as add_bench_arguments
     add_bench_arguments(b)
-    b.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
+    b.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
 
     i = sub.add_parser("info", help="print the Vulkan device, limits and versions")
     i.add_argument("--validate", action="store_true")
-    i.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
+    i.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     return ap
 
 

@@ -100,7 +100,8 @@ def render_kwargs(args, volume: Volume) -> dict:
         if not args.env_size > 0 or args.env_size & (args.env_size - 1):
             raise VkvolError(f"--env-size must be a power of two, got {args.env_size}")
         env = Environment(load_environment(args.env, size=args.env_size), intensity=args.env_intensity,
-                          rotate=args.env_rotate, blur=args.env_blur, background=args.env_background,
+                          rotate=args.env_rotate, up=args.env_up, blur=args.env_blur,
+                          background=args.env_background,
                           emission=args.env_emission)
     elif args.env_background or args.env_emission:
         raise VkvolError("--env-background and --env-emission need --env")

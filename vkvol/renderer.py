@@ -150,14 +150,17 @@ class _GpuVolume:
 class Environment:
     """Environment lighting for a render: a cube map plus how to apply it.
 
-    ``cube`` is a :class:`vkvol.envmap.CubeMap`; ``blur`` in [0, 1] picks a reflection mip level;
-    ``emission=True`` adds the terms onto the TF colour (the classic fragment program) instead
-    of multiplying the diffuse term by it.
+    ``cube`` is a :class:`vkvol.envmap.CubeMap` (environment space, +y up); ``up`` is the world
+    direction that environment +y maps to (fixed in the world: turning the camera does not turn
+    the sky); ``rotate`` turns the environment about it (degrees); ``blur`` in [0, 1] picks a
+    reflection mip level; ``emission=True`` adds the terms onto the TF colour (the classic
+    fragment program) instead of multiplying the diffuse term by it.
     """
 
     cube: object
     intensity: float = 1.0
     rotate: float = 0.0
+    up: tuple = (0.0, 0.0, 1.0)
     blur: float = 0.0
     background: bool = False
     emission: bool = False
@@ -525,7 +528,7 @@ class Renderer:
             resources["ENV_REFLECTION"] = (refl, self.sampler)
             from .math3d import world_to_env
             m = np.eye(4)
-            m[:3, :3] = world_to_env(camera.up, env.rotate)
+            m[:3, :3] = world_to_env(env.up, env.rotate)
             p["world_to_env"] = m.T  # GLSL mat4 is column-major
             p["env"][:] = (env.intensity, float(np.clip(env.blur, 0, 1)) * (n_mips - 1), n_mips,
                            1.0 if env.emission else 0.0)
