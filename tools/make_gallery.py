@@ -1,0 +1,58 @@
+#!/usr/bin/env python3
+"""Render the README's gallery into docs/images/ (small PNGs, committed).
+
+    .venv/bin/python tools/make_gallery.py
+
+Every image comes from the public API with the settings written next to it here, so the
+gallery can be regenerated after any renderer change.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import vkvol  # noqa: E402
+from vkvol.envmap import load_environment  # noqa: E402
+from vkvol.renderer import GRADIENT_MODES, Environment, default_camera  # noqa: E402
+
+OUT = ROOT / "docs" / "images"
+SHARED = ROOT.parent / "shared" / "data"
+
+
+def main() -> int:
+    OUT.mkdir(parents=True, exist_ok=True)
+    head = vkvol.phantom("head")
+    head_cam = default_camera(head, zoom=1.35)
+    lights = [vkvol.Light.headlight(), vkvol.Light.fill()]
+    ml = vkvol.phantom("marschner-lobb", 96)
+    ml_cam = default_camera(ml, azimuth=60, elevation=35, zoom=1.25)
+    with vkvol.Renderer() as r:
+        jobs = {
+            "head.png": lambda: r.render(head, head_cam, "default", (384, 384), lights=lights),
+            "head-mip.png": lambda: r.render(head, head_cam, "grayscale", (256, 256), mode="mip", gradient="none"),
+            "head-sky.png": lambda: r.render(head, head_cam, "default", (256, 256), lights=[],
+                                             env=Environment(load_environment("sky", 128))),
+            "ml-studio.png": lambda: r.render(ml, ml_cam, "iso-like", (256, 256), mode="iso", iso=[vkvol.Iso(0.5)],
+                                              lights=[], env=Environment(load_environment("studio", 128))),
+        }
+        if (SHARED / "courtyard.exr").exists():
+            court = Environment(load_environment(str(SHARED / "courtyard.exr"), 128))
+            jobs["ml-courtyard.png"] = lambda: r.render(ml, ml_cam, "iso-like", (256, 256), mode="iso",
+                                                        iso=[vkvol.Iso(0.5)], lights=[vkvol.Light.headlight(0.3)],
+                                                        env=court, shading=vkvol.Shading(ks=0.5))
+        for mode in GRADIENT_MODES:
+            jobs[f"gradient-{mode}.png"] = (lambda m=mode: r.render(
+                ml, ml_cam, "iso-like", (160, 160), mode="iso", iso=[vkvol.Iso(0.5)], gradient=m, jitter=False))
+        for name, job in jobs.items():
+            res = job()
+            vkvol.save(OUT / name, res)
+            print(f"docs/images/{name}: {res.wall_ms / 1e3:.2f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
