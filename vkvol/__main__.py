@@ -1,0 +1,7 @@
+"""``python -m vkvol``: the ``vkvol`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())
