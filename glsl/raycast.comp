@@ -15,6 +15,9 @@ layout(constant_id = SPEC_COUNT) const bool COUNT = false;
 layout(constant_id = SPEC_GRADIENT_OF) const int GRADIENT_OF = GRADIENT_OF_VALUE;
 layout(constant_id = SPEC_GRADIENT_OPACITY) const bool GRADIENT_OPACITY = false;
 layout(constant_id = SPEC_ENV_LIGHTING) const bool ENV_LIGHTING = false;
+layout(constant_id = SPEC_ISO) const bool ISO = false;
+layout(constant_id = SPEC_SKIP) const bool SKIP = false;
+layout(constant_id = SPEC_SPECULAR_POWER) const int SPECULAR_POWER = 0;
 
 layout(std140, set = SET_MAIN, binding = BINDING_PARAMS) readonly buffer ParamsBlock { RenderParams P; };
 layout(set = SET_MAIN, binding = BINDING_VOLUME) uniform sampler3D volume_tex;
@@ -26,6 +29,7 @@ layout(set = SET_MAIN, binding = BINDING_AOV_P, rgba32f) uniform writeonly image
 layout(std430, set = SET_MAIN, binding = BINDING_COUNTERS) buffer CounterBlock { uint counters[N_COUNTERS]; };
 layout(set = SET_MAIN, binding = BINDING_ENV_IRRADIANCE) uniform samplerCube env_irradiance;
 layout(set = SET_MAIN, binding = BINDING_ENV_REFLECTION) uniform samplerCube env_reflection;
+layout(std430, set = SET_MAIN, binding = BINDING_BRICKS) readonly buffer BrickBlock { vec2 bricks[]; };
 
 // Per-invocation counts, summed into the counters buffer once per ray (COUNT only).
 uint n_fetch = 0u;
@@ -40,9 +44,7 @@ uint n_shaded_fetch = 0u;
 #include "gradients.glsl"
 #include "shading.glsl"
 #include "envmap.glsl"
-
-// Samples whose classified opacity is below this cost one fetch and nothing else.
-const float ALPHA_EPS = 1e-5;
+#include "bricks.glsl"
 
 // The first sample that makes a surface (iso hit, or DVR alpha passing 0.5) fills the AOVs.
 bool aov_done = false;
@@ -161,10 +163,135 @@ void composite_iso(inout vec4 acc, inout uint hit_mask, vec3 ro, vec3 rd, float 
     }
 }
 
+// True when the segment from u_prev to u crosses an iso value that is still live (not yet hit):
+// live0/live1 hold iso values 0-3 and 4-7, and 3e38 (above every u, so never crossed) for those
+// hit or unused. A false alarm only costs time: composite_iso checks again.
+bool crosses_iso(float u_prev, float u, vec4 live0, vec4 live1)
+{
+    bvec4 c0 = notEqual(lessThan(vec4(u_prev), live0), lessThan(vec4(u), live0));
+    bvec4 c1 = notEqual(lessThan(vec4(u_prev), live1), lessThan(vec4(u), live1));
+    return any(c0) || any(c1);
+}
+
+// The iso values not yet hit, 3e38 elsewhere (see crosses_iso).
+void live_iso(uint hit_mask, out vec4 live0, out vec4 live1)
+{
+    for (int k = 0; k < MAX_ISO; ++k) {
+        float value = k < P.flags.z && (hit_mask & (1u << k)) == 0u ? iso_value(k) : 3.0e38;
+        if (k < 4) live0[k] = value; else live1[k - 4] = value;
+    }
+}
+
+// Whether u may classify to an opacity of at least ALPHA_EPS: u lies in one of the host's
+// intervals [P.event_lo[i], P.event_hi[i]], which cover every TF segment that reaches it. A
+// superset is harmless: the caller classifies and checks again.
+bool may_be_visible(float u)
+{
+    vec4 inside = step(P.event_lo, vec4(u)) * step(vec4(u), P.event_hi);
+    return dot(inside, vec4(1.0)) > 0.0;
+}
+
+// DVR and iso: front-to-back compositing with early ray termination. Samples sit at
+// t0 + k * step. The march is split in two nested loops ("while-while"): the inner one only
+// fetches until a sample needs work (it may be visible, or an iso value was crossed), the outer
+// one does that work. A CPU driver such as lavapipe runs every branch of a loop body for all SIMD
+// lanes, taken or not, so classifying and shading inside the fetch loop would be paid on every
+// sample; here they are paid once per event. With SKIP the inner loop also jumps over bricks in
+// which no sample can contribute.
+vec4 march_composite(vec3 ro, vec3 rd, float t0, float t_end, float step, vec3 v)
+{
+    vec4 acc = vec4(0.0);
+    float ert = P.march.y;
+    BrickWalk walk = brick_walk(rd);
+    uint iso_hits = 0u;
+    vec4 live0, live1;
+    if (ISO) live_iso(iso_hits, live0, live1);
+    float u_prev = 0.0;
+    // t from an integer count, not a running sum, so sample positions carry no drift.
+    for (uint k = 0u; ; ++k) {
+        float t;
+        vec3 p;
+        vec4 s;
+        bool event = false;
+        for (; ; ++k) {
+            t = t0 + float(k) * step;
+            if (t > t_end) break;
+            p = ro + t * rd;
+            if (SKIP) {
+                ivec3 b = brick_of(walk, p);
+                vec2 entry = brick_entry(b);
+                if (entry.x < BRICK_OCCUPIED) {
+                    // Samples up to the exit are invisible and cross no iso value; the last of them
+                    // is on the same side of every iso value as entry.x, which stands in for it.
+                    k = last_sample_in(walk, b, entry.y, ro, t0, step, t_end, k);
+                    u_prev = entry.x;
+                    continue;
+                }
+            }
+            s = fetch_sample(p);
+            n_samples += 1u;
+            bool visible = RENDER_MODE == RENDER_DVR && may_be_visible(s.w);
+            bool crossing = ISO && k > 0u && crosses_iso(u_prev, s.w, live0, live1);
+            if (visible || crossing) {
+                event = true;
+                break;
+            }
+            u_prev = s.w;
+        }
+        if (!event) break;
+        if (ISO && k > 0u) {
+            composite_iso(acc, iso_hits, ro, rd, t, step, u_prev, s.w, v);
+            live_iso(iso_hits, live0, live1);
+            if (acc.a >= ert) break;
+        }
+        u_prev = s.w;
+        if (RENDER_MODE == RENDER_DVR) {
+            vec4 c = classify(s.w);
+            float a = c.a;
+            if (a >= ALPHA_EPS) {
+                vec3 g;
+                bool have_g;
+                vec3 rgb = shade(c.rgb, a, p, s, v, g, have_g);
+                composite(acc, rgb, correct_opacity(a, step));
+                if (acc.a >= 0.5) record_aov(p, s, g, have_g);
+                if (acc.a >= ert) break;
+            }
+        }
+    }
+    return acc;
+}
+
+// MIP, MinIP and average: every sample counts, so nothing terminates early or is skipped.
+// (Skipping bricks that cannot beat the running maximum is exact, but measured slower on lavapipe
+// for MIP: see docs/performance.md.)
+vec4 march_project(vec3 ro, vec3 rd, float t0, float t_end, float step)
+{
+    float u_acc = RENDER_MODE == RENDER_MINIP ? 3.0e38 : (RENDER_MODE == RENDER_MIP ? -3.0e38 : 0.0);
+    uint n_ray = 0u;
+    for (uint k = 0u; ; ++k) {
+        float t = t0 + float(k) * step;
+        if (t > t_end) break;
+        float u = fetch_sample(ro + t * rd).w;
+        n_samples += 1u;
+        n_ray += 1u;
+        if (RENDER_MODE == RENDER_MIP) u_acc = max(u_acc, u);
+        else if (RENDER_MODE == RENDER_MINIP) u_acc = min(u_acc, u);
+        else u_acc += u;
+    }
+    if (n_ray == 0u) return vec4(0.0);
+    vec4 c = classify(RENDER_MODE == RENDER_AVERAGE ? u_acc / float(n_ray) : u_acc);
+    return vec4(c.rgb * c.a, c.a);
+}
+
 void main()
 {
-    ivec2 pix = ivec2(gl_GlobalInvocationID.xy);
-    if (pix.x >= P.frame.x || pix.y >= P.frame.y) return;
+    // The dispatch covers only P.rect, the pixels whose rays may meet the volume's box; the host
+    // clears the rest. (On lavapipe a ray that misses still costs a pass through the march loops.)
+    // Workgroup rows are permuted: lavapipe hands each CPU thread one contiguous run of
+    // workgroups, so without it one thread gets the top of the image and another the bottom.
+    uint row = gl_WorkGroupID.y * uint(P.tiles.y) % uint(P.tiles.x);
+    ivec2 pix = ivec2(gl_GlobalInvocationID.x, row * gl_WorkGroupSize.y + gl_LocalInvocationID.y) + P.rect.xy;
+    if (pix.x >= P.rect.z || pix.y >= P.rect.w) return;
 
     // Pixel centre in [-1, 1]^2, row 0 at the top.
     vec2 ndc = vec2(2.0 * (float(pix.x) + 0.5) / float(P.frame.x) - 1.0,
@@ -191,48 +318,11 @@ void main()
         // Sample k stands for the segment [k, k + 1) * step; without jitter it sits at the segment's
         // middle, so a path of L voxels gets L / step samples and alpha 1 - (1 - a)^L.
         float jitter = P.frame.w != 0 ? jitter01(uvec2(pix), uint(P.frame.x), uint(P.frame.z)) : 0.5;
-        float u_prev = 0.0;
-        uint iso_hits = 0u;
-        float u_acc = RENDER_MODE == RENDER_MINIP ? 3.0e38 : (RENDER_MODE == RENDER_MIP ? -3.0e38 : 0.0);
-        uint n_ray = 0u;
         float t0 = tb.x + jitter * step;
-        // t from an integer count, not a running sum, so sample positions carry no drift.
-        for (uint k = 0u; ; ++k) {
-            float t = t0 + float(k) * step;
-            if (t > tb.y) break;
-            vec3 p = ro + t * rd;
-            vec4 s = fetch_sample(p);
-            n_samples += 1u;
-            n_ray += 1u;
-            if (P.flags.z > 0 && n_ray > 1u) {
-                composite_iso(acc, iso_hits, ro, rd, t, step, u_prev, s.w, v);
-                if (acc.a >= P.march.y) break;
-            }
-            u_prev = s.w;
-            if (RENDER_MODE == RENDER_DVR) {
-                vec4 c = classify(s.w);
-                float a = c.a;
-                if (a < ALPHA_EPS) continue;
-                vec3 g;
-                bool have_g;
-                vec3 rgb = shade(c.rgb, a, p, s, v, g, have_g);
-                composite(acc, rgb, correct_opacity(a, step));
-                if (acc.a >= 0.5) record_aov(p, s, g, have_g);
-                if (acc.a >= P.march.y) break;
-            } else if (RENDER_MODE == RENDER_MIP) {
-                u_acc = max(u_acc, s.w);
-            } else if (RENDER_MODE == RENDER_MINIP) {
-                u_acc = min(u_acc, s.w);
-            } else if (RENDER_MODE == RENDER_AVERAGE) {
-                u_acc += s.w;
-            }
-        }
-        if (RENDER_MODE == RENDER_MIP || RENDER_MODE == RENDER_MINIP || RENDER_MODE == RENDER_AVERAGE) {
-            if (n_ray > 0u) {
-                vec4 c = classify(RENDER_MODE == RENDER_AVERAGE ? u_acc / float(n_ray) : u_acc);
-                acc = vec4(c.rgb * c.a, c.a);
-            }
-        }
+        if (RENDER_MODE == RENDER_DVR || RENDER_MODE == RENDER_ISO)
+            acc = march_composite(ro, rd, t0, tb.y, step, v);
+        else
+            acc = march_project(ro, rd, t0, tb.y, step);
     }
     if (ENV_LIGHTING && P.flags.w != 0) {  // --env-background: the environment behind the volume
         vec3 bg = textureLod(env_reflection, mat3(P.world_to_env) * rd_w, 0.0).rgb * P.env.x;

@@ -8,11 +8,14 @@ renderer raises DeviceError on the first one.
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 import pytest
 
 os.environ.setdefault("VKVOL_VALIDATION", "1")
+# Tests must not write into the user's cache folder: the pipeline cache goes to a temporary one.
+os.environ.setdefault("VKVOL_PIPELINE_CACHE", tempfile.mkdtemp(prefix="vkvol-test-cache-"))
 
 SHARED_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
 

@@ -37,6 +37,7 @@ TARGETS = {
     "raycast.spv": ("raycast.comp", {}),
     "precompute_gradients_rgba8.spv": ("precompute_gradients.comp", {"OUT_FORMAT": "rgba8", "PACK_UNIT": "1"}),
     "precompute_gradients_rgba16f.spv": ("precompute_gradients.comp", {"OUT_FORMAT": "rgba16f"}),
+    "brick_minmax.spv": ("brick_minmax.comp", {}),
     "fetch_probe.spv": ("fetch_probe.comp", {}),
     "gradient_probe.spv": ("gradient_probe.comp", {}),
 }

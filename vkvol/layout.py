@@ -124,7 +124,12 @@ RENDER_PARAMS = Struct("RenderParams", [
     Field("lights", LIGHT, count=MAX_LIGHTS),
     Field("env", "vec4", doc="environment intensity, reflection mip level, mip count, emission mode"),
     Field("world_to_env", "mat4", doc="rotation of world directions into environment space (+y up)"),
-], doc="Everything one frame of raycast.comp needs; one uniform buffer.")
+    Field("event_lo", "vec4", doc="u intervals [lo, hi] outside which the TF opacity is below ALPHA_EPS"),
+    Field("event_hi", "vec4", doc="(up to 4; empty ones have lo > hi)"),
+    Field("bricks", "ivec4", doc="brick-grid counts x, y, z (empty-space skipping)"),
+    Field("rect", "ivec4", doc="pixels [x0, x1) x [y0, y1) the dispatch covers: x0, y0, x1, y1"),
+    Field("tiles", "ivec4", doc="workgroup rows, row stride: dispatch row r renders row r * stride % rows"),
+], doc="Everything one frame of raycast.comp needs; one readonly storage buffer.")
 
 GRADIENT_PARAMS = Struct("GradientParams", [
     Field("dims", "ivec4", doc="voxel counts x, y, z"),
@@ -132,12 +137,17 @@ GRADIENT_PARAMS = Struct("GradientParams", [
     Field("offset", "vec4", doc="x: t -> stored alpha offset"),
 ], doc="precompute_gradients.comp: central differences of the value image.")
 
+BRICK_PARAMS = Struct("BrickParams", [
+    Field("dims", "ivec4", doc="voxel counts x, y, z of the volume"),
+    Field("grid", "ivec4", doc="brick counts x, y, z"),
+], doc="brick_minmax.comp: per-brick value range for empty-space skipping.")
+
 PROBE_PARAMS = Struct("ProbeParams", [
     Field("dims", "ivec4", doc="voxel counts of the probed image; w = fetches per invocation"),
     Field("frame", "ivec4", doc="invocation grid width, height"),
 ], doc="fetch_probe.comp: raw trilinear fetch throughput.")
 
-STRUCTS = [LIGHT, RENDER_PARAMS, GRADIENT_PARAMS, PROBE_PARAMS]
+STRUCTS = [LIGHT, RENDER_PARAMS, GRADIENT_PARAMS, BRICK_PARAMS, PROBE_PARAMS]
 
 # --------------------------------------------------------------------------------------------
 # Enums shared with the shaders
@@ -243,12 +253,19 @@ RAYCAST = ShaderLayout("raycast", (
     Binding("COUNTERS", 7, Kind.STORAGE_BUFFER),
     Binding("ENV_IRRADIANCE", 8, Kind.SAMPLED),
     Binding("ENV_REFLECTION", 9, Kind.SAMPLED),
+    Binding("BRICKS", 10, Kind.STORAGE_BUFFER),
 ))
 
 PRECOMPUTE = ShaderLayout("precompute", (
     Binding("GP_PARAMS", 0, Kind.STORAGE_BUFFER),
     Binding("GP_VALUE", 1, Kind.SAMPLED),
     Binding("GP_OUT", 2, Kind.STORAGE_IMAGE),
+))
+
+BRICK_MINMAX = ShaderLayout("brick_minmax", (
+    Binding("BM_PARAMS", 0, Kind.STORAGE_BUFFER),
+    Binding("BM_VOLUME", 1, Kind.SAMPLED),
+    Binding("BM_OUT", 2, Kind.STORAGE_BUFFER),
 ))
 
 PROBE = ShaderLayout("probe", (
@@ -266,7 +283,7 @@ GRADIENT_ORACLE = ShaderLayout("gradient_probe", (
     Binding("GO_RESULTS", 5, Kind.STORAGE_BUFFER),
 ))
 
-SHADER_LAYOUTS = [RAYCAST, PRECOMPUTE, PROBE, GRADIENT_ORACLE]
+SHADER_LAYOUTS = [RAYCAST, PRECOMPUTE, BRICK_MINMAX, PROBE, GRADIENT_ORACLE]
 
 # name -> (constant_id, default). Defaults here are the GLSL defaults as well.
 SPEC = {
@@ -281,11 +298,31 @@ SPEC = {
     "GRADIENT_OF": (8, int(GradientOf.VALUE)),
     "GRADIENT_OPACITY": (9, 0),  # modulate opacity by g(|grad f|) (TF image row 1)
     "ENV_LIGHTING": (10, 0),     # irradiance + reflection cube maps
+    "ISO": (11, 0),              # iso surfaces present (their count is RenderParams.flags.z)
+    "SKIP": (12, 0),             # empty-space skipping through the BRICKS grid (DVR and iso)
+    "SPECULAR_POWER": (13, 0),   # integer shininess 1..MAX_INT_SHININESS, raised by squaring; 0: pow()
 }
+
+MAX_INT_SHININESS = 256
 
 # The TF texture: row 0 holds the RGBA transfer function, row 1 the gradient-opacity curve (in r).
 TF_WIDTH = 256
 TF_ROWS = 2
+
+# A DVR sample whose classified opacity is below this costs one fetch and nothing else; the host
+# uses the same bound to find empty bricks and the u intervals that need classifying.
+ALPHA_EPS = 1e-5
+
+# Empty-space skipping: bricks of BRICK_SIZE^3 voxels. Brick b covers index space
+# [b, b + 1) * BRICK_SIZE; its value range includes a one-voxel apron on every side, so every
+# trilinear read of a sample inside the brick (or within a voxel of it) lies in that range.
+BRICK_SIZE = 8
+# The BRICKS buffer holds a vec2 per brick (x fastest). x: BRICK_OCCUPIED_VALUE where a DVR or
+# iso sample in the brick may add to the image, else a u on the same side of every iso value as
+# all of the brick's samples (any value below BRICK_OCCUPIED). y (empty bricks): the radius r of
+# the cube of bricks b - r .. b + r around it that are all empty, so a ray may cross it at once.
+BRICK_OCCUPIED = 1.0e38
+BRICK_OCCUPIED_VALUE = 3.0e38
 
 
 def spec_id(name: str) -> int:
@@ -307,7 +344,9 @@ def glsl_header() -> str:
            "#ifndef VKVOL_LAYOUT_GLSL", "#define VKVOL_LAYOUT_GLSL", "",
            f"#define SET_MAIN {SET_MAIN}", f"#define MAX_LIGHTS {MAX_LIGHTS}",
            f"#define MAX_ISO {MAX_ISO}", f"#define TF_WIDTH {TF_WIDTH}",
-           f"#define TF_ROWS {TF_ROWS}", f"#define N_COUNTERS {N_COUNTERS}", ""]
+           f"#define TF_ROWS {TF_ROWS}", f"#define N_COUNTERS {N_COUNTERS}",
+           f"#define ALPHA_EPS {ALPHA_EPS!r}", f"#define BRICK_SIZE {BRICK_SIZE}",
+           f"#define BRICK_OCCUPIED {BRICK_OCCUPIED!r}", ""]
     for layout in SHADER_LAYOUTS:
         out.append(f"// bindings of {layout.name}")
         for b in layout.bindings:

@@ -7,9 +7,11 @@ combination of specialization constants, and a frame is one dispatch plus a read
 
 from __future__ import annotations
 
+import os
 import time
 import weakref
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -95,6 +97,119 @@ def gradient_scale(volume: Volume, percentile: float = 99.0, max_samples: int = 
     return float(np.percentile(mag, percentile)) if mag.size else 1.0
 
 
+# Rounding allowance (relative) between the host's u of a texel and the shader's u of a filtered
+# sample; and, in TF rows, between the shader's clamp(u) * (TF_WIDTH - 1) and the host's.
+_U_ROUNDING = 1e-5
+_ROW_ROUNDING = 1e-3
+# Quantization of the stored value in the precomputed-gradient images, in stored-alpha units:
+# RGBA8 rounds to 1/255 (and lavapipe filters it at 8 bits), RGBA16F keeps 11 significant bits.
+_STORED_QUANTUM = {GradientMode.PRECOMPUTED: 2.0 / 255.0, GradientMode.PRECOMPUTED16: 2.0 ** -10}
+_BIG = 3.0e38  # "infinite" for the shader's float compares
+
+
+def _integer_power(shininess: float) -> int:
+    """The SPECULAR_POWER constant: the shininess when it is a whole number the shader can raise
+    by squaring, else 0 (pow())."""
+    s = float(shininess)
+    return int(s) if s.is_integer() and 1 <= s <= layout.MAX_INT_SHININESS else 0
+
+
+def visible_segments(alpha: np.ndarray) -> np.ndarray:
+    """Which segments between neighbouring TF rows can classify to an opacity >= ALPHA_EPS.
+
+    The GPU interpolates linearly between rows, so a sample between rows i and i + 1 has an
+    opacity between theirs: segment i can reach the bound only if one of its rows does.
+    """
+    a = np.asarray(alpha, dtype=np.float64)
+    return np.maximum(a[:-1], a[1:]) >= layout.ALPHA_EPS
+
+
+def event_intervals(alpha: np.ndarray, n: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """At most ``n`` u intervals ``[lo, hi]`` outside which the TF opacity is below ALPHA_EPS.
+
+    Runs of visible segments become intervals; beyond ``n`` runs the closest ones are merged
+    (a superset costs speed, never correctness: the shader classifies every sample inside).
+    Intervals reaching the first or last row extend to -/+infinity, as the GPU clamps u.
+    Unused slots are empty (lo > hi).
+    """
+    seg = visible_segments(alpha)
+    rows = len(seg)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], seg.astype(np.int8), [0]])))
+    runs = [[int(a), int(b)] for a, b in zip(edges[0::2], edges[1::2])]  # segments [a, b)
+    while len(runs) > n:
+        gaps = [runs[i + 1][0] - runs[i][1] for i in range(len(runs) - 1)]
+        i = int(np.argmin(gaps))
+        runs[i:i + 2] = [[runs[i][0], runs[i + 1][1]]]
+    lo = np.full(n, _BIG, np.float32)
+    hi = np.full(n, -_BIG, np.float32)
+    for i, (a, b) in enumerate(runs):
+        lo[i] = -_BIG if a == 0 else (a - _ROW_ROUNDING) / rows
+        hi[i] = _BIG if b == rows else (b + _ROW_ROUNDING) / rows
+    return lo, hi
+
+
+def brick_values(ranges: np.ndarray, u_scale: float, u_offset: float, margin: float,
+                 alpha: np.ndarray | None = None, iso_u=()) -> np.ndarray:
+    """The BRICKS buffer (see layout.py) for bricks of texel range ``ranges`` (..., 2).
+
+    ``u = t * u_scale + u_offset`` maps texels to u; each brick's u range is widened by
+    ``margin`` plus rounding. A brick is occupied when ``alpha`` (the TF table's opacity column;
+    None in iso mode) has a visible segment among the rows the range touches, or an iso value in
+    ``iso_u`` lies in the range. Bricks whose range is not finite (or beyond +-1e37) are
+    occupied.
+    """
+    t0, t1 = ranges[..., 0].astype(np.float64), ranges[..., 1].astype(np.float64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        u0, u1 = t0 * u_scale + u_offset, t1 * u_scale + u_offset
+        bad = ~((np.abs(u0) <= 1e37) & (np.abs(u1) <= 1e37))
+    u0, u1 = np.where(bad, 0.0, u0), np.where(bad, 0.0, u1)
+    m = margin + _U_ROUNDING * (1.0 + np.maximum(np.abs(u0), np.abs(u1)))
+    lo, hi = u0 - m, u1 + m
+    occupied = bad
+    if alpha is not None:
+        seg = visible_segments(alpha)
+        rows = len(seg)
+        counts = np.concatenate([[0], np.cumsum(seg)])
+        j0 = np.clip(np.floor(np.clip(lo, 0, 1) * rows - _ROW_ROUNDING), 0, rows - 1).astype(np.int64)
+        j1 = np.clip(np.floor(np.clip(hi, 0, 1) * rows + _ROW_ROUNDING), 0, rows - 1).astype(np.int64)
+        occupied = occupied | (counts[j1 + 1] > counts[j0])
+    for v in iso_u:
+        occupied = occupied | ((lo <= v) & (v <= hi))
+    out = np.empty(ranges.shape[:-1] + (2,), np.float32)
+    # u0 is on the same side of every iso value as the whole (empty) brick
+    out[..., 0] = np.where(occupied, layout.BRICK_OCCUPIED_VALUE, u0)
+    out[..., 1] = empty_radius(~occupied)
+    return out
+
+
+def empty_radius(empty: np.ndarray) -> np.ndarray:
+    """For each brick, the largest r such that every brick within Chebyshev distance r of it is
+    empty (bricks outside the grid count as empty: no ray samples there); -1 where occupied.
+
+    A ray in such a brick may jump to the exit of that cube of bricks. Iso values: all samples
+    in the cube lie on one side of each iso value, since the field is continuous and a crossing
+    would make its brick occupied.
+    """
+    radius = np.full(empty.shape, -1, np.int32)
+    cur = empty.copy()
+    r = 0
+    while cur.any():
+        radius[cur] = r
+        for axis in range(cur.ndim):  # erode by one brick: a 3x3x3 cube, as three 1D passes
+            nxt = cur.copy()
+            lo = [slice(None)] * cur.ndim
+            hi = [slice(None)] * cur.ndim
+            lo[axis], hi[axis] = slice(0, -1), slice(1, None)
+            nxt[tuple(lo)] &= cur[tuple(hi)]
+            nxt[tuple(hi)] &= cur[tuple(lo)]
+            cur = nxt
+        r += 1
+        if r > max(empty.shape):  # all empty: the cube covers the grid
+            radius[cur] = r
+            break
+    return radius
+
+
 class _GpuVolume:
     """A volume's GPU images (value, lazily the precomputed gradients) and derived numbers."""
 
@@ -120,6 +235,7 @@ class _GpuVolume:
         self.gradients: dict[str, object] = {}
         self.precompute_ms: dict[str, float] = {}
         self._gradient_scale: float | None = None
+        self.brick_ranges: np.ndarray | None = None  # (gz, gy, gx, 2) texel min, max; see Renderer
         self._volume_ref = weakref.ref(volume)
         lo, hi = self.value_range
         t_lo, t_hi = self.upload.texel_of(lo), self.upload.texel_of(hi)
@@ -200,6 +316,26 @@ def _resolve_mode(table: dict, name, what: str):
     return table[key]
 
 
+def screen_rect(camera: Camera, box_min, box_max, size: tuple[int, int]) -> tuple[int, int, int, int]:
+    """Pixels ``(x0, y0, x1, y1)`` (half-open) that hold every ray which can meet the box: the
+    bounding rectangle of its projected corners, one pixel wider for rounding; the whole image
+    when a corner lies behind a perspective camera."""
+    w, h = size
+    eye, right, up, forward = camera.rays_basis(w / h)
+    corners = np.array([[(box_min, box_max)[i >> k & 1][k] for k in range(3)] for i in range(8)], float)
+    d = corners - eye
+    depth = d @ forward if not camera.orthographic else np.ones(8)
+    if np.any(depth <= 1e-6 * max(1.0, float(np.linalg.norm(d, axis=1).max()))):
+        return 0, 0, w, h
+    x = (d @ right) / (right @ right) / depth
+    y = (d @ up) / (up @ up) / depth
+    px = (x + 1.0) * 0.5 * w - 0.5  # pixel whose centre the ray through x passes
+    py = (1.0 - y) * 0.5 * h - 0.5
+    x0, x1 = int(np.clip(np.floor(px.min()) - 1, 0, w)), int(np.clip(np.ceil(px.max()) + 2, 0, w))
+    y0, y1 = int(np.clip(np.floor(py.min()) - 1, 0, h)), int(np.clip(np.ceil(py.max()) + 2, 0, h))
+    return x0, y0, max(x1, x0), max(y1, y0)
+
+
 def parse_size(size) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in size)
@@ -208,6 +344,17 @@ def parse_size(size) -> tuple[int, int]:
     if not (0 < w <= MAX_IMAGE_SIDE and 0 < h <= MAX_IMAGE_SIDE):
         raise VkvolError(f"image size must be between 1 and {MAX_IMAGE_SIDE} pixels per side, got {w}x{h}")
     return w, h
+
+
+def pipeline_cache_dir() -> Path | None:
+    """Where compiled pipelines persist between processes: ``VKVOL_PIPELINE_CACHE`` names the
+    folder (``0`` or empty turns the cache off); by default ``$XDG_CACHE_HOME/vkvol``, else
+    ``~/.cache/vkvol``."""
+    env = os.environ.get("VKVOL_PIPELINE_CACHE")
+    if env is not None:
+        return None if env.strip() in ("", "0") else Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "vkvol"
 
 
 def default_camera(volume: Volume, **kwargs) -> Camera:
@@ -227,8 +374,14 @@ class Renderer:
     device : str, optional
         Device index or name substring (default ``VKVOL_DEVICE`` or the best GPU).
     workgroup : (int, int)
-        Local size of the ray-casting shader (a specialization constant).
+        Local size of the ray-casting shader (a specialization constant). 8x8 measured best on
+        lavapipe, with 8x2 to 32x2 within a few percent (docs/performance.md).
+    precision : ``auto`` or ``half``
+        ``half`` stores float volumes as R16F: half the memory, and about 10 % slower on
+        lavapipe, which filters 16-bit formats more slowly than R32F.
 
+    Compiled pipelines persist in a VkPipelineCache file (see :func:`pipeline_cache_dir`;
+    ``VKVOL_PIPELINE_CACHE=0`` turns it off), written by :meth:`close`.
     Use as a context manager, or call :meth:`close`.
     """
 
@@ -253,7 +406,8 @@ class Renderer:
             raise VkvolError(f"workgroup {self.workgroup} exceeds the device's limit")
         self.submitter = gpu.Submitter(ctx)
         self.timestamps = gpu.Timestamps(ctx, 2)
-        self.program = gpu.Program(ctx, layout.RAYCAST, "raycast.spv")
+        self.pipeline_cache = gpu.PipelineCache(ctx, pipeline_cache_dir())
+        self.program = self._program(layout.RAYCAST, "raycast.spv")
         self.dset = gpu.DescriptorSet(self.program)
         self.ubo = gpu.Buffer(ctx, layout.RENDER_PARAMS.dtype.itemsize, gpu.buffer_usage("storage"))
         self.counters = gpu.Buffer(ctx, 4 * layout.N_COUNTERS, gpu.buffer_usage("storage"))
@@ -267,12 +421,20 @@ class Renderer:
         gpu.prepare_storage(self.submitter, self.dummy_storage)
         self.dummy_cube = gpu.Image(ctx, (1, 1, 1), "rgba16f", gpu.SAMPLED, view="cube")
         self.dummy_cube.upload(self.submitter, [np.zeros((6, 1, 1, 4), np.float16)])
+        # The BRICKS grid of the volume being rendered: one buffer owned by the renderer, grown
+        # when a grid needs more room and rewritten when the TF, iso values, window or mode change.
+        self.bricks = gpu.Buffer(ctx, 8, gpu.buffer_usage("storage"))
+        self._bricks_key = None
+        self._brick_pass = None
         self._volumes: "weakref.WeakKeyDictionary[Volume, _GpuVolume]" = weakref.WeakKeyDictionary()
         self._outputs: dict[str, tuple] = {}  # name -> (image, readback buffer)
         self._envs: dict[int, tuple] = {}      # id(cube) -> (cube ref, irradiance img, reflection img, mips)
         self._precompute = None
         self._probe = None
         self._oracle = None
+
+    def _program(self, shader_layout, spv_name: str):
+        return self._gpu.Program(self.ctx, shader_layout, spv_name, cache=self.pipeline_cache)
 
     # -- resources ------------------------------------------------------------------------------
 
@@ -320,7 +482,7 @@ class Renderer:
             return gv.gradients[fmt]
         gpu = self._gpu
         if self._precompute is None:
-            self._precompute = {f: gpu.Program(self.ctx, layout.PRECOMPUTE, f"precompute_gradients_{f}.spv")
+            self._precompute = {f: self._program(layout.PRECOMPUTE, f"precompute_gradients_{f}.spv")
                                 for f in ("rgba8", "rgba16f")}
         program = self._precompute[fmt]
         img = gpu.Image(self.ctx, gv.dims, fmt, gpu.STORAGE_SAMPLED, view="3d")
@@ -346,6 +508,58 @@ class Renderer:
             ubo.destroy()
         gv.gradients[fmt] = img
         return img
+
+    def _brick_ranges(self, gv: _GpuVolume) -> np.ndarray:
+        """The texel range of every brick of ``gv`` (computed on the GPU once, kept on the host)."""
+        if gv.brick_ranges is not None:
+            return gv.brick_ranges
+        gpu = self._gpu
+        if self._brick_pass is None:
+            self._brick_pass = self._program(layout.BRICK_MINMAX, "brick_minmax.spv")
+        grid = tuple(-(-d // layout.BRICK_SIZE) for d in gv.dims)
+        n = grid[0] * grid[1] * grid[2]
+        params = layout.BRICK_PARAMS.zeros()
+        params["dims"][:3] = gv.dims
+        params["grid"][:3] = grid
+        ubo = gpu.Buffer(self.ctx, params.nbytes, gpu.buffer_usage("storage"))
+        out = gpu.Buffer(self.ctx, 8 * n, gpu.buffer_usage("storage"))
+        dset = gpu.DescriptorSet(self._brick_pass)
+        try:
+            ubo.write(params.tobytes())
+            dset.update({"BM_PARAMS": (ubo,), "BM_VOLUME": (gv.image, self.sampler), "BM_OUT": (out,)})
+            groups = [(g + 3) // 4 for g in grid]
+            gpu.run_to_host(self.submitter, self._brick_pass.pipeline({}), dset, groups, images=[],
+                            buffers=[out], timestamps=self.timestamps)
+            t = self.timestamps.read_ns()
+            gv.precompute_ms["bricks"] = (t[1] - t[0]) / 1e6
+            ranges = out.read(np.float32, 2 * n).reshape(grid[2], grid[1], grid[0], 2)
+        finally:
+            dset.destroy()
+            out.destroy()
+            ubo.destroy()
+        gv.brick_ranges = ranges
+        return ranges
+
+    def _set_bricks(self, gv: _GpuVolume, p, rmode: RenderMode, gmode: GradientMode, alpha: np.ndarray,
+                    iso_u) -> tuple[int, int, int]:
+        """Fill the BRICKS buffer for ``gv`` and this mode, TF, window and iso set; returns the grid."""
+        ranges = self._brick_ranges(gv)
+        grid = (ranges.shape[2], ranges.shape[1], ranges.shape[0])
+        vm = p["value_map"]
+        # precomputed modes sample the stored value, quantized; vm[2] maps stored alpha to u
+        margin = _STORED_QUANTUM.get(gmode, 0.0) * abs(float(vm[2]))
+        alpha = alpha if rmode == RenderMode.DVR else None
+        key = (gv.image._order, float(vm[0]), float(vm[1]), margin,
+               None if alpha is None else alpha.tobytes(), tuple(float(v) for v in iso_u))
+        if key == self._bricks_key:
+            return grid
+        values = brick_values(ranges, float(vm[0]), float(vm[1]), margin, alpha, iso_u)
+        if self.bricks.size < values.nbytes:
+            self.bricks.destroy()
+            self.bricks = self._gpu.Buffer(self.ctx, values.nbytes, self._gpu.buffer_usage("storage"))
+        self.bricks.write(values.tobytes())
+        self._bricks_key = key
+        return grid
 
     def _env_images(self, env: Environment):
         key = id(env.cube)
@@ -380,7 +594,7 @@ class Renderer:
                iso: list[Iso] | None = None, value_range=None, jitter: bool = True, seed: int = 0,
                ert: float = 0.99, aov: bool = False, env: Environment | None = None,
                count: bool = False, gradient_of: str = "value", gradient_opacity=None,
-               background=(0.0, 0.0, 0.0)) -> RenderResult:
+               background=(0.0, 0.0, 0.0), skip_empty: bool = True) -> RenderResult:
         """Render ``volume`` and return a :class:`RenderResult`.
 
         Parameters
@@ -416,6 +630,9 @@ class Renderer:
         gradient_of : ``value`` or ``opacity``
         gradient_opacity : (k, 2) array or None
             Piecewise-linear g(|grad u|) as (magnitude, factor) points; opacity is multiplied by it.
+        skip_empty : bool
+            Empty-space skipping (DVR and iso): rays jump over bricks of the volume where no
+            sample can add to the image. The image is the same either way.
         """
         wall0 = time.perf_counter()
         from .transfer import TransferFunction, resolve_tf
@@ -500,6 +717,10 @@ class Renderer:
             p["iso_color"][k][:3] = rgb
             p["iso_color"][k][3] = s.opacity
         p["iso_value"][:] = iso_u.reshape(-1, 4)
+        p["event_lo"], p["event_hi"] = event_intervals(table[:, 3])
+        skip = bool(skip_empty) and rmode in (RenderMode.DVR, RenderMode.ISO)
+        if skip:
+            p["bricks"][:3] = self._set_bricks(gv, p, rmode, gmode, table[:, 3], iso_u[:len(iso)])
         for k, light in enumerate(lights):
             vec, is_point = light.world_vector(camera)
             p["lights"][k]["position"][:3] = vec
@@ -512,6 +733,7 @@ class Renderer:
         grad_img = self._gradient_image(gv, PRECOMPUTED_FORMAT[gmode]) if gmode in PRECOMPUTED_FORMAT else self.dummy3d
         resources["GRADIENT"] = (grad_img, self.sampler)
         resources["TF"] = (self.tf_image, self.sampler)
+        resources["BRICKS"] = (self.bricks,)
         out_img, out_buf = self._output("rgba", (w, h))
         resources["OUTPUT"] = (out_img,)
         images = [(out_img, out_buf)]
@@ -547,16 +769,28 @@ class Renderer:
             layout.spec_id("GRADIENT_OF"): int(grad_of),
             layout.spec_id("GRADIENT_OPACITY"): 1 if gradient_opacity is not None else 0,
             layout.spec_id("ENV_LIGHTING"): 1 if env is not None else 0,
+            layout.spec_id("ISO"): 1 if iso else 0,
+            layout.spec_id("SKIP"): 1 if skip else 0,
+            layout.spec_id("SPECULAR_POWER"): _integer_power(shading.shininess),
         }
         pipeline = self.program.pipeline(spec)
-        self.ubo.write(p.tobytes())
         if count:
             self.counters.fill_zero()
         self.dset.update(resources)
-        groups = ((w + self.workgroup[0] - 1) // self.workgroup[0],
-                  (h + self.workgroup[1] - 1) // self.workgroup[1], 1)
+        # Only the pixels that can see the box are dispatched; AOVs (NaN where nothing is hit) and
+        # an environment background need every pixel.
+        rect = (0, 0, w, h)
+        if not aov and not (env is not None and env.background):
+            box_min = np.asarray(gv.origin, float)
+            rect = screen_rect(camera, box_min, box_min + np.asarray(gv.spacing) * (np.asarray(gv.dims) - 1), (w, h))
+        p["rect"][:] = rect
+        groups = (max(-(-(rect[2] - rect[0]) // self.workgroup[0]), 1),
+                  max(-(-(rect[3] - rect[1]) // self.workgroup[1]), 1), 1)
+        p["tiles"][:2] = groups[1], self._row_stride(groups[1])
+        self.ubo.write(p.tobytes())
         gpu.run_to_host(self.submitter, pipeline, self.dset, groups, images=images,
-                        buffers=[self.counters] if count else [], timestamps=self.timestamps)
+                        buffers=[self.counters] if count else [], timestamps=self.timestamps,
+                        clear=None if rect == (0, 0, w, h) else (0.0, 0.0, 0.0, 0.0))
         t = self.timestamps.read_ns()
         rgba = out_buf.read(np.float32, w * h * 4).reshape(h, w, 4)
         result = RenderResult(rgba=rgba, gpu_ms=(t[1] - t[0]) / 1e6, background=tuple(background))
@@ -573,6 +807,17 @@ class Renderer:
                            "vkvol:device": self.ctx.device_name}
         result.wall_ms = (time.perf_counter() - wall0) * 1e3
         return result
+
+    def _row_stride(self, rows: int) -> int:
+        """The workgroup-row permutation stride (see raycast.comp). A CPU driver splits a dispatch
+        into one contiguous run of workgroups per thread; a stride near 0.618 rows, coprime with
+        the row count, gives every run rows from all over the image. GPUs keep neighbours."""
+        if self.ctx.device_type != "cpu" or rows < 3:
+            return 1
+        stride = max(int(round(rows * 0.618)), 1)
+        while np.gcd(stride, rows) != 1:
+            stride += 1
+        return stride
 
     @staticmethod
     def _fill_volume_params(p, gv: _GpuVolume, lo: float, a: float) -> None:
@@ -625,7 +870,7 @@ class Renderer:
         a = 1.0 / (hi - lo)
         self._set_tf(np.asarray(tf.table(layout.TF_WIDTH), np.float32), None)
         if self._oracle is None:
-            self._oracle = gpu.Program(self.ctx, layout.GRADIENT_ORACLE, "gradient_probe.spv")
+            self._oracle = self._program(layout.GRADIENT_ORACLE, "gradient_probe.spv")
         p = layout.render_params()
         self._fill_volume_params(p, gv, lo, a)
         p["frame"][0] = len(pts)
@@ -668,7 +913,7 @@ class Renderer:
         if fmt not in ("r8", "r16", "r32f", "r16f"):
             raise VkvolError(f"probe format must be r8, r16, r16f or r32f, got {fmt!r}")
         if self._probe is None:
-            self._probe = gpu.Program(self.ctx, layout.PROBE, "fetch_probe.spv")
+            self._probe = self._program(layout.PROBE, "fetch_probe.spv")
         rng = np.random.default_rng(1)
         dtype = {"r8": np.uint8, "r16": np.uint16, "r16f": np.float16, "r32f": np.float32}[fmt]
         data = rng.random((size, size, size))
@@ -726,6 +971,7 @@ class Renderer:
         if ctx is None or ctx.closed:
             return
         ctx.wait_idle()
+        self.pipeline_cache.save()
         for gv in list(self._volumes.values()):
             gv.destroy()
         self._volumes = weakref.WeakKeyDictionary()

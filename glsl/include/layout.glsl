@@ -8,6 +8,9 @@
 #define TF_WIDTH 256
 #define TF_ROWS 2
 #define N_COUNTERS 8
+#define ALPHA_EPS 1e-05
+#define BRICK_SIZE 8
+#define BRICK_OCCUPIED 1e+38
 
 // bindings of raycast
 #define BINDING_PARAMS 0
@@ -20,11 +23,17 @@
 #define BINDING_COUNTERS 7
 #define BINDING_ENV_IRRADIANCE 8
 #define BINDING_ENV_REFLECTION 9
+#define BINDING_BRICKS 10
 
 // bindings of precompute
 #define BINDING_GP_PARAMS 0
 #define BINDING_GP_VALUE 1
 #define BINDING_GP_OUT 2
+
+// bindings of brick_minmax
+#define BINDING_BM_PARAMS 0
+#define BINDING_BM_VOLUME 1
+#define BINDING_BM_OUT 2
 
 // bindings of probe
 #define BINDING_PR_PARAMS 0
@@ -50,6 +59,9 @@
 #define SPEC_GRADIENT_OF 8
 #define SPEC_GRADIENT_OPACITY 9
 #define SPEC_ENV_LIGHTING 10
+#define SPEC_ISO 11
+#define SPEC_SKIP 12
+#define SPEC_SPECULAR_POWER 13
 
 #define RENDER_DVR 0
 #define RENDER_MIP 1
@@ -87,7 +99,7 @@ struct Light {
     vec4 attenuation;  // offset 32  // point lights: 1 / (x + y d + z d^2)
 };
 
-// Everything one frame of raycast.comp needs; one uniform buffer.
+// Everything one frame of raycast.comp needs; one readonly storage buffer.
 struct RenderParams {
     vec4 eye;  // offset 0  // world camera position; w = 1 for orthographic
     vec4 cam_right;  // offset 16  // world, scaled to the half-width of the view at distance 1 (ortho: half-width)
@@ -109,6 +121,11 @@ struct RenderParams {
     Light lights[8];  // offset 400
     vec4 env;  // offset 784  // environment intensity, reflection mip level, mip count, emission mode
     mat4 world_to_env;  // offset 800  // rotation of world directions into environment space (+y up)
+    vec4 event_lo;  // offset 864  // u intervals [lo, hi] outside which the TF opacity is below ALPHA_EPS
+    vec4 event_hi;  // offset 880  // (up to 4; empty ones have lo > hi)
+    ivec4 bricks;  // offset 896  // brick-grid counts x, y, z (empty-space skipping)
+    ivec4 rect;  // offset 912  // pixels [x0, x1) x [y0, y1) the dispatch covers: x0, y0, x1, y1
+    ivec4 tiles;  // offset 928  // workgroup rows, row stride: dispatch row r renders row r * stride % rows
 };
 
 // precompute_gradients.comp: central differences of the value image.
@@ -116,6 +133,12 @@ struct GradientParams {
     ivec4 dims;  // offset 0  // voxel counts x, y, z
     vec4 scale;  // offset 16  // xyz: min spacing / spacing per axis; w: t -> stored alpha scale
     vec4 offset;  // offset 32  // x: t -> stored alpha offset
+};
+
+// brick_minmax.comp: per-brick value range for empty-space skipping.
+struct BrickParams {
+    ivec4 dims;  // offset 0  // voxel counts x, y, z of the volume
+    ivec4 grid;  // offset 16  // brick counts x, y, z
 };
 
 // fetch_probe.comp: raw trilinear fetch throughput.

@@ -1,7 +1,7 @@
 #ifndef VKVOL_SHADING_GLSL
 #define VKVOL_SHADING_GLSL
 
-// Expects gradients.glsl, SPECULAR_MODEL and P.
+// Expects gradients.glsl, SPECULAR_MODEL, SPECULAR_POWER and P.
 //
 // Blinn/Phong: I = ka Ma Ia + sum_lights (kd Md Id max(<l,n>, 0) + ks Ms Is spec), with
 // spec = max(<h,n>, 0)^s (Blinn, h = (v + l) / |v + l|) or max(<r,v>, 0)^s (Phong,
@@ -24,9 +24,19 @@ void light_at(int i, vec3 pw, out vec3 l, out vec3 color)
     }
 }
 
+// max(x, 0)^shininess. An integer shininess (SPECULAR_POWER > 0, a specialization constant)
+// is raised by repeated squaring, which the compiler unrolls: on lavapipe pow() is an exp2/log2
+// pair that cost about a tenth of a shaded frame.
 float specular_power(float x)
 {
-    return pow(max(x, 0.0), P.shading.w);
+    x = max(x, 0.0);
+    if (SPECULAR_POWER == 0) return pow(x, P.shading.w);
+    float r = 1.0;
+    for (int e = SPECULAR_POWER; e > 0; e >>= 1) {
+        if ((e & 1) != 0) r *= x;
+        x *= x;
+    }
+    return r;
 }
 
 // n: unit normal, already turned toward the viewer when lighting is two-sided.

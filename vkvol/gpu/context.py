@@ -216,6 +216,17 @@ class Context:
         v = self.properties.apiVersion
         return f"{vk.VK_VERSION_MAJOR(v)}.{vk.VK_VERSION_MINOR(v)}.{vk.VK_VERSION_PATCH(v)}"
 
+    def cache_identity(self) -> bytes:
+        """What a pipeline cache made on this device depends on: vendor, device, driver version,
+        the device and driver UUIDs and the pipeline-cache UUID."""
+        ids = vk.VkPhysicalDeviceIDProperties()
+        props2 = vk.VkPhysicalDeviceProperties2(pNext=ids)
+        vk.vkGetPhysicalDeviceProperties2(self.physical_device, props2)
+        p = self.properties
+        parts = [str(v).encode() for v in (p.vendorID, p.deviceID, p.driverVersion)]
+        parts += [bytes(vk.ffi.buffer(u)) for u in (ids.deviceUUID, ids.driverUUID, p.pipelineCacheUUID)]
+        return b"\0".join(parts)
+
     @property
     def max_image_dimension_3d(self) -> int:
         return int(self.limits.maxImageDimension3D)

@@ -17,17 +17,27 @@ _GENERAL = vk.VK_IMAGE_LAYOUT_GENERAL
 
 def run_to_host(submitter: Submitter, pipeline, dset: DescriptorSet, groups, *,
                 images: list[tuple[Image, Buffer]], buffers: list[Buffer] = (),
-                timestamps: Timestamps | None = None) -> None:
+                timestamps: Timestamps | None = None, clear=None) -> None:
     """Dispatch once; copy each storage image into its readback buffer; make the results and
-    the shader-written ``buffers`` visible to the host. Blocks until done."""
+    the shader-written ``buffers`` visible to the host. Blocks until done. With ``clear`` (an
+    RGBA colour) the images are filled with it first, for a dispatch that writes only part."""
     with submitter.record() as cmd:
         if timestamps is not None:
             timestamps.reset(cmd)
         for image, _ in images:
-            # previous frame's transfer read -> this frame's shader write (contents discarded)
-            image.layout = vk.VK_IMAGE_LAYOUT_UNDEFINED
-            image.transition(cmd, _GENERAL, vk.VK_ACCESS_TRANSFER_READ_BIT, vk.VK_ACCESS_SHADER_WRITE_BIT,
-                             _TRANSFER, _COMPUTE)
+            image.layout = vk.VK_IMAGE_LAYOUT_UNDEFINED  # the previous frame's contents are discarded
+            if clear is not None:
+                # previous frame's transfer read -> this frame's clear
+                image.transition(cmd, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, vk.VK_ACCESS_TRANSFER_READ_BIT,
+                                 vk.VK_ACCESS_TRANSFER_WRITE_BIT, _TRANSFER, _TRANSFER)
+                image.record_clear(cmd, clear)
+                # clear -> shader write
+                image.transition(cmd, _GENERAL, vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_ACCESS_SHADER_WRITE_BIT,
+                                 _TRANSFER, _COMPUTE)
+            else:
+                # previous frame's transfer read -> this frame's shader write
+                image.transition(cmd, _GENERAL, vk.VK_ACCESS_TRANSFER_READ_BIT, vk.VK_ACCESS_SHADER_WRITE_BIT,
+                                 _TRANSFER, _COMPUTE)
         dset.bind(cmd)
         if timestamps is not None:
             timestamps.write(cmd, 0)

@@ -26,7 +26,8 @@ FORMATS = {
 }
 
 SAMPLED = vk.VK_IMAGE_USAGE_SAMPLED_BIT | vk.VK_IMAGE_USAGE_TRANSFER_DST_BIT
-STORAGE = vk.VK_IMAGE_USAGE_STORAGE_BIT | vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT
+STORAGE = (vk.VK_IMAGE_USAGE_STORAGE_BIT | vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT
+           | vk.VK_IMAGE_USAGE_TRANSFER_DST_BIT)  # transfer dst: cleared when partly written
 STORAGE_SAMPLED = vk.VK_IMAGE_USAGE_STORAGE_BIT | vk.VK_IMAGE_USAGE_SAMPLED_BIT
 
 
@@ -152,6 +153,15 @@ class Image(Resource):
         regions = [region]
         vk.vkCmdCopyImageToBuffer(cmd, self.handle, vk.VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL,
                                   buffer.handle, 1, regions)
+
+
+    def record_clear(self, cmd, rgba=(0.0, 0.0, 0.0, 0.0)) -> None:
+        """Fill every texel with ``rgba``; the image must be in TRANSFER_DST_OPTIMAL."""
+        color = vk.VkClearColorValue(float32=[float(c) for c in rgba])
+        rng = vk.VkImageSubresourceRange(aspectMask=vk.VK_IMAGE_ASPECT_COLOR_BIT, baseMipLevel=0,
+                                         levelCount=self.mips, baseArrayLayer=0, layerCount=self.layers)
+        ranges = [rng]
+        vk.vkCmdClearColorImage(cmd, self.handle, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, color, 1, ranges)
 
 
 class Sampler(Resource):

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import hashlib
+import os
+from pathlib import Path
+
 import vulkan as vk
 
 from ..layout import Kind, ShaderLayout
@@ -79,17 +83,33 @@ class Program(Resource):
 
 
 class PipelineCache(Resource):
-    """A VkPipelineCache seeded from and saved to a file, so a second process skips compilation."""
+    """A VkPipelineCache, optionally seeded from and saved to a file in ``directory``, so that a
+    second process skips shader compilation.
+
+    The file is named after :meth:`Context.cache_identity` (device, driver version, UUIDs), so
+    another GPU or driver never reads it; a file the driver rejects is ignored. Reading and
+    writing failures are ignored too: the cache only saves time.
+    """
 
     kind = "pipeline_cache"
 
-    def __init__(self, ctx: Context, initial: bytes = b""):
+    def __init__(self, ctx: Context, directory: str | os.PathLike | None = None):
         super().__init__(ctx)
+        self.path = None
+        initial = b""
+        if directory is not None:
+            name = hashlib.sha256(ctx.cache_identity()).hexdigest()[:24]
+            self.path = Path(directory) / f"pipelines-{name}.bin"
+            try:
+                initial = self.path.read_bytes()
+            except OSError:
+                pass
+        self._saved = initial
         data = vk.ffi.from_buffer(initial) if initial else vk.ffi.NULL
         info = vk.VkPipelineCacheCreateInfo(initialDataSize=len(initial), pInitialData=data)
         try:
             self.handle = vk.vkCreatePipelineCache(ctx.device, info, None)
-        except vk.VkError:  # a cache from another driver or a corrupt file: start empty
+        except vk.VkError:  # a corrupt file: start empty
             info = vk.VkPipelineCacheCreateInfo()
             self.handle = vk.vkCreatePipelineCache(ctx.device, info, None)
         self._handles.append((vk.vkDestroyPipelineCache, self.handle))
@@ -102,6 +122,28 @@ class PipelineCache(Resource):
         buf = vk.ffi.new("char[]", size[0])
         fn(self.ctx.device, self.handle, size, buf)
         return bytes(vk.ffi.buffer(buf, size[0]))
+
+    def save(self) -> bool:
+        """Write the cache to its file when it holds something new (atomically: write a
+        temporary file, then rename). Returns whether a file was written."""
+        if self.path is None or not self._handles:
+            return False
+        data = self.data()
+        if data == self._saved:
+            return False
+        part = self.path.with_name(f"{self.path.name}.{os.getpid()}.part")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            part.write_bytes(data)
+            os.replace(part, self.path)
+        except OSError:
+            try:
+                part.unlink(missing_ok=True)
+            except OSError:
+                pass
+            return False
+        self._saved = data
+        return True
 
 
 class DescriptorSet(Resource):
