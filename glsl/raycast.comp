@@ -18,6 +18,7 @@ layout(constant_id = SPEC_ENV_LIGHTING) const bool ENV_LIGHTING = false;
 layout(constant_id = SPEC_ISO) const bool ISO = false;
 layout(constant_id = SPEC_SKIP) const bool SKIP = false;
 layout(constant_id = SPEC_SPECULAR_POWER) const int SPECULAR_POWER = 0;
+layout(constant_id = SPEC_TF2D) const bool TF2D = false;
 
 layout(std140, set = SET_MAIN, binding = BINDING_PARAMS) readonly buffer ParamsBlock { RenderParams P; };
 layout(set = SET_MAIN, binding = BINDING_VOLUME) uniform sampler3D volume_tex;
@@ -30,6 +31,7 @@ layout(std430, set = SET_MAIN, binding = BINDING_COUNTERS) buffer CounterBlock {
 layout(set = SET_MAIN, binding = BINDING_ENV_IRRADIANCE) uniform samplerCube env_irradiance;
 layout(set = SET_MAIN, binding = BINDING_ENV_REFLECTION) uniform samplerCube env_reflection;
 layout(std430, set = SET_MAIN, binding = BINDING_BRICKS) readonly buffer BrickBlock { vec2 bricks[]; };
+layout(set = SET_MAIN, binding = BINDING_TF2D) uniform sampler2D tf2d_tex;
 
 // Per-invocation counts, summed into the counters buffer once per ray (COUNT only).
 uint n_fetch = 0u;
@@ -41,6 +43,7 @@ uint n_shaded_fetch = 0u;
 #include "hash.glsl"
 #include "sampling.glsl"
 #include "transfer.glsl"
+#include "transfer2d.glsl"
 #include "gradients.glsl"
 #include "shading.glsl"
 #include "envmap.glsl"
@@ -76,11 +79,10 @@ void record_aov(vec3 p, vec4 s, vec3 g, bool have_g)
 }
 
 // Shades a sample of base colour `base`; `alpha` may be modulated by gradient opacity.
-// Returns the lit colour; g receives the gradient when one was estimated.
-vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, out vec3 g, out bool have_g)
+// Returns the lit colour. A gradient the caller already estimated comes in g with have_g true
+// (the 2D TF's) and is reused; otherwise g receives the gradient when one is estimated.
+vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, inout bool have_g)
 {
-    have_g = false;
-    g = vec3(0.0);
     bool lit = LIGHTING || ENV_LIGHTING;
     if (GRADIENT_MODE == GRADIENT_NONE || !(lit || GRADIENT_OPACITY)) return base;
     uint fetch_before = n_fetch - 1u;  // the sample's own fetch counts toward its shading cost
@@ -90,8 +92,10 @@ vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, out vec3 g, out
     if (directional_mode()) {
         if (LIGHTING) color = shade_directional(base, p, s, pw, v);
     } else {
-        g = estimate_gradient(p, s);
-        have_g = true;
+        if (!have_g) {
+            g = estimate_gradient(p, s);
+            have_g = true;
+        }
         float m = length(g);
         if (GRADIENT_OPACITY) alpha *= gradient_opacity(m);
         // RGBA8 gradients keep no magnitude: only an all-zero gradient (stored as 0.5) is gated.
@@ -155,8 +159,8 @@ void composite_iso(inout vec4 acc, inout uint hit_mask, vec3 ro, vec3 rd, float 
         vec3 p = ro + t_hit[best] * rd;
         vec4 s = fetch_sample(p);
         vec4 c = P.iso_color[best];
-        vec3 g;
-        bool have_g;
+        vec3 g = vec3(0.0);
+        bool have_g = false;
         vec3 rgb = shade(c.rgb, c.a, p, s, v, g, have_g);
         composite(acc, rgb, c.a);
         record_aov(p, s, g, have_g);
@@ -246,11 +250,23 @@ vec4 march_composite(vec3 ro, vec3 rd, float t0, float t_end, float step, vec3 v
         }
         u_prev = s.w;
         if (RENDER_MODE == RENDER_DVR) {
-            vec4 c = classify(s.w);
+            vec3 g = vec3(0.0);
+            bool have_g = false;
+            vec4 c;
+            if (TF2D) {
+                // Classified by (u, |grad u|): the gradient of every event sample is needed here,
+                // and shading below reuses it. The event intervals and the bricks come from the
+                // largest opacity over all rows, so this stays outside the fetch loop.
+                uint fetch_before = n_fetch;
+                g = estimate_gradient(p, s);
+                have_g = true;
+                n_shaded_fetch += n_fetch - fetch_before;
+                c = classify2d(s.w, length(g));
+            } else {
+                c = classify(s.w);
+            }
             float a = c.a;
             if (a >= ALPHA_EPS) {
-                vec3 g;
-                bool have_g;
                 vec3 rgb = shade(c.rgb, a, p, s, v, g, have_g);
                 composite(acc, rgb, correct_opacity(a, step));
                 if (acc.a >= 0.5) record_aov(p, s, g, have_g);

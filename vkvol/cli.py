@@ -137,6 +137,19 @@ def add_scene_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--opacity", metavar="X:A,...",
                    help="opacity points x:a (x in the window, 0..1), e.g. 0:0,0.3:0,0.5:0.8,1:1; "
                         "replaces the opacity of --tf or --cmap")
+    tf2d = g.add_mutually_exclusive_group()
+    tf2d.add_argument("--tf2d", metavar="FILE.png|FILE.exr",
+                      help="2D transfer function over (value, gradient magnitude) painted as an RGBA "
+                           "image: columns the window 0..1 left to right, rows |grad u| from 0 at the "
+                           "bottom to --tf2d-max at the top; colour sRGB-decoded for 8/16-bit files, "
+                           "alpha (opacity per voxel) as stored; replaces --tf for DVR samples")
+    tf2d.add_argument("--tf2d-box", action="append", metavar="U0,U1,M0,M1:R,G,B,A",
+                      help="repeatable: a 2D transfer function of boxes over u (window 0..1) and "
+                           "|grad u| (window widths per voxel), later boxes over earlier ones, "
+                           "e.g. 0,1,0.05,10:1,0.9,0.8,0.3 keeps only edges")
+    g.add_argument("--tf2d-max", type=float, metavar="M",
+                   help="|grad u| of the top row of --tf2d / the table of --tf2d-box (default: the "
+                        "99th percentile of the volume's |grad u|)")
     g.add_argument("--range", type=Numbers(2, float, "--range"), metavar="LO,HI",
                    help="value window the TF spans (default: the TF's domain, else the data range)")
     g.add_argument("--auto", action="store_true",

@@ -31,6 +31,7 @@ ALTERNATIVES = (
     (("range",), ("auto",)),
     (("camera_pos", "camera_target"), ("azimuth", "elevation", "zoom")),
     (("lights",), ("light", "fill")),
+    (("tf2d",), ("tf2d_box",)),
 )
 # A frame-number pattern in an output file name: %d, %3d or %03d.
 _FRAME_NUMBER = re.compile(r"%\d*d")
@@ -125,6 +126,20 @@ def make_tf(args):
     return TransferFunction(tf.color_points, opacity, tf.domain, tf.color_space, tf.name)
 
 
+def make_tf2d(args):
+    """The 2D TF of --tf2d or --tf2d-box (with --tf2d-max), or None."""
+    from .transfer import TransferFunction2D, parse_box
+    if args.tf2d and args.tf2d_box:
+        raise VkvolError("both --tf2d and --tf2d-box are set; a scene takes one of tf2d and tf2d_box")
+    if args.tf2d:
+        return TransferFunction2D.from_image(os.path.expanduser(args.tf2d), args.tf2d_max)
+    if args.tf2d_box:
+        return TransferFunction2D.from_boxes([parse_box(b) for b in args.tf2d_box], args.tf2d_max)
+    if args.tf2d_max is not None:
+        raise VkvolError("--tf2d-max needs --tf2d or --tf2d-box")
+    return None
+
+
 def value_range(args, volume: Volume):
     """--range, else with --auto the histogram's window, else None (the renderer's default)."""
     if args.range is None and args.auto:
@@ -153,7 +168,7 @@ def render_kwargs(args, volume: Volume) -> dict:
     return dict(camera=make_camera(args, volume), tf=make_tf(args), mode=args.mode,
                 step=args.step, gradient=args.gradient, shading=shading, lights=make_lights(args), iso=iso,
                 value_range=value_range(args, volume), jitter=not args.no_jitter, seed=args.seed,
-                ert=args.ert, env=env, gradient_of=args.gradient_of,
+                ert=args.ert, env=env, gradient_of=args.gradient_of, tf2d=make_tf2d(args),
                 gradient_opacity=parse_pairs(args.gradient_opacity, "--gradient-opacity")
                 if args.gradient_opacity else None)
 
@@ -165,6 +180,8 @@ def _is_path(key: str, value: str) -> bool:
     if key == "tf":
         from .transfer import PRESETS
         return value.strip().lower() not in PRESETS
+    if key == "tf2d":
+        return True
     if key == "env":
         from .envmap import BUILTINS
         return value not in BUILTINS

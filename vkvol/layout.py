@@ -129,6 +129,7 @@ RENDER_PARAMS = Struct("RenderParams", [
     Field("bricks", "ivec4", doc="brick-grid counts x, y, z (empty-space skipping)"),
     Field("rect", "ivec4", doc="pixels [x0, x1) x [y0, y1) the dispatch covers: x0, y0, x1, y1"),
     Field("tiles", "ivec4", doc="workgroup rows, row stride: dispatch row r renders row r * stride % rows"),
+    Field("tf2d", "vec4", doc="2D TF: |grad u| of its top row (m_max), -, -, -"),
 ], doc="Everything one frame of raycast.comp needs; one readonly storage buffer.")
 
 GRADIENT_PARAMS = Struct("GradientParams", [
@@ -254,6 +255,7 @@ RAYCAST = ShaderLayout("raycast", (
     Binding("ENV_IRRADIANCE", 8, Kind.SAMPLED),
     Binding("ENV_REFLECTION", 9, Kind.SAMPLED),
     Binding("BRICKS", 10, Kind.STORAGE_BUFFER),
+    Binding("TF2D", 11, Kind.SAMPLED),
 ))
 
 PRECOMPUTE = ShaderLayout("precompute", (
@@ -301,6 +303,7 @@ SPEC = {
     "ISO": (11, 0),              # iso surfaces present (their count is RenderParams.flags.z)
     "SKIP": (12, 0),             # empty-space skipping through the BRICKS grid (DVR and iso)
     "SPECULAR_POWER": (13, 0),   # integer shininess 1..MAX_INT_SHININESS, raised by squaring; 0: pow()
+    "TF2D": (14, 0),             # DVR samples classified by (u, |grad u|) through the TF2D image
 }
 
 MAX_INT_SHININESS = 256
@@ -308,6 +311,10 @@ MAX_INT_SHININESS = 256
 # The TF texture: row 0 holds the RGBA transfer function, row 1 the gradient-opacity curve (in r).
 TF_WIDTH = 256
 TF_ROWS = 2
+# The 2D TF texture: TF2D_WIDTH columns over u in [0, 1], TF2D_ROWS rows over |grad u| in
+# [0, RenderParams.tf2d.x], row 0 at |grad u| = 0.
+TF2D_WIDTH = 256
+TF2D_ROWS = 64
 
 # A DVR sample whose classified opacity is below this costs one fetch and nothing else; the host
 # uses the same bound to find empty bricks and the u intervals that need classifying.
@@ -344,7 +351,8 @@ def glsl_header() -> str:
            "#ifndef VKVOL_LAYOUT_GLSL", "#define VKVOL_LAYOUT_GLSL", "",
            f"#define SET_MAIN {SET_MAIN}", f"#define MAX_LIGHTS {MAX_LIGHTS}",
            f"#define MAX_ISO {MAX_ISO}", f"#define TF_WIDTH {TF_WIDTH}",
-           f"#define TF_ROWS {TF_ROWS}", f"#define N_COUNTERS {N_COUNTERS}",
+           f"#define TF_ROWS {TF_ROWS}", f"#define TF2D_WIDTH {TF2D_WIDTH}",
+           f"#define TF2D_ROWS {TF2D_ROWS}", f"#define N_COUNTERS {N_COUNTERS}",
            f"#define ALPHA_EPS {ALPHA_EPS!r}", f"#define BRICK_SIZE {BRICK_SIZE}",
            f"#define BRICK_OCCUPIED {BRICK_OCCUPIED!r}", ""]
     for layout in SHADER_LAYOUTS:

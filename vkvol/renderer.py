@@ -414,11 +414,15 @@ class Renderer:
         self.sampler = gpu.Sampler(ctx, linear=True, max_lod=16.0)
         self.tf_image = gpu.Image(ctx, (layout.TF_WIDTH, layout.TF_ROWS, 1), "rgba32f", gpu.SAMPLED)
         self._tf_bytes = b""
+        self.tf2d_image = None  # created on the first render with a 2D TF
+        self._tf2d_bytes = b""
         # Bindings a variant does not read still need something bound: 1-texel dummies.
         self.dummy3d = gpu.Image(ctx, (1, 1, 1), "rgba8", gpu.SAMPLED, view="3d")
         self.dummy3d.upload(self.submitter, [np.zeros((1, 1, 1, 4), np.uint8)])
         self.dummy_storage = gpu.Image(ctx, (1, 1, 1), "rgba32f", gpu.STORAGE)
         gpu.prepare_storage(self.submitter, self.dummy_storage)
+        self.dummy2d = gpu.Image(ctx, (1, 1, 1), "rgba8", gpu.SAMPLED)
+        self.dummy2d.upload(self.submitter, [np.zeros((1, 1, 4), np.uint8)])
         self.dummy_cube = gpu.Image(ctx, (1, 1, 1), "rgba16f", gpu.SAMPLED, view="cube")
         self.dummy_cube.upload(self.submitter, [np.zeros((6, 1, 1, 4), np.float16)])
         # The BRICKS grid of the volume being rendered: one buffer owned by the renderer, grown
@@ -476,6 +480,15 @@ class Renderer:
         if raw != self._tf_bytes:  # re-upload only when the TF changed
             self.tf_image.upload(self.submitter, [data])
             self._tf_bytes = raw
+
+    def _set_tf2d(self, table: np.ndarray) -> None:
+        if self.tf2d_image is None:
+            self.tf2d_image = self._gpu.Image(self.ctx, (layout.TF2D_WIDTH, layout.TF2D_ROWS, 1), "rgba32f",
+                                              self._gpu.SAMPLED)
+        raw = table.tobytes()
+        if raw != self._tf2d_bytes:  # re-upload only when the table changed
+            self.tf2d_image.upload(self.submitter, [table])
+            self._tf2d_bytes = raw
 
     def _gradient_image(self, gv: _GpuVolume, fmt: str):
         if fmt in gv.gradients:
@@ -594,7 +607,7 @@ class Renderer:
                iso: list[Iso] | None = None, value_range=None, jitter: bool = True, seed: int = 0,
                ert: float = 0.99, aov: bool = False, env: Environment | None = None,
                count: bool = False, gradient_of: str = "value", gradient_opacity=None,
-               background=(0.0, 0.0, 0.0), skip_empty: bool = True) -> RenderResult:
+               background=(0.0, 0.0, 0.0), skip_empty: bool = True, tf2d=None) -> RenderResult:
         """Render ``volume`` and return a :class:`RenderResult`.
 
         Parameters
@@ -633,6 +646,13 @@ class Renderer:
         skip_empty : bool
             Empty-space skipping (DVR and iso): rays jump over bricks of the volume where no
             sample can add to the image. The image is the same either way.
+        tf2d : TransferFunction2D, optional
+            Classify DVR samples by (u, |grad u|) instead of by ``tf`` (which still colours iso
+            surfaces without a colour of their own). Every sample whose u can reach a visible
+            opacity in some row gets a gradient estimate (``gradient``, which must estimate a
+            gradient vector: not none, directional or the magnitude-less precomputed), and
+            shading reuses it. A TF without its own ``m_max`` spans the 99th percentile of the
+            volume's central-difference |grad u|.
         """
         wall0 = time.perf_counter()
         from .transfer import TransferFunction, resolve_tf
@@ -668,6 +688,8 @@ class Renderer:
         if gradient_opacity is not None and gmode in DIRECTIONAL_MODES | {GradientMode.NONE}:
             raise VkvolError("gradient-magnitude opacity needs a gradient mode that estimates a gradient")
 
+        if tf2d is not None:
+            self._check_tf2d(tf2d, rmode, gmode, grad_of)
         if not isinstance(tf, TransferFunction):
             tf = resolve_tf("default" if tf is None else str(tf))
         gv = self.upload(volume)
@@ -687,6 +709,15 @@ class Renderer:
             grad_table = np.interp(xs, pts[:, 0], pts[:, 1]).astype(np.float32)
         table = np.asarray(tf.table(layout.TF_WIDTH), dtype=np.float32)
         self._set_tf(table, grad_table)
+        # The opacity over u that decides events and empty bricks: with a 2D TF, the largest
+        # opacity in any row (a bilinear lookup never exceeds its four texels).
+        event_alpha = table[:, 3]
+        m_max = 1.0
+        if tf2d is not None:
+            m_max = tf2d.m_max if tf2d.m_max is not None else gv.gradient_scale() * a
+            table2d = tf2d.table(layout.TF2D_WIDTH, layout.TF2D_ROWS, m_max=m_max)
+            self._set_tf2d(table2d)
+            event_alpha = table2d[..., 3].max(axis=0)
 
         p = layout.render_params()
         eye, right, up, forward = camera.rays_basis(w / h)
@@ -717,10 +748,11 @@ class Renderer:
             p["iso_color"][k][:3] = rgb
             p["iso_color"][k][3] = s.opacity
         p["iso_value"][:] = iso_u.reshape(-1, 4)
-        p["event_lo"], p["event_hi"] = event_intervals(table[:, 3])
+        p["event_lo"], p["event_hi"] = event_intervals(event_alpha)
+        p["tf2d"][0] = m_max
         skip = bool(skip_empty) and rmode in (RenderMode.DVR, RenderMode.ISO)
         if skip:
-            p["bricks"][:3] = self._set_bricks(gv, p, rmode, gmode, table[:, 3], iso_u[:len(iso)])
+            p["bricks"][:3] = self._set_bricks(gv, p, rmode, gmode, event_alpha, iso_u[:len(iso)])
         for k, light in enumerate(lights):
             vec, is_point = light.world_vector(camera)
             p["lights"][k]["position"][:3] = vec
@@ -733,6 +765,7 @@ class Renderer:
         grad_img = self._gradient_image(gv, PRECOMPUTED_FORMAT[gmode]) if gmode in PRECOMPUTED_FORMAT else self.dummy3d
         resources["GRADIENT"] = (grad_img, self.sampler)
         resources["TF"] = (self.tf_image, self.sampler)
+        resources["TF2D"] = (self.tf2d_image if tf2d is not None else self.dummy2d, self.sampler)
         resources["BRICKS"] = (self.bricks,)
         out_img, out_buf = self._output("rgba", (w, h))
         resources["OUTPUT"] = (out_img,)
@@ -772,6 +805,7 @@ class Renderer:
             layout.spec_id("ISO"): 1 if iso else 0,
             layout.spec_id("SKIP"): 1 if skip else 0,
             layout.spec_id("SPECULAR_POWER"): _integer_power(shading.shininess),
+            layout.spec_id("TF2D"): 1 if tf2d is not None else 0,
         }
         pipeline = self.program.pipeline(spec)
         if count:
@@ -807,6 +841,22 @@ class Renderer:
                            "vkvol:device": self.ctx.device_name}
         result.wall_ms = (time.perf_counter() - wall0) * 1e3
         return result
+
+    @staticmethod
+    def _check_tf2d(tf2d, rmode: RenderMode, gmode: GradientMode, grad_of: GradientOf) -> None:
+        from .transfer import TransferFunction2D
+        if not isinstance(tf2d, TransferFunction2D):
+            raise VkvolError(f"tf2d must be a vkvol.transfer.TransferFunction2D, got {type(tf2d).__name__}")
+        if rmode != RenderMode.DVR:
+            raise VkvolError(f"a 2D transfer function classifies DVR samples; use --mode dvr, not "
+                             f"{rmode.name.lower()}")
+        if gmode not in NORMAL_MODES or gmode == GradientMode.PRECOMPUTED:
+            raise VkvolError(f"a 2D transfer function needs the gradient magnitude, and gradient mode "
+                             f"{gmode.name.lower().replace('_', '-')} estimates none; use central, "
+                             "forward, backward, central4 or precomputed16")
+        if grad_of != GradientOf.VALUE:
+            raise VkvolError("a 2D transfer function classifies by the value's gradient; "
+                             "use --gradient-of value")
 
     def _row_stride(self, rows: int) -> int:
         """The workgroup-row permutation stride (see raycast.comp). A CPU driver splits a dispatch

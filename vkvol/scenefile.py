@@ -10,7 +10,7 @@ Conventions:
   repeatable flags (``light = ["headlight", "directional:1,0,0"]``). The flag's own text is
   accepted too (``size = "512x512"``), and so are numbers in a repeatable list (``iso = [0.5]``).
   JSON ``null`` means "not set".
-* Relative paths (``volume``, ``tf``, ``env``) are relative to the scene file's folder.
+* Relative paths (``volume``, ``tf``, ``tf2d``, ``env``) are relative to the scene file's folder.
 * A scene can also be read back from an image vkvol wrote: its ``vkvol:scene`` metadata.
 
 Which keys exist and what type each has is not written down here: :func:`fields_from_parser`

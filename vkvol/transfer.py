@@ -679,6 +679,194 @@ def auto_window(data: np.ndarray, bins: int = 256) -> tuple[float, float]:
 
 
 # ----------------------------------------------------------------------------------------------
+# 2D transfer functions over (u, |grad u|)
+
+
+def _resample_axis(table: np.ndarray, n: int, axis: int) -> np.ndarray:
+    """Linear resampling of ``table`` along ``axis`` from its own even grid over [0, 1] to ``n``
+    even points over [0, 1]; a single sample stays constant."""
+    k = table.shape[axis]
+    if k == n:
+        return table
+    if k == 1:
+        return np.repeat(table, n, axis=axis)
+    x = np.linspace(0.0, 1.0, n) * (k - 1)
+    i0 = np.clip(np.floor(x).astype(np.int64), 0, k - 2)
+    f = (x - i0).reshape([-1 if d == axis else 1 for d in range(table.ndim)])
+    return np.take(table, i0, axis=axis) * (1.0 - f) + np.take(table, i0 + 1, axis=axis) * f
+
+
+def _check_m_max(m_max, label: str):
+    if m_max is None:
+        return None
+    try:
+        m = float(m_max)
+    except (TypeError, ValueError):
+        raise VkvolError(f"{label}: gradient-magnitude maximum must be a number, got {m_max!r}") from None
+    if not (np.isfinite(m) and m > 0):
+        raise VkvolError(f"{label}: gradient-magnitude maximum must be positive and finite, got {m_max!r}")
+    return m
+
+
+class TransferFunction2D:
+    """A 2D transfer function over the windowed value u and the gradient magnitude m = |grad u|
+    (the classification of Kniss et al.; VTK's and ParaView's 2D transfer functions).
+
+    The gradient magnitude is in the renderer's gradient units: the gradient of u (the value
+    mapped through the window, 0 at its low end and 1 at its high end) per min-spacing voxel,
+    as ``glsl/include/gradients.glsl`` estimates it; a ramp rising by one window width over ten
+    voxels has m = 0.1. The table spans m in [0, m_max]; samples with a larger m classify as
+    the top row. Entries are straight RGB and opacity per voxel length, in [0, 1], interpolated
+    bilinearly by the GPU.
+
+    Build one with :meth:`from_image` or :meth:`from_boxes`; :meth:`table` samples it.
+
+    Parameters
+    ----------
+    rgba : array_like, shape (nm, nu, 4), optional
+        Samples at ``u = i / (nu - 1)`` (columns) and ``m = j / (nm - 1) * m_max`` (rows, row 0
+        at m = 0).
+    boxes : list of (u0, u1, m0, m1, (r, g, b, a)), optional
+        Rectangles, later ones painted over earlier ones; m in gradient units (not relative
+        to m_max). Exactly one of ``rgba`` and ``boxes`` is given.
+    m_max : float or None
+        The m of the top row. None: the renderer picks the 99th percentile of the volume's
+        central-difference |grad u| (see :func:`vkvol.renderer.gradient_scale`).
+    name : str
+        Shown in messages.
+    """
+
+    def __init__(self, rgba=None, boxes=None, m_max=None, name: str = "custom"):
+        if (rgba is None) == (boxes is None):
+            raise VkvolError(f"2D transfer function '{name}': give either a table or boxes")
+        self.name = name
+        self.m_max = _check_m_max(m_max, f"2D transfer function '{name}'")
+        self.rgba = None
+        self.boxes = None
+        if rgba is not None:
+            arr = np.asarray(rgba, dtype=np.float64)
+            if arr.ndim != 3 or arr.shape[2] != 4 or min(arr.shape[:2]) < 1:
+                raise VkvolError(f"2D transfer function '{name}': the table must have shape "
+                                 f"(rows, columns, 4), got {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise VkvolError(f"2D transfer function '{name}': the table holds NaN or infinite values")
+            self.rgba = np.clip(arr, 0.0, 1.0)
+        else:
+            self.boxes = [self._check_box(b, k) for k, b in enumerate(boxes)]
+            if not self.boxes:
+                raise VkvolError(f"2D transfer function '{name}': no boxes given")
+
+    def _check_box(self, box, k: int):
+        hint = "a box is (u0, u1, m0, m1, (r, g, b, a)) with u0 <= u1, 0 <= m0 <= m1 and r, g, b, a in [0, 1]"
+        try:
+            u0, u1, m0, m1, color = box
+            u0, u1, m0, m1 = (float(v) for v in (u0, u1, m0, m1))
+            color = tuple(float(c) for c in color)
+        except (TypeError, ValueError):
+            raise VkvolError(f"2D transfer function '{self.name}': box {k + 1} is {box!r}; {hint}") from None
+        values = (u0, u1, m0, m1) + color
+        if (len(color) != 4 or not all(np.isfinite(v) for v in values) or u0 > u1 or m0 > m1
+                or m0 < 0 or min(color) < 0 or max(color) > 1):
+            raise VkvolError(f"2D transfer function '{self.name}': box {k + 1} is {box!r}; {hint}")
+        return u0, u1, m0, m1, color
+
+    @classmethod
+    def from_image(cls, image, m_max=None, name: str | None = None) -> "TransferFunction2D":
+        """A 2D TF painted as an image: columns are u from 0 (left) to 1 (right), rows the
+        gradient magnitude from 0 at the BOTTOM row to ``m_max`` at the top.
+
+        Parameters
+        ----------
+        image : str, os.PathLike or array_like (h, w, 4)
+            A file any reader of :func:`vkvol.imageio.read_image` opens (PNG, EXR, TIFF, ...)
+            or an array in the image's own row order (row 0 at the top). Pixels are straight
+            RGB and opacity per voxel length. 8-bit and 16-bit files are sRGB-decoded to linear
+            colour (unless they declare a linear colour space); alpha is taken as stored, not
+            decoded. Float files (EXR) are taken as stored. Two-channel images are grey + alpha.
+        m_max : float or None
+            Gradient magnitude of the top row (see the class docstring); None: chosen by the
+            renderer.
+        """
+        if isinstance(image, (str, os.PathLike)):
+            from .imageio import read_image
+            label = str(image)
+            pixels = read_image(image)
+        else:
+            label = "array"
+            pixels = np.asarray(image, dtype=np.float64)
+        if pixels.ndim == 3 and pixels.shape[2] == 2:
+            pixels = pixels[:, :, [0, 0, 0, 1]]
+        if pixels.ndim != 3 or pixels.shape[2] != 4:
+            raise VkvolError(f"2D transfer function {label}: needs an RGBA (or grey + alpha) image, "
+                             f"got shape {np.shape(pixels)}; the alpha channel is the opacity")
+        return cls(rgba=np.asarray(pixels)[::-1], m_max=m_max, name=name or label)
+
+    @classmethod
+    def from_boxes(cls, boxes, m_max=None, name: str = "boxes") -> "TransferFunction2D":
+        """A 2D TF of constant-colour rectangles ``(u0, u1, m0, m1, (r, g, b, a))``, u in the
+        window and m in gradient units, later boxes painted over earlier ones; transparent
+        black elsewhere. A table sample lies in a box when ``u0 <= u <= u1`` and
+        ``m0 <= m <= m1``; an m1 at or above ``m_max`` reaches the top row, so every larger
+        magnitude too."""
+        return cls(boxes=list(boxes), m_max=m_max, name=name)
+
+    def table(self, nu: int = 256, nm: int = 64, m_max=None) -> np.ndarray:
+        """Sample the 2D TF for the GPU.
+
+        Parameters
+        ----------
+        nu, nm : int
+            Columns (u = i / (nu - 1)) and rows (m = j / (nm - 1) * m_max), each at least 2.
+        m_max : float, optional
+            Overrides the TF's own ``m_max`` (needed when that is None).
+
+        Returns
+        -------
+        numpy.ndarray, float32, shape (nm, nu, 4)
+            Straight RGB and opacity per voxel length; row 0 at m = 0.
+        """
+        for n, what in ((nu, "nu"), (nm, "nm")):
+            if int(n) != n or n < 2:
+                raise VkvolError(f"2D transfer function table {what} must be an integer >= 2, got {n!r}")
+        nu, nm = int(nu), int(nm)
+        if self.rgba is not None:
+            return _resample_axis(_resample_axis(self.rgba, nm, 0), nu, 1).astype(np.float32)
+        top = _check_m_max(m_max, f"2D transfer function '{self.name}'") or self.m_max
+        if top is None:
+            raise VkvolError(f"2D transfer function '{self.name}': boxes need m_max to be tabulated")
+        u = np.linspace(0.0, 1.0, nu)
+        m = np.linspace(0.0, top, nm)
+        out = np.zeros((nm, nu, 4), np.float32)
+        for u0, u1, m0, m1, color in self.boxes:
+            rows = (m >= m0) & (m <= m1)
+            cols = (u >= u0) & (u <= u1)
+            out[np.ix_(rows, cols)] = color
+        return out
+
+
+def parse_box(text: str) -> tuple:
+    """Parse a 2D TF box written ``"u0,u1,m0,m1:r,g,b,a"`` (the CLI's --tf2d-box).
+
+    Returns
+    -------
+    (u0, u1, m0, m1, (r, g, b, a))
+    """
+    hint = ("write it as u0,u1,m0,m1:r,g,b,a with u0 <= u1, 0 <= m0 <= m1 (gradient units) and "
+            "r,g,b,a in [0, 1], e.g. 0.3,0.7,0.05,1:1,0.9,0.8,0.5")
+    try:
+        ranges, color = str(text).split(":")
+        u0, u1, m0, m1 = (float(v) for v in ranges.split(","))
+        r, g, b, a = (float(v) for v in color.split(","))
+    except ValueError:
+        raise VkvolError(f"--tf2d-box '{text}': cannot read it; {hint}") from None
+    box = (u0, u1, m0, m1, (r, g, b, a))
+    values = box[:4] + box[4]
+    if not all(np.isfinite(v) for v in values) or u0 > u1 or m0 > m1 or m0 < 0 or min(box[4]) < 0 or max(box[4]) > 1:
+        raise VkvolError(f"--tf2d-box '{text}': out of range; {hint}")
+    return box
+
+
+# ----------------------------------------------------------------------------------------------
 
 class PresetSpec(NamedTuple):
     """A built-in TF: its points and what it is for."""

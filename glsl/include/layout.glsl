@@ -7,6 +7,8 @@
 #define MAX_ISO 8
 #define TF_WIDTH 256
 #define TF_ROWS 2
+#define TF2D_WIDTH 256
+#define TF2D_ROWS 64
 #define N_COUNTERS 8
 #define ALPHA_EPS 1e-05
 #define BRICK_SIZE 8
@@ -24,6 +26,7 @@
 #define BINDING_ENV_IRRADIANCE 8
 #define BINDING_ENV_REFLECTION 9
 #define BINDING_BRICKS 10
+#define BINDING_TF2D 11
 
 // bindings of precompute
 #define BINDING_GP_PARAMS 0
@@ -62,6 +65,7 @@
 #define SPEC_ISO 11
 #define SPEC_SKIP 12
 #define SPEC_SPECULAR_POWER 13
+#define SPEC_TF2D 14
 
 #define RENDER_DVR 0
 #define RENDER_MIP 1
@@ -126,6 +130,7 @@ struct RenderParams {
     ivec4 bricks;  // offset 896  // brick-grid counts x, y, z (empty-space skipping)
     ivec4 rect;  // offset 912  // pixels [x0, x1) x [y0, y1) the dispatch covers: x0, y0, x1, y1
     ivec4 tiles;  // offset 928  // workgroup rows, row stride: dispatch row r renders row r * stride % rows
+    vec4 tf2d;  // offset 944  // 2D TF: |grad u| of its top row (m_max), -, -, -
 };
 
 // precompute_gradients.comp: central differences of the value image.
