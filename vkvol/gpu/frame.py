@@ -15,6 +15,16 @@ _HOST = vk.VK_PIPELINE_STAGE_HOST_BIT
 _GENERAL = vk.VK_IMAGE_LAYOUT_GENERAL
 
 
+def _timed_dispatch(cmd, pipeline, dset: DescriptorSet, groups, timestamps: Timestamps | None) -> None:
+    """Bind the set and dispatch, between timestamps 0 and 1 when a query pool is given."""
+    dset.bind(cmd)
+    if timestamps is not None:
+        timestamps.write(cmd, 0)
+    dispatch(cmd, pipeline, groups)
+    if timestamps is not None:
+        timestamps.write(cmd, 1)
+
+
 def run_to_host(submitter: Submitter, pipeline, dset: DescriptorSet, groups, *,
                 images: list[tuple[Image, Buffer]], buffers: list[Buffer] = (),
                 timestamps: Timestamps | None = None, clear=None) -> None:
@@ -38,12 +48,7 @@ def run_to_host(submitter: Submitter, pipeline, dset: DescriptorSet, groups, *,
                 # previous frame's transfer read -> this frame's shader write
                 image.transition(cmd, _GENERAL, vk.VK_ACCESS_TRANSFER_READ_BIT, vk.VK_ACCESS_SHADER_WRITE_BIT,
                                  _TRANSFER, _COMPUTE)
-        dset.bind(cmd)
-        if timestamps is not None:
-            timestamps.write(cmd, 0)
-        dispatch(cmd, pipeline, groups)
-        if timestamps is not None:
-            timestamps.write(cmd, 1)
+        _timed_dispatch(cmd, pipeline, dset, groups, timestamps)
         for image, buffer in images:
             # shader write -> transfer read of the finished image
             image.transition(cmd, vk.VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, vk.VK_ACCESS_SHADER_WRITE_BIT,
@@ -67,12 +72,7 @@ def run_to_image(submitter: Submitter, pipeline, dset: DescriptorSet, groups, ta
         # nothing to wait for; undefined -> general for the shader's writes
         target.transition(cmd, _GENERAL, 0, vk.VK_ACCESS_SHADER_WRITE_BIT,
                           vk.VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, _COMPUTE)
-        dset.bind(cmd)
-        if timestamps is not None:
-            timestamps.write(cmd, 0)
-        dispatch(cmd, pipeline, groups)
-        if timestamps is not None:
-            timestamps.write(cmd, 1)
+        _timed_dispatch(cmd, pipeline, dset, groups, timestamps)
         # shader write -> later passes' sampled reads
         target.transition(cmd, vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, vk.VK_ACCESS_SHADER_WRITE_BIT,
                           vk.VK_ACCESS_SHADER_READ_BIT, _COMPUTE, _COMPUTE)
