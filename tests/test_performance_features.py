@@ -11,7 +11,8 @@ import pytest
 import vkvol
 from vkvol import Camera, Iso, TransferFunction, layout
 from vkvol import renderer as vr
-from vkvol.renderer import default_camera, empty_radius, event_intervals, screen_rect
+from vkvol.renderer import default_camera
+from vkvol.skipping import empty_radius, event_intervals, screen_rect
 
 ISO_LIKE = TransferFunction.preset("iso-like")
 

@@ -19,6 +19,8 @@ from . import layout
 from .errors import VkvolError
 from .layout import GradientMode, GradientOf, RenderMode, SpecularModel
 from .scene import Camera, Iso, Light, Shading
+from .skipping import STORED_QUANTUM, brick_values, event_intervals, screen_rect
+from .upload import Upload, gradient_scale
 from .volume import Volume
 
 GRADIENT_MODES = {m.name.lower().replace("_", "-"): m for m in GradientMode}
@@ -31,183 +33,11 @@ PRECOMPUTED_FORMAT = {GradientMode.PRECOMPUTED: "rgba8", GradientMode.PRECOMPUTE
 MAX_IMAGE_SIDE = 16384
 
 
-@dataclass
-class Upload:
-    """How a volume's dtype is stored on the GPU: format, host conversion, texel -> value map.
-
-    The sampled texel ``t`` relates to the data value ``v`` by ``v = t * scale + offset``.
-    """
-
-    fmt: str
-    scale: float
-    offset: float
-
-    @staticmethod
-    def choose(data: np.ndarray, precision: str = "auto") -> "Upload":
-        dt = data.dtype
-        # 8-bit data goes into R16 UNORM (v * 257, exact): lavapipe filters R8 to 8-bit results,
-        # which makes gradients staircase, and samples R16 faster than R8 anyway.
-        if dt == np.uint8:
-            return Upload("r16", 255.0, 0.0)
-        if dt == np.int8:
-            return Upload("r16", 255.0, -128.0)
-        if dt == np.uint16:
-            return Upload("r16", 65535.0, 0.0)
-        if dt == np.int16:  # CT in HU: shifted into UNORM, range kept exactly
-            return Upload("r16", 65535.0, -32768.0)
-        if dt.kind in "iu":
-            lo, hi = float(data.min()), float(data.max())
-            if hi - lo <= 65535:  # 32-bit integers of 16-bit range: shift losslessly
-                return Upload("r16", 65535.0, lo)
-            return Upload("r32f", 1.0, 0.0)
-        return Upload("r16f" if precision == "half" else "r32f", 1.0, 0.0)
-
-    def texels(self, data: np.ndarray) -> np.ndarray:
-        if self.fmt == "r16":
-            if data.dtype == np.uint16:
-                return data
-            if data.dtype.itemsize == 1:  # 8-bit: t = (v - offset) * 257 / 65535 = (v - offset) / 255
-                return ((data.astype(np.int32) - int(self.offset)) * 257).astype(np.uint16)
-            return (data.astype(np.int64) - int(self.offset)).astype(np.uint16)
-        return data.astype(np.float16 if self.fmt == "r16f" else np.float32, copy=False)
-
-    def texel_of(self, value: float) -> float:
-        return (value - self.offset) / self.scale
-
-
-def gradient_scale(volume: Volume, percentile: float = 99.0, max_samples: int = 1 << 18) -> float:
-    """A high percentile of the central-difference |grad v| (data units per min-spacing voxel)
-    over voxels with a non-zero gradient: the divisor that makes directional derivatives
-    comparable to unit-normal dot products. Estimated from a deterministic subset of voxels."""
-    d = volume.data
-    nz, ny, nx = d.shape
-    rng = np.random.default_rng(0)
-    n = min(max_samples, d.size)
-    idx = [rng.integers(0, s, n) for s in (nz, ny, nx)]
-    scale = min(volume.spacing) / np.asarray(volume.spacing)[::-1]  # z, y, x order
-    comps = []
-    for axis, s in enumerate((nz, ny, nx)):
-        hi = [i.copy() for i in idx]
-        lo = [i.copy() for i in idx]
-        hi[axis] = np.minimum(hi[axis] + 1, s - 1)
-        lo[axis] = np.maximum(lo[axis] - 1, 0)
-        comps.append((d[tuple(hi)].astype(np.float64) - d[tuple(lo)]) * 0.5 * scale[axis])
-    mag = np.sqrt(sum(c * c for c in comps))
-    mag = mag[mag > 0]
-    return float(np.percentile(mag, percentile)) if mag.size else 1.0
-
-
-# Rounding allowance (relative) between the host's u of a texel and the shader's u of a filtered
-# sample; and, in TF rows, between the shader's clamp(u) * (TF_WIDTH - 1) and the host's.
-_U_ROUNDING = 1e-5
-_ROW_ROUNDING = 1e-3
-# Quantization of the stored value in the precomputed-gradient images, in stored-alpha units:
-# RGBA8 rounds to 1/255 (and lavapipe filters it at 8 bits), RGBA16F keeps 11 significant bits.
-_STORED_QUANTUM = {GradientMode.PRECOMPUTED: 2.0 / 255.0, GradientMode.PRECOMPUTED16: 2.0 ** -10}
-_BIG = 3.0e38  # "infinite" for the shader's float compares
-
-
 def _integer_power(shininess: float) -> int:
     """The SPECULAR_POWER constant: the shininess when it is a whole number the shader can raise
     by squaring, else 0 (pow())."""
     s = float(shininess)
     return int(s) if s.is_integer() and 1 <= s <= layout.MAX_INT_SHININESS else 0
-
-
-def visible_segments(alpha: np.ndarray) -> np.ndarray:
-    """Which segments between neighbouring TF rows can classify to an opacity >= ALPHA_EPS.
-
-    The GPU interpolates linearly between rows, so a sample between rows i and i + 1 has an
-    opacity between theirs: segment i can reach the bound only if one of its rows does.
-    """
-    a = np.asarray(alpha, dtype=np.float64)
-    return np.maximum(a[:-1], a[1:]) >= layout.ALPHA_EPS
-
-
-def event_intervals(alpha: np.ndarray, n: int = 4) -> tuple[np.ndarray, np.ndarray]:
-    """At most ``n`` u intervals ``[lo, hi]`` outside which the TF opacity is below ALPHA_EPS.
-
-    Runs of visible segments become intervals; beyond ``n`` runs the closest ones are merged
-    (a superset costs speed, never correctness: the shader classifies every sample inside).
-    Intervals reaching the first or last row extend to -/+infinity, as the GPU clamps u.
-    Unused slots are empty (lo > hi).
-    """
-    seg = visible_segments(alpha)
-    rows = len(seg)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], seg.astype(np.int8), [0]])))
-    runs = [[int(a), int(b)] for a, b in zip(edges[0::2], edges[1::2])]  # segments [a, b)
-    while len(runs) > n:
-        gaps = [runs[i + 1][0] - runs[i][1] for i in range(len(runs) - 1)]
-        i = int(np.argmin(gaps))
-        runs[i:i + 2] = [[runs[i][0], runs[i + 1][1]]]
-    lo = np.full(n, _BIG, np.float32)
-    hi = np.full(n, -_BIG, np.float32)
-    for i, (a, b) in enumerate(runs):
-        lo[i] = -_BIG if a == 0 else (a - _ROW_ROUNDING) / rows
-        hi[i] = _BIG if b == rows else (b + _ROW_ROUNDING) / rows
-    return lo, hi
-
-
-def brick_values(ranges: np.ndarray, u_scale: float, u_offset: float, margin: float,
-                 alpha: np.ndarray | None = None, iso_u=()) -> np.ndarray:
-    """The BRICKS buffer (see layout.py) for bricks of texel range ``ranges`` (..., 2).
-
-    ``u = t * u_scale + u_offset`` maps texels to u; each brick's u range is widened by
-    ``margin`` plus rounding. A brick is occupied when ``alpha`` (the TF table's opacity column;
-    None in iso mode) has a visible segment among the rows the range touches, or an iso value in
-    ``iso_u`` lies in the range. Bricks whose range is not finite (or beyond +-1e37) are
-    occupied.
-    """
-    t0, t1 = ranges[..., 0].astype(np.float64), ranges[..., 1].astype(np.float64)
-    with np.errstate(invalid="ignore", over="ignore"):
-        u0, u1 = t0 * u_scale + u_offset, t1 * u_scale + u_offset
-        bad = ~((np.abs(u0) <= 1e37) & (np.abs(u1) <= 1e37))
-    u0, u1 = np.where(bad, 0.0, u0), np.where(bad, 0.0, u1)
-    m = margin + _U_ROUNDING * (1.0 + np.maximum(np.abs(u0), np.abs(u1)))
-    lo, hi = u0 - m, u1 + m
-    occupied = bad
-    if alpha is not None:
-        seg = visible_segments(alpha)
-        rows = len(seg)
-        counts = np.concatenate([[0], np.cumsum(seg)])
-        j0 = np.clip(np.floor(np.clip(lo, 0, 1) * rows - _ROW_ROUNDING), 0, rows - 1).astype(np.int64)
-        j1 = np.clip(np.floor(np.clip(hi, 0, 1) * rows + _ROW_ROUNDING), 0, rows - 1).astype(np.int64)
-        occupied = occupied | (counts[j1 + 1] > counts[j0])
-    for v in iso_u:
-        occupied = occupied | ((lo <= v) & (v <= hi))
-    out = np.empty(ranges.shape[:-1] + (2,), np.float32)
-    # u0 is on the same side of every iso value as the whole (empty) brick
-    out[..., 0] = np.where(occupied, layout.BRICK_OCCUPIED_VALUE, u0)
-    out[..., 1] = empty_radius(~occupied)
-    return out
-
-
-def empty_radius(empty: np.ndarray) -> np.ndarray:
-    """For each brick, the largest r such that every brick within Chebyshev distance r of it is
-    empty (bricks outside the grid count as empty: no ray samples there); -1 where occupied.
-
-    A ray in such a brick may jump to the exit of that cube of bricks. Iso values: all samples
-    in the cube lie on one side of each iso value, since the field is continuous and a crossing
-    would make its brick occupied.
-    """
-    radius = np.full(empty.shape, -1, np.int32)
-    cur = empty.copy()
-    r = 0
-    while cur.any():
-        radius[cur] = r
-        for axis in range(cur.ndim):  # erode by one brick: a 3x3x3 cube, as three 1D passes
-            nxt = cur.copy()
-            lo = [slice(None)] * cur.ndim
-            hi = [slice(None)] * cur.ndim
-            lo[axis], hi[axis] = slice(0, -1), slice(1, None)
-            nxt[tuple(lo)] &= cur[tuple(hi)]
-            nxt[tuple(hi)] &= cur[tuple(lo)]
-            cur = nxt
-        r += 1
-        if r > max(empty.shape):  # all empty: the cube covers the grid
-            radius[cur] = r
-            break
-    return radius
 
 
 class _GpuVolume:
@@ -314,26 +144,6 @@ def _resolve_mode(table: dict, name, what: str):
     if key not in table:
         raise VkvolError(f"unknown {what} {name!r}; choose one of {', '.join(table)}")
     return table[key]
-
-
-def screen_rect(camera: Camera, box_min, box_max, size: tuple[int, int]) -> tuple[int, int, int, int]:
-    """Pixels ``(x0, y0, x1, y1)`` (half-open) that hold every ray which can meet the box: the
-    bounding rectangle of its projected corners, one pixel wider for rounding; the whole image
-    when a corner lies behind a perspective camera."""
-    w, h = size
-    eye, right, up, forward = camera.rays_basis(w / h)
-    corners = np.array([[(box_min, box_max)[i >> k & 1][k] for k in range(3)] for i in range(8)], float)
-    d = corners - eye
-    depth = d @ forward if not camera.orthographic else np.ones(8)
-    if np.any(depth <= 1e-6 * max(1.0, float(np.linalg.norm(d, axis=1).max()))):
-        return 0, 0, w, h
-    x = (d @ right) / (right @ right) / depth
-    y = (d @ up) / (up @ up) / depth
-    px = (x + 1.0) * 0.5 * w - 0.5  # pixel whose centre the ray through x passes
-    py = (1.0 - y) * 0.5 * h - 0.5
-    x0, x1 = int(np.clip(np.floor(px.min()) - 1, 0, w)), int(np.clip(np.ceil(px.max()) + 2, 0, w))
-    y0, y1 = int(np.clip(np.floor(py.min()) - 1, 0, h)), int(np.clip(np.ceil(py.max()) + 2, 0, h))
-    return x0, y0, max(x1, x0), max(y1, y0)
 
 
 def parse_size(size) -> tuple[int, int]:
@@ -560,7 +370,7 @@ class Renderer:
         grid = (ranges.shape[2], ranges.shape[1], ranges.shape[0])
         vm = p["value_map"]
         # precomputed modes sample the stored value, quantized; vm[2] maps stored alpha to u
-        margin = _STORED_QUANTUM.get(gmode, 0.0) * abs(float(vm[2]))
+        margin = STORED_QUANTUM.get(gmode, 0.0) * abs(float(vm[2]))
         alpha = alpha if rmode == RenderMode.DVR else None
         key = (gv.image._order, float(vm[0]), float(vm[1]), margin,
                None if alpha is None else alpha.tobytes(), tuple(float(v) for v in iso_u))

@@ -731,7 +731,7 @@ class TransferFunction2D:
         to m_max). Exactly one of ``rgba`` and ``boxes`` is given.
     m_max : float or None
         The m of the top row. None: the renderer picks the 99th percentile of the volume's
-        central-difference |grad u| (see :func:`vkvol.renderer.gradient_scale`).
+        central-difference |grad u| (see :func:`vkvol.upload.gradient_scale`).
     name : str
         Shown in messages.
     """
