@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 import re
@@ -79,9 +80,8 @@ def make_camera(args, volume: Volume, azimuth: float | None = None) -> Camera:
     cam = default_camera(volume, azimuth=DEFAULT_AZIMUTH if azimuth is None else azimuth,
                          elevation=20.0 if args.elevation is None else args.elevation, zoom=zoom,
                          fov=args.fov, up=args.up or (0.0, 0.0, 1.0), ortho=args.ortho is not None)
-    if args.ortho is not None:
-        cam.ortho_height = float(args.ortho)
-        cam.__post_init__()
+    if args.ortho is not None:  # --ortho HEIGHT gives the view's height itself
+        cam = dataclasses.replace(cam, ortho_height=float(args.ortho))
     return cam
 
 
