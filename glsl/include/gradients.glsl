@@ -88,11 +88,6 @@ vec3 estimate_gradient(vec3 p, vec4 s)
     return gradient_central(p, s);
 }
 
-bool normal_mode()
-{
-    return GRADIENT_MODE >= GRADIENT_CENTRAL && GRADIENT_MODE <= GRADIENT_PRECOMPUTED16;
-}
-
 bool directional_mode()
 {
     return GRADIENT_MODE >= GRADIENT_DIRECTIONAL_FORWARD;

@@ -154,7 +154,6 @@ class Image(Resource):
         vk.vkCmdCopyImageToBuffer(cmd, self.handle, vk.VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL,
                                   buffer.handle, 1, regions)
 
-
     def record_clear(self, cmd, rgba=(0.0, 0.0, 0.0, 0.0)) -> None:
         """Fill every texel with ``rgba``; the image must be in TRANSFER_DST_OPTIMAL."""
         color = vk.VkClearColorValue(float32=[float(c) for c in rgba])
