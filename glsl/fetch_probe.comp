@@ -20,8 +20,11 @@ void main()
     vec3 dir = vec3(0.0, 0.0, 1.0 / float(D.dims.w));
     float sum = 0.0;
     for (int k = 0; k < D.dims.w; ++k) {
-        float v = texture(volume_tex, p).r;
-        sum += v;
+        // All four channels, as the precomputed-gradient modes use them (r, 0, 0, 1 for the
+        // one-channel formats).
+        vec4 t = texture(volume_tex, p);
+        float v = t.r;
+        sum += t.r + t.g + t.b + t.a;
         p += dir + vec3(v * 1e-6);
     }
     sums[id.y * uint(D.frame.x) + id.x] = sum;

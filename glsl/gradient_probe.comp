@@ -20,6 +20,7 @@ layout(std430, set = SET_MAIN, binding = BINDING_GO_RESULTS) writeonly buffer Re
 
 uint n_fetch = 0u;
 
+#include "frame.glsl"
 #include "sampling.glsl"
 #include "transfer.glsl"
 #include "gradients.glsl"
@@ -28,6 +29,7 @@ void main()
 {
     uint i = gl_GlobalInvocationID.x;
     if (i >= uint(P.frame.x)) return;
+    load_frame();
     vec3 p = points[i].xyz;
     vec4 s = fetch_sample(p);
     vec3 g;

@@ -33,12 +33,16 @@ layout(set = SET_MAIN, binding = BINDING_ENV_REFLECTION) uniform samplerCube env
 layout(std430, set = SET_MAIN, binding = BINDING_BRICKS) readonly buffer BrickBlock { vec2 bricks[]; };
 layout(set = SET_MAIN, binding = BINDING_TF2D) uniform sampler2D tf2d_tex;
 
+// Halvings of an iso crossing's bracket before its final linear interpolation (refine_crossing).
+const int ISO_BISECTIONS = 5;
+
 // Per-invocation counts, summed into the counters buffer once per ray (COUNT only).
 uint n_fetch = 0u;
 uint n_samples = 0u;
 uint n_shaded = 0u;
 uint n_shaded_fetch = 0u;
 
+#include "frame.glsl"
 #include "raybox.glsl"
 #include "hash.glsl"
 #include "sampling.glsl"
@@ -123,17 +127,26 @@ float iso_value(int k)
     return P.iso_value[k / 4][k % 4];
 }
 
-// Bisection of the crossing of iso value `iso` between t0 (value u0) and t1 along the ray, to
-// 1/1024 of the step.
-float refine_crossing(vec3 ro, vec3 rd, float t0, float u0, float t1, float iso)
+// The crossing of iso value `iso` between t0 (value u0) and t1 (value u1, on the other side)
+// along the ray: ISO_BISECTIONS halvings of the bracket, then the root of the straight line
+// through its ends. u0 may be a stand-in after an empty-space jump (right side of iso, not the
+// value); the estimate stays inside the final bracket either way.
+float refine_crossing(vec3 ro, vec3 rd, float t0, float u0, float t1, float u1, float iso)
 {
-    bool below0 = u0 < iso;
-    for (int i = 0; i < 10; ++i) {
+    float f0 = u0 - iso;
+    float f1 = u1 - iso;
+    for (int i = 0; i < ISO_BISECTIONS; ++i) {
         float tm = 0.5 * (t0 + t1);
-        bool below = value_at(ro + tm * rd) < iso;
-        if (below == below0) t0 = tm; else t1 = tm;
+        float fm = value_at(ro + tm * rd) - iso;
+        if ((fm < 0.0) == (f0 < 0.0)) {
+            t0 = tm;
+            f0 = fm;
+        } else {
+            t1 = tm;
+            f1 = fm;
+        }
     }
-    return 0.5 * (t0 + t1);
+    return t0 + (t1 - t0) * clamp(f0 / (f0 - f1), 0.0, 1.0);
 }
 
 // Composites, in ray order, the first crossing of every iso value not yet hit that lies
@@ -146,7 +159,7 @@ void composite_iso(inout vec4 acc, inout uint hit_mask, vec3 ro, vec3 rd, float 
     for (int k = 0; k < P.flags.z; ++k) {
         float iso = iso_value(k);
         if ((hit_mask & (1u << k)) == 0u && ((u_prev < iso) != (u < iso))) {
-            t_hit[k] = refine_crossing(ro, rd, t - step, u_prev, t, iso);
+            t_hit[k] = refine_crossing(ro, rd, t - step, u_prev, t, u, iso);
             pending |= 1u << k;
         }
     }
@@ -187,11 +200,11 @@ void live_iso(uint hit_mask, out vec4 live0, out vec4 live1)
 }
 
 // Whether u may classify to an opacity of at least ALPHA_EPS: u lies in one of the host's
-// intervals [P.event_lo[i], P.event_hi[i]], which cover every TF segment that reaches it. A
+// intervals [F.event_lo[i], F.event_hi[i]], which cover every TF segment that reaches it. A
 // superset is harmless: the caller classifies and checks again.
 bool may_be_visible(float u)
 {
-    vec4 inside = step(P.event_lo, vec4(u)) * step(vec4(u), P.event_hi);
+    vec4 inside = step(F.event_lo, vec4(u)) * step(vec4(u), F.event_hi);
     return dot(inside, vec4(1.0)) > 0.0;
 }
 
@@ -308,6 +321,7 @@ void main()
     uint row = gl_WorkGroupID.y * uint(P.tiles.y) % uint(P.tiles.x);
     ivec2 pix = ivec2(gl_GlobalInvocationID.x, row * gl_WorkGroupSize.y + gl_LocalInvocationID.y) + P.rect.xy;
     if (pix.x >= P.rect.z || pix.y >= P.rect.w) return;
+    load_frame();
 
     // Pixel centre in [-1, 1]^2, row 0 at the top.
     vec2 ndc = vec2(2.0 * (float(pix.x) + 0.5) / float(P.frame.x) - 1.0,

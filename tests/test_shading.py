@@ -237,3 +237,24 @@ def test_iso_and_dvr_together(renderer):
     dvr = renderer.render(vol, cam, tf, **kw).rgba
     both = renderer.render(vol, cam, tf, iso=[Iso(0.5)], **kw).rgba
     assert dvr[4, 4, 3] < 0.5 and both[4, 4, 3] > 0.999
+
+
+@pytest.mark.parametrize("skip", [True, False])
+def test_iso_hits_lie_on_the_interpolated_surface(renderer, skip):
+    """The iso crossing's refinement (bisections, then a linear interpolation) puts every hit on
+    the trilinear interpolant's iso surface: the distance |f(p) - iso| / |grad f| of the returned
+    position p, evaluated in numpy, is below 1e-3 voxel at the 95th percentile and 1e-2 at the
+    worst (grazing rays), with empty-space skipping (a stand-in value before the first sample
+    after a jump) and without. A midpoint after the same bisections would be ~8e-3 at p95."""
+    vol = vkvol.phantom("marschner-lobb", 40)
+    cam = default_camera(vol, zoom=1.4)
+    res = renderer.render(vol, cam, "iso-like", size=(64, 64), mode="iso", iso=[Iso(0.5)], gradient="central",
+                          aov=True, jitter=False, skip_empty=skip)
+    p = res.aov["P"]
+    hit = np.isfinite(p[..., 0])
+    assert hit.sum() > 1000
+    idx = (p[hit] - np.asarray(vol.origin)) / np.asarray(vol.spacing)
+    f = reference.trilinear(vol.data.astype(np.float64), idx)
+    g = np.linalg.norm(reference.central_gradient(vol.data.astype(np.float64), idx, vol.spacing, h=0.01), axis=-1)
+    dist = np.abs(f - 0.5) / g
+    assert np.percentile(dist, 95) < 1e-3 and dist.max() < 1e-2, (np.percentile(dist, 95), dist.max())

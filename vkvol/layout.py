@@ -130,6 +130,8 @@ RENDER_PARAMS = Struct("RenderParams", [
     Field("rect", "ivec4", doc="pixels [x0, x1) x [y0, y1) the dispatch covers: x0, y0, x1, y1"),
     Field("tiles", "ivec4", doc="workgroup rows, row stride: dispatch row r renders row r * stride % rows"),
     Field("tf2d", "vec4", doc="2D TF: |grad u| of its top row (m_max), -, -, -"),
+    Field("inv_dims", "vec4", doc="1 / dims (x, y, z): texture coordinate = (index + 0.5) * inv_dims, "
+                                  "a multiply per fetch where a division costs more on CPU devices"),
 ], doc="Everything one frame of raycast.comp needs; one readonly storage buffer.")
 
 GRADIENT_PARAMS = Struct("GradientParams", [

@@ -30,6 +30,9 @@ NORMAL_MODES = {GradientMode.CENTRAL, GradientMode.FORWARD, GradientMode.BACKWAR
 DIRECTIONAL_MODES = {GradientMode.DIRECTIONAL_FORWARD, GradientMode.DIRECTIONAL_BACKWARD,
                      GradientMode.DIRECTIONAL_CENTRAL}
 PRECOMPUTED_FORMAT = {GradientMode.PRECOMPUTED: "rgba8", GradientMode.PRECOMPUTED16: "rgba16f"}
+# Formats the fetch probe can measure: (numpy dtype, channels).
+PROBE_DTYPES = {"r8": (np.uint8, 1), "r16": (np.uint16, 1), "r16f": (np.float16, 1), "r32f": (np.float32, 1),
+                "rgba8": (np.uint8, 4), "rgba16f": (np.float16, 4)}
 MAX_IMAGE_SIDE = 16384
 
 
@@ -686,6 +689,7 @@ class Renderer:
         p["spacing"][:3] = gv.spacing
         p["spacing"][3] = min(gv.spacing)
         p["dims"][:3] = gv.dims
+        p["inv_dims"][:3] = 1.0 / np.asarray(gv.dims, dtype=np.float64)
         up_ = gv.upload
         # u = (t * scale + offset - lo) * a;  for stored alpha s: t = (s - s_offset) / s_scale
         p["value_map"][0] = up_.scale * a
@@ -768,15 +772,16 @@ class Renderer:
                     fetches: int = 256, repeat: int = 3) -> dict:
         """Raw trilinear-fetch throughput of this device: ``grid`` invocations each make
         ``fetches`` dependent fetches walking through a ``size^3`` volume of format ``fmt``
-        (r8, r16, r32f). Returns the best of ``repeat`` runs as fetches per second."""
+        (r8, r16, r16f, r32f, or rgba8 / rgba16f as the precomputed-gradient textures). Returns the
+        best of ``repeat`` runs as fetches per second."""
         gpu = self._gpu
-        if fmt not in ("r8", "r16", "r32f", "r16f"):
-            raise VkvolError(f"probe format must be r8, r16, r16f or r32f, got {fmt!r}")
+        if fmt not in PROBE_DTYPES:
+            raise VkvolError(f"probe format must be one of {', '.join(PROBE_DTYPES)}, got {fmt!r}")
         if self._probe is None:
             self._probe = self._program(layout.PROBE, "fetch_probe.spv")
         rng = np.random.default_rng(1)
-        dtype = {"r8": np.uint8, "r16": np.uint16, "r16f": np.float16, "r32f": np.float32}[fmt]
-        data = rng.random((size, size, size))
+        dtype, channels = PROBE_DTYPES[fmt]
+        data = rng.random((size, size, size) + ((channels,) if channels > 1 else ()))
         data = (data * np.iinfo(dtype).max).astype(dtype) if dtype in (np.uint8, np.uint16) else data.astype(dtype)
         img = gpu.Image(self.ctx, (size, size, size), fmt, gpu.SAMPLED, view="3d")
         ubo = gpu.Buffer(self.ctx, layout.PROBE_PARAMS.dtype.itemsize, gpu.buffer_usage("storage"))

@@ -12,7 +12,7 @@
 // min spacing / spacing per axis: converts index-space differences to world-axis derivatives.
 vec3 axis_scale()
 {
-    return vec3(P.spacing.w) / P.spacing.xyz;
+    return F.axis_scale;
 }
 
 // The differentiated field: the windowed value, or (VTK's "normal from opacity") its opacity.
@@ -29,7 +29,7 @@ float field_at(vec3 p)
 // g_i = (f(p + h e_i) - f(p - h e_i)) / 2h
 vec3 gradient_central(vec3 p, vec4 s)
 {
-    float h = P.gradient.x;
+    float h = F.h;
     vec3 g = vec3(field_at(p + vec3(h, 0, 0)) - field_at(p - vec3(h, 0, 0)),
                   field_at(p + vec3(0, h, 0)) - field_at(p - vec3(0, h, 0)),
                   field_at(p + vec3(0, 0, h)) - field_at(p - vec3(0, 0, h)));
@@ -39,7 +39,7 @@ vec3 gradient_central(vec3 p, vec4 s)
 // g_i = (f(p + h e_i) - f(p)) / h, reusing the sample's own f(p)
 vec3 gradient_forward(vec3 p, vec4 s)
 {
-    float h = P.gradient.x;
+    float h = F.h;
     float f0 = field_of(s.w);
     vec3 g = vec3(field_at(p + vec3(h, 0, 0)), field_at(p + vec3(0, h, 0)),
                   field_at(p + vec3(0, 0, h))) - f0;
@@ -49,7 +49,7 @@ vec3 gradient_forward(vec3 p, vec4 s)
 // g_i = (f(p) - f(p - h e_i)) / h, reusing the sample's own f(p)
 vec3 gradient_backward(vec3 p, vec4 s)
 {
-    float h = P.gradient.x;
+    float h = F.h;
     float f0 = field_of(s.w);
     vec3 g = f0 - vec3(field_at(p - vec3(h, 0, 0)), field_at(p - vec3(0, h, 0)),
                        field_at(p - vec3(0, 0, h)));
@@ -59,7 +59,7 @@ vec3 gradient_backward(vec3 p, vec4 s)
 // g_i = (-f(p + 2h e_i) + 8 f(p + h e_i) - 8 f(p - h e_i) + f(p - 2h e_i)) / 12h
 vec3 gradient_central4(vec3 p, vec4 s)
 {
-    float h = P.gradient.x;
+    float h = F.h;
     vec3 g;
     for (int i = 0; i < 3; ++i) {
         vec3 e = vec3(0.0);
@@ -74,7 +74,7 @@ vec3 gradient_central4(vec3 p, vec4 s)
 vec3 gradient_precomputed(vec3 p, vec4 s)
 {
     if (GRADIENT_MODE == GRADIENT_PRECOMPUTED16)
-        return s.xyz * P.march.z;
+        return s.xyz * F.stored_to_u;
     return s.xyz * 2.0 - 1.0;
 }
 
@@ -98,7 +98,7 @@ bool directional_mode()
 // central (f(p + h l) - f(p - h l)) / 2h; h l is converted from world to index space.
 float gradient_directional(vec3 p, vec4 s, vec3 l)
 {
-    float h = P.gradient.x;
+    float h = F.h;
     vec3 d = h * l * axis_scale();
     if (GRADIENT_MODE == GRADIENT_DIRECTIONAL_BACKWARD)
         return (field_of(s.w) - field_at(p - d)) / h;

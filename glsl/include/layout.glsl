@@ -131,6 +131,7 @@ struct RenderParams {
     ivec4 rect;  // offset 912  // pixels [x0, x1) x [y0, y1) the dispatch covers: x0, y0, x1, y1
     ivec4 tiles;  // offset 928  // workgroup rows, row stride: dispatch row r renders row r * stride % rows
     vec4 tf2d;  // offset 944  // 2D TF: |grad u| of its top row (m_max), -, -, -
+    vec4 inv_dims;  // offset 960  // 1 / dims (x, y, z): texture coordinate = (index + 0.5) * inv_dims, a multiply per fetch where a division costs more on CPU devices
 };
 
 // precompute_gradients.comp: central differences of the value image.

@@ -1,8 +1,8 @@
 #ifndef VKVOL_SAMPLING_GLSL
 #define VKVOL_SAMPLING_GLSL
 
-// Expects: RenderParams P, sampler3D volume_tex, sampler3D gradient_tex, GRADIENT_MODE, and the
-// counters n_fetch (uint) declared by the including shader.
+// Expects: frame.glsl (load_frame() called), sampler3D volume_tex, sampler3D gradient_tex,
+// GRADIENT_MODE, and the counters n_fetch (uint) declared by the including shader.
 //
 // Spaces: "index" space has voxel (x, y, z) centred at (x, y, z); texture coordinates are
 // (index + 0.5) / dims; world = origin + spacing * index. "u" is the windowed value: the value
@@ -15,7 +15,8 @@ bool uses_precomputed()
 
 vec3 index_to_texture(vec3 p)
 {
-    return (p + 0.5) / vec3(P.dims.xyz);
+    // A multiply by 1 / dims from the host: a division here made frames up to 25 % slower.
+    return (p + 0.5) * F.tex_scale;
 }
 
 // One fetch: xyz = stored gradient (precomputed modes only), w = u.
@@ -24,9 +25,9 @@ vec4 fetch_sample(vec3 p)
     n_fetch += 1u;
     if (uses_precomputed()) {
         vec4 g = texture(gradient_tex, index_to_texture(p));
-        return vec4(g.xyz, g.w * P.value_map.z + P.value_map.w);
+        return vec4(g.xyz, g.w * F.value_map.z + F.value_map.w);
     }
-    return vec4(0.0, 0.0, 0.0, texture(volume_tex, index_to_texture(p)).r * P.value_map.x + P.value_map.y);
+    return vec4(0.0, 0.0, 0.0, texture(volume_tex, index_to_texture(p)).r * F.value_map.x + F.value_map.y);
 }
 
 float value_at(vec3 p)
