@@ -15,10 +15,14 @@ layout(constant_id = SPEC_COUNT) const bool COUNT = false;
 layout(constant_id = SPEC_GRADIENT_OF) const int GRADIENT_OF = GRADIENT_OF_VALUE;
 layout(constant_id = SPEC_GRADIENT_OPACITY) const bool GRADIENT_OPACITY = false;
 layout(constant_id = SPEC_ENV_LIGHTING) const bool ENV_LIGHTING = false;
-layout(constant_id = SPEC_ISO) const bool ISO = false;
+// The number of iso values (0: none): the crossing test in the fetch loop compares only those.
+layout(constant_id = SPEC_ISO_COUNT) const int ISO_COUNT = 0;
+const bool ISO = ISO_COUNT > 0;
 layout(constant_id = SPEC_SKIP) const bool SKIP = false;
 layout(constant_id = SPEC_SPECULAR_POWER) const int SPECULAR_POWER = 0;
 layout(constant_id = SPEC_TF2D) const bool TF2D = false;
+// The number of u intervals in P.event_lo/hi that may be visible (used from slot 0 on).
+layout(constant_id = SPEC_EVENT_COUNT) const int EVENT_COUNT = 4;
 
 layout(std140, set = SET_MAIN, binding = BINDING_PARAMS) readonly buffer ParamsBlock { RenderParams P; };
 layout(set = SET_MAIN, binding = BINDING_VOLUME) uniform sampler3D volume_tex;
@@ -156,7 +160,7 @@ void composite_iso(inout vec4 acc, inout uint hit_mask, vec3 ro, vec3 rd, float 
 {
     float t_hit[MAX_ISO];
     uint pending = 0u;
-    for (int k = 0; k < P.flags.z; ++k) {
+    for (int k = 0; k < ISO_COUNT; ++k) {
         float iso = iso_value(k);
         if ((hit_mask & (1u << k)) == 0u && ((u_prev < iso) != (u < iso))) {
             t_hit[k] = refine_crossing(ro, rd, t - step, u_prev, t, u, iso);
@@ -165,7 +169,7 @@ void composite_iso(inout vec4 acc, inout uint hit_mask, vec3 ro, vec3 rd, float 
     }
     while (pending != 0u) {
         int best = -1;
-        for (int k = 0; k < P.flags.z; ++k)
+        for (int k = 0; k < ISO_COUNT; ++k)
             if ((pending & (1u << k)) != 0u && (best < 0 || t_hit[k] < t_hit[best])) best = k;
         pending &= ~(1u << best);
         hit_mask |= 1u << best;
@@ -185,16 +189,19 @@ void composite_iso(inout vec4 acc, inout uint hit_mask, vec3 ro, vec3 rd, float 
 // hit or unused. A false alarm only costs time: composite_iso checks again.
 bool crosses_iso(float u_prev, float u, vec4 live0, vec4 live1)
 {
-    bvec4 c0 = notEqual(lessThan(vec4(u_prev), live0), lessThan(vec4(u), live0));
-    bvec4 c1 = notEqual(lessThan(vec4(u_prev), live1), lessThan(vec4(u), live1));
-    return any(c0) || any(c1);
+    bool c = false;
+    for (int k = 0; k < ISO_COUNT; ++k) {  // unrolled: ISO_COUNT is a specialization constant
+        float iso = k < 4 ? live0[k] : live1[k - 4];
+        c = c || ((u_prev < iso) != (u < iso));
+    }
+    return c;
 }
 
 // The iso values not yet hit, 3e38 elsewhere (see crosses_iso).
 void live_iso(uint hit_mask, out vec4 live0, out vec4 live1)
 {
     for (int k = 0; k < MAX_ISO; ++k) {
-        float value = k < P.flags.z && (hit_mask & (1u << k)) == 0u ? iso_value(k) : 3.0e38;
+        float value = k < ISO_COUNT && (hit_mask & (1u << k)) == 0u ? iso_value(k) : 3.0e38;
         if (k < 4) live0[k] = value; else live1[k - 4] = value;
     }
 }
@@ -204,8 +211,10 @@ void live_iso(uint hit_mask, out vec4 live0, out vec4 live1)
 // superset is harmless: the caller classifies and checks again.
 bool may_be_visible(float u)
 {
-    vec4 inside = step(F.event_lo, vec4(u)) * step(vec4(u), F.event_hi);
-    return dot(inside, vec4(1.0)) > 0.0;
+    bool inside = false;
+    for (int i = 0; i < EVENT_COUNT; ++i)  // unrolled: EVENT_COUNT is a specialization constant
+        inside = inside || (u >= F.event_lo[i] && u <= F.event_hi[i]);
+    return inside;
 }
 
 // DVR and iso: front-to-back compositing with early ray termination. Samples sit at

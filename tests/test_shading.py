@@ -258,3 +258,18 @@ def test_iso_hits_lie_on_the_interpolated_surface(renderer, skip):
     g = np.linalg.norm(reference.central_gradient(vol.data.astype(np.float64), idx, vol.spacing, h=0.01), axis=-1)
     dist = np.abs(f - 0.5) / g
     assert np.percentile(dist, 95) < 1e-3 and dist.max() < 1e-2, (np.percentile(dist, 95), dist.max())
+
+
+@pytest.mark.parametrize("count", [1, 4, 5, 8])
+def test_every_nested_isosurface_composites_once(renderer, count):
+    """``count`` nested sphere isosurfaces (0.15 to 0.85 of the field, listed in shuffled order),
+    each of opacity 0.3, unlit: the centre ray crosses each one once on its way in, so its alpha
+    is 1 - 0.7^count (5e-5). Exercises iso values past the first four (the shader holds them
+    four to a vector) and the per-count specialization of the crossing test."""
+    vol = vkvol.phantom("sphere", 32)
+    cam = default_camera(vol, zoom=2.0)
+    values = np.linspace(0.15, 0.85, count) if count > 1 else [0.5]
+    order = np.random.default_rng(count).permutation(count)
+    isos = [Iso(float(values[i]), color=(1.0, 1.0, 1.0), opacity=0.3) for i in order]
+    res = renderer.render(vol, cam, "grayscale", size=(9, 9), mode="iso", iso=isos, gradient="none", jitter=False)
+    np.testing.assert_allclose(res.rgba[4, 4, 3], 1 - 0.7 ** count, atol=5e-5)

@@ -302,10 +302,11 @@ SPEC = {
     "GRADIENT_OF": (8, int(GradientOf.VALUE)),
     "GRADIENT_OPACITY": (9, 0),  # modulate opacity by g(|grad f|) (TF image row 1)
     "ENV_LIGHTING": (10, 0),     # irradiance + reflection cube maps
-    "ISO": (11, 0),              # iso surfaces present (their count is RenderParams.flags.z)
+    "ISO_COUNT": (11, 0),        # the number of iso values, 0..MAX_ISO (also RenderParams.flags.z)
     "SKIP": (12, 0),             # empty-space skipping through the BRICKS grid (DVR and iso)
     "SPECULAR_POWER": (13, 0),   # integer shininess 1..MAX_INT_SHININESS, raised by squaring; 0: pow()
     "TF2D": (14, 0),             # DVR samples classified by (u, |grad u|) through the TF2D image
+    "EVENT_COUNT": (15, 4),      # used RenderParams.event_lo/hi intervals, 0..4 (the fetch loop tests only those)
 }
 
 MAX_INT_SHININESS = 256

@@ -615,10 +615,11 @@ class Renderer:
             layout.spec_id("GRADIENT_OF"): int(grad_of),
             layout.spec_id("GRADIENT_OPACITY"): 1 if gradient_opacity is not None else 0,
             layout.spec_id("ENV_LIGHTING"): 1 if env is not None else 0,
-            layout.spec_id("ISO"): 1 if iso else 0,
+            layout.spec_id("ISO_COUNT"): len(iso),
             layout.spec_id("SKIP"): 1 if skip else 0,
             layout.spec_id("SPECULAR_POWER"): _integer_power(shading.shininess),
             layout.spec_id("TF2D"): 1 if tf2d is not None else 0,
+            layout.spec_id("EVENT_COUNT"): int(np.count_nonzero(p["event_lo"] <= p["event_hi"])),
         }
         pipeline = self.program.pipeline(spec)
         if count:
