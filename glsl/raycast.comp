@@ -9,7 +9,10 @@ layout(local_size_x_id = SPEC_LOCAL_SIZE_X, local_size_y_id = SPEC_LOCAL_SIZE_Y)
 layout(constant_id = SPEC_RENDER_MODE) const int RENDER_MODE = RENDER_DVR;
 layout(constant_id = SPEC_GRADIENT_MODE) const int GRADIENT_MODE = GRADIENT_NONE;
 layout(constant_id = SPEC_SPECULAR_MODEL) const int SPECULAR_MODEL = SPECULAR_BLINN;
-layout(constant_id = SPEC_LIGHTING) const bool LIGHTING = true;
+// The number of Blinn/Phong lights (0: none) and which of them are point lights (bit i).
+layout(constant_id = SPEC_LIGHT_COUNT) const int LIGHT_COUNT = 1;
+layout(constant_id = SPEC_POINT_LIGHTS) const int POINT_LIGHTS = 0;
+const bool LIGHTING = LIGHT_COUNT > 0;
 layout(constant_id = SPEC_AOV) const bool AOV = false;
 layout(constant_id = SPEC_COUNT) const bool COUNT = false;
 layout(constant_id = SPEC_GRADIENT_OF) const int GRADIENT_OF = GRADIENT_OF_VALUE;
@@ -23,6 +26,8 @@ layout(constant_id = SPEC_SPECULAR_POWER) const int SPECULAR_POWER = 0;
 layout(constant_id = SPEC_TF2D) const bool TF2D = false;
 // The number of u intervals in P.event_lo/hi that may be visible (used from slot 0 on).
 layout(constant_id = SPEC_EVENT_COUNT) const int EVENT_COUNT = 4;
+// The step is 2^-OPACITY_ROOTS voxels (0..3), or any other length (-1); see correct_opacity.
+layout(constant_id = SPEC_OPACITY_ROOTS) const int OPACITY_ROOTS = -1;
 
 layout(std140, set = SET_MAIN, binding = BINDING_PARAMS) readonly buffer ParamsBlock { RenderParams P; };
 layout(set = SET_MAIN, binding = BINDING_VOLUME) uniform sampler3D volume_tex;
@@ -65,7 +70,7 @@ float aov_depth;
 
 vec3 index_to_world(vec3 p)
 {
-    return P.origin.xyz + P.spacing.xyz * p;
+    return F.origin + F.spacing * p;
 }
 
 vec3 normal_for_aov(vec3 p, vec4 s, vec3 g, bool have_g)
@@ -107,16 +112,27 @@ vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, i
         float m = length(g);
         if (GRADIENT_OPACITY) alpha *= gradient_opacity(m);
         // RGBA8 gradients keep no magnitude: only an all-zero gradient (stored as 0.5) is gated.
-        float gate = GRADIENT_MODE == GRADIENT_PRECOMPUTED ? 0.5 : P.gradient.y;
+        float gate = GRADIENT_MODE == GRADIENT_PRECOMPUTED ? 0.5 : F.gate;
         if (lit && m > gate) {
             vec3 n = -g / m;
-            if (P.flags.y != 0 && dot(n, v) < 0.0) n = -n;
+            if (F.two_sided && dot(n, v) < 0.0) n = -n;
             color = LIGHTING ? shade_normal(base, n, pw, v) : vec3(0.0);
             if (ENV_LIGHTING) color += env_light(base, n, v);
         }
     }
     n_shaded_fetch += n_fetch - fetch_before;
     return color;
+}
+
+// Opacity of one voxel length corrected for a segment of `len` voxels: 1 - (1 - a)^len. For a
+// step of 1/2, 1/4 or 1/8 voxel the power is that many square roots (correctly rounded, and on
+// lavapipe far cheaper than pow()'s exp2/log2 pair).
+float correct_opacity(float a, float len)
+{
+    float t = max(1.0 - a, 0.0);
+    if (OPACITY_ROOTS < 0) return 1.0 - pow(t, len);
+    for (int i = 0; i < OPACITY_ROOTS; ++i) t = sqrt(t);
+    return 1.0 - t;
 }
 
 // Front-to-back "over": acc is premultiplied, (rgb, a) straight.
@@ -331,6 +347,8 @@ void main()
     ivec2 pix = ivec2(gl_GlobalInvocationID.x, row * gl_WorkGroupSize.y + gl_LocalInvocationID.y) + P.rect.xy;
     if (pix.x >= P.rect.z || pix.y >= P.rect.w) return;
     load_frame();
+    load_lights();
+    if (ENV_LIGHTING) load_env();
 
     // Pixel centre in [-1, 1]^2, row 0 at the top.
     vec2 ndc = vec2(2.0 * (float(pix.x) + 0.5) / float(P.frame.x) - 1.0,

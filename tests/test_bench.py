@@ -38,8 +38,10 @@ def _rows(report, scene=None):
 
 def test_schema_and_settings(quick):
     """The JSON names its schema, device, versions and every setting of the quick preset, holds a
-    probe for R8/R16/R32F with positive throughput, and has exactly one complete row per scene and
-    mode with ``repeat`` finite, positive GPU and wall times."""
+    probe for every format with positive throughput, and has exactly one complete row per scene and
+    mode with ``repeat`` finite, positive GPU and wall times. Efficiency is the frame's fetch rate
+    over the probe of the format it fetches (the gradient texture's in the precomputed modes), and
+    the march efficiency the same for the frame without empty-space skipping."""
     report, _ = quick
     assert report["schema"] == SCHEMA
     assert report["device"]["name"] and report["device"]["driver_version"] and report["vkvol_version"]
@@ -58,7 +60,17 @@ def test_schema_and_settings(quick):
             assert len(row[key]["samples"]) == QUICK["repeat"]
             assert 0 < row[key]["min"] <= row[key]["median"] <= row[key]["max"]
         assert row["samples_per_second"] > 0
-        assert 0 < row["efficiency"]["ratio"] and row["efficiency"]["probe_format"] in PROBE_FORMATS
+        eff, march = row["efficiency"], row["efficiency"]["march"]
+        assert 0 < eff["ratio"] and eff["probe_format"] in PROBE_FORMATS
+        assert eff["fetches"] == row["counters"]["fetches"]
+        assert eff["ratio"] == pytest.approx(eff["fetches"] / (row["gpu_ms"]["median"] / 1e3)
+                                             / report["probe"][eff["probe_format"]]["fetches_per_second"])
+        # The plain march (no empty-space skipping) takes at least the samples the skipping one does.
+        assert march["probe_format"] == eff["probe_format"] and march["fetches"] >= eff["fetches"]
+        assert len(march["gpu_ms"]["samples"]) == QUICK["march_repeat"] and 0 < march["ratio"]
+        expected = {"precomputed": "rgba8", "precomputed16": "rgba16f"}.get(row["mode"],
+                                                                          report["scenes"][row["scene"]]["format"])
+        assert eff["probe_format"] == expected
 
 
 def test_fetches_per_shaded_sample_are_exact(quick):

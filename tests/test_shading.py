@@ -273,3 +273,25 @@ def test_every_nested_isosurface_composites_once(renderer, count):
     isos = [Iso(float(values[i]), color=(1.0, 1.0, 1.0), opacity=0.3) for i in order]
     res = renderer.render(vol, cam, "grayscale", size=(9, 9), mode="iso", iso=isos, gradient="none", jitter=False)
     np.testing.assert_allclose(res.rgba[4, 4, 3], 1 - 0.7 ** count, atol=5e-5)
+
+
+@pytest.mark.parametrize("order", [(0, 1, 2), (1, 2, 0), (2, 0, 1)])
+def test_mixed_point_and_directional_lights_match_reference(renderer, order):
+    """Two coloured point lights (different attenuations) and a directional light, in three
+    orders: the shader tells point lights from directional ones by their place in the list (a
+    specialization constant), and every order equals the numpy reference's Blinn/Phong to a mean
+    |diff| < 2e-3, max < 3e-2."""
+    vol = vkvol.phantom("marschner-lobb", 20)
+    tf = vkvol.TransferFunction.preset("iso-like")
+    cam = default_camera(vol, azimuth=-40, elevation=20)
+    c = np.asarray(vol.center)
+    kinds = [Light("point", vector=tuple(c + (30.0, -20.0, 10.0)), color=(1.0, 0.4, 0.2), attenuation=(1.0, 0.01, 0.0)),
+             Light("directional", vector=(0.0, 0.0, 1.0), color=(0.2, 0.4, 1.0), intensity=0.8),
+             Light("point", vector=tuple(c + (-25.0, 5.0, -30.0)), color=(0.3, 1.0, 0.3), attenuation=(1.0, 0.0, 1e-3))]
+    lights = [kinds[i] for i in order]
+    sh = Shading()
+    res = renderer.render(vol, cam, tf, size=(40, 32), gradient="central", lights=lights, shading=sh, jitter=False)
+    ref = reference.render(vol, cam, tf.table(256), (40, 32), vol.value_range, gradient="central", lights=lights,
+                           shading=sh)
+    diff = np.abs(res.rgba - ref)
+    assert diff.mean() < 2e-3 and diff.max() < 3e-2, (diff.mean(), diff.max())

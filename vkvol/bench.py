@@ -30,8 +30,9 @@ from .scene import Iso, Light, Shading
 
 SCHEMA = "vkvol-bench/1"
 DEFAULT_SCENES = ("marschner-lobb", "sphere", "head")
-DEFAULTS = {"size": (512, 512), "volume_size": 256, "repeat": 10}
-QUICK = {"size": (96, 96), "volume_size": 48, "repeat": 2}
+# march_repeat: timed frames of the plain march (empty-space skipping off) behind the march efficiency.
+DEFAULTS = {"size": (512, 512), "volume_size": 256, "repeat": 10, "march_repeat": 3}
+QUICK = {"size": (96, 96), "volume_size": 48, "repeat": 2, "march_repeat": 1}
 DEFAULT_STEP = 0.5
 WARMUP = 1
 REFERENCE_GRADIENT = "central4"
@@ -229,11 +230,25 @@ def _no_normal_reason(mode: str, volume) -> str | None:
     return None
 
 
-def _bench_mode(r, volume, kwargs, mode, size, step, repeat, reference, probe):
+def _efficiency(fetches: int, gpu_ms: float, probe: dict | None) -> dict:
+    achieved = _per_second(fetches, gpu_ms)
+    probe_fps = probe.get("fetches_per_second") if probe else None
+    return {"fetches": int(fetches), "achieved_fetches_per_second": achieved,
+            "probe_format": probe["format"] if probe else None, "probe_fetches_per_second": probe_fps,
+            "ratio": achieved / probe_fps if achieved and probe_fps else None}
+
+
+def _bench_mode(r, volume, kwargs, mode, size, step, repeat, reference, probes, value_format, march_repeat):
     gm = GRADIENT_MODES[mode]
     frames = [r.render(volume, size=size, step=step, gradient=mode, **kwargs) for _ in range(WARMUP + repeat)]
     timed = frames[WARMUP:]
     counters = r.render(volume, size=size, step=step, gradient=mode, count=True, **kwargs).counters
+    # The same frame without empty-space skipping: every sample a plain march takes, so its fetch
+    # rate measures the sampling loop against the probe (skipping removes fetches, not time per fetch).
+    plain = dict(kwargs, skip_empty=False)
+    march = [r.render(volume, size=size, step=step, gradient=mode, **plain) for _ in range(WARMUP + march_repeat)]
+    march_gpu = _stats([f.gpu_ms for f in march[WARMUP:]])
+    march_fetches = r.render(volume, size=size, step=step, gradient=mode, count=True, **plain).counters["fetches"]
     gpu = _stats([f.gpu_ms for f in timed])
     wall = _stats([f.wall_ms for f in timed])
     reason = _no_normal_reason(mode, volume)
@@ -260,8 +275,8 @@ def _bench_mode(r, volume, kwargs, mode, size, step, repeat, reference, probe):
 
     shaded = counters["shaded"]
     measured = counters["shaded_fetches"] / shaded if shaded else None
-    achieved = _per_second(counters["fetches"], gpu["median"])
-    probe_fps = probe.get("fetches_per_second") if probe else None
+    # Precomputed modes fetch only their gradient texture: compare with that format's probe.
+    probe = probes.get(fmt or value_format)
     return {
         "mode": mode,
         "gpu_ms": gpu,
@@ -275,15 +290,14 @@ def _bench_mode(r, volume, kwargs, mode, size, step, repeat, reference, probe):
         "precompute_ms": r.precompute_ms(volume).get(fmt) if fmt else None,
         "accuracy": {"angular_error_deg": angular, "angular_error_null_reason": reason if angular is None else None,
                      "image_rmse": rmse, "image_psnr_db": psnr},
-        "efficiency": {"achieved_fetches_per_second": achieved, "probe_format": probe["format"] if probe else None,
-                       "probe_fetches_per_second": probe_fps,
-                       "ratio": achieved / probe_fps if achieved and probe_fps else None},
+        "efficiency": {**_efficiency(counters["fetches"], gpu["median"], probe),
+                       "march": {"gpu_ms": march_gpu, **_efficiency(march_fetches, march_gpu["median"], probe)}},
     }, rgba
 
 
 def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS["volume_size"],
                   repeat=DEFAULTS["repeat"], step=DEFAULT_STEP, probe_params=None, validation=None,
-                  progress=True, keep_frames=False):
+                  progress=True, keep_frames=False, march_repeat=DEFAULTS["march_repeat"]):
     """Measure every gradient mode on every scene.
 
     Parameters
@@ -306,6 +320,9 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
         Show a tqdm bar on stderr.
     keep_frames : bool
         Also return the images (for :func:`contact_sheet`).
+    march_repeat : int
+        Timed frames (after one warm-up) of the same scene without empty-space skipping, whose
+        fetch rate against the probe is the march efficiency.
 
     Returns
     -------
@@ -355,7 +372,8 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
                 frames[spec.name] = {"reference": ref.rgba}
             for mode in modes:
                 bar.set_postfix_str(f"{spec.name} {mode}")
-                row, rgba = _bench_mode(r, volume, kwargs, mode, size, step, repeat, ref.rgba, probes.get(fmt))
+                row, rgba = _bench_mode(r, volume, kwargs, mode, size, step, repeat, ref.rgba, probes, fmt,
+                                        march_repeat)
                 results.append({"scene": spec.name, **row})
                 if keep_frames:
                     frames[spec.name][mode] = rgba
@@ -373,7 +391,7 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
         "device": device,
         "settings": {
             "modes": list(modes), "scenes": [s.name for s in scenes], "size": list(size),
-            "volume_size": volume_size, "repeat": repeat, "warmup": WARMUP, "step": step, "jitter": False,
+            "volume_size": volume_size, "repeat": repeat, "march_repeat": march_repeat, "warmup": WARMUP, "step": step, "jitter": False,
             "lights": ["headlight"], "shading": {k: getattr(Shading(), k) for k in
                                                  ("ka", "kd", "ks", "shininess", "specular", "gradient_step",
                                                   "gradient_threshold")},
@@ -429,11 +447,13 @@ def _row_cells(row: dict) -> list[str]:
         _f(acc["image_rmse"], ".4f"),
         _f(acc["image_psnr_db"], ".1f"),
         _f(row["efficiency"]["ratio"], ".0%"),
+        f"{_f(row['efficiency']['march']['ratio'], '.0%')} ({_f(row['efficiency']['march']['gpu_ms']['median'], '.0f')} ms)",
     ]
 
 
 HEADERS = ["mode", "GPU ms med [min-max]", "wall ms", "Msamples/s", "Mshaded/s", "fetch/shaded (theory)",
-           "B/voxel", "precompute ms", "angle deg mean/p95/max", "RMSE", "PSNR dB", "efficiency"]
+           "B/voxel", "precompute ms", "angle deg mean/p95/max", "RMSE", "PSNR dB", "efficiency",
+           "march eff. (ms)"]
 
 
 def _scene_title(report: dict, name: str) -> str:
@@ -774,7 +794,8 @@ def bench_command(args) -> int:
     report, frames = run_benchmark(modes, scenes, size=size, volume_size=volume_size, repeat=repeat, step=step,
                                    probe_params=QUICK_PROBE if args.quick else PROBE,
                                    validation=True if args.validate else None,
-                                   progress=not args.no_progress, keep_frames=bool(args.sheet))
+                                   progress=not args.no_progress, keep_frames=bool(args.sheet),
+                                   march_repeat=base["march_repeat"])
     report["settings"]["quick"] = bool(args.quick)
     sys.stdout.write(format_table(report))
     if args.json:

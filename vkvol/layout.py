@@ -296,7 +296,7 @@ SPEC = {
     "RENDER_MODE": (2, int(RenderMode.DVR)),
     "GRADIENT_MODE": (3, int(GradientMode.NONE)),
     "SPECULAR_MODEL": (4, int(SpecularModel.BLINN)),
-    "LIGHTING": (5, 1),          # Blinn/Phong lights on (0: --lights none)
+    "LIGHT_COUNT": (5, 1),       # Blinn/Phong lights, 0..MAX_LIGHTS (0: --lights none; also RenderParams.flags.x)
     "AOV": (6, 0),               # write the normal/position/depth images
     "COUNT": (7, 0),             # count rays, samples and fetches into the counters buffer
     "GRADIENT_OF": (8, int(GradientOf.VALUE)),
@@ -307,6 +307,8 @@ SPEC = {
     "SPECULAR_POWER": (13, 0),   # integer shininess 1..MAX_INT_SHININESS, raised by squaring; 0: pow()
     "TF2D": (14, 0),             # DVR samples classified by (u, |grad u|) through the TF2D image
     "EVENT_COUNT": (15, 4),      # used RenderParams.event_lo/hi intervals, 0..4 (the fetch loop tests only those)
+    "POINT_LIGHTS": (17, 0),     # bit i set: light i is a point light (else directional)
+    "OPACITY_ROOTS": (16, -1),   # step = 2^-k voxels, k = 0..3: opacity correction by k square roots; -1: pow()
 }
 
 MAX_INT_SHININESS = 256

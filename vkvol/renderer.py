@@ -36,6 +36,14 @@ PROBE_DTYPES = {"r8": (np.uint8, 1), "r16": (np.uint16, 1), "r16f": (np.float16,
 MAX_IMAGE_SIDE = 16384
 
 
+def _opacity_roots(step: float) -> int:
+    """k when the step is exactly 2^-k voxels (k = 0..3), else -1 (see raycast.comp's correct_opacity)."""
+    for k in range(4):
+        if step == 2.0 ** -k:
+            return k
+    return -1
+
+
 def _integer_power(shininess: float) -> int:
     """The SPECULAR_POWER constant: the shininess when it is a whole number the shader can raise
     by squaring, else 0 (pow())."""
@@ -609,7 +617,9 @@ class Renderer:
             layout.spec_id("RENDER_MODE"): int(rmode),
             layout.spec_id("GRADIENT_MODE"): int(gmode),
             layout.spec_id("SPECULAR_MODEL"): int(SpecularModel[shading.specular.upper()]),
-            layout.spec_id("LIGHTING"): 1 if lights else 0,
+            layout.spec_id("LIGHT_COUNT"): len(lights),
+            layout.spec_id("POINT_LIGHTS"): sum(1 << k for k, light in enumerate(lights)
+                                                 if light.world_vector(camera)[1]),
             layout.spec_id("AOV"): 1 if aov else 0,
             layout.spec_id("COUNT"): 1 if count else 0,
             layout.spec_id("GRADIENT_OF"): int(grad_of),
@@ -620,6 +630,7 @@ class Renderer:
             layout.spec_id("SPECULAR_POWER"): _integer_power(shading.shininess),
             layout.spec_id("TF2D"): 1 if tf2d is not None else 0,
             layout.spec_id("EVENT_COUNT"): int(np.count_nonzero(p["event_lo"] <= p["event_hi"])),
+            layout.spec_id("OPACITY_ROOTS"): _opacity_roots(float(p["march"][0])),
         }
         pipeline = self.program.pipeline(spec)
         if count:

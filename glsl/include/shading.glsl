@@ -1,7 +1,8 @@
 #ifndef VKVOL_SHADING_GLSL
 #define VKVOL_SHADING_GLSL
 
-// Expects gradients.glsl, SPECULAR_MODEL, SPECULAR_POWER and P.
+// Expects gradients.glsl, SPECULAR_MODEL, SPECULAR_POWER, LIGHT_COUNT, POINT_LIGHTS and P;
+// load_lights() called at the top of main().
 //
 // Blinn/Phong: I = ka Ma Ia + sum_lights (kd Md Id max(<l,n>, 0) + ks Ms Is spec), with
 // spec = max(<h,n>, 0)^s (Blinn, h = (v + l) / |v + l|) or max(<r,v>, 0)^s (Phong,
@@ -9,18 +10,39 @@
 // <l,n> <= 0 so a light behind a surface leaves no highlight on it. l points from the sample
 // toward the light, v toward the eye, n is the unit normal -g/|g| (out of larger values).
 
+// Private copies of the lights and the material, made once per invocation (as frame.glsl's):
+// read from P at every shaded sample they cost lavapipe more than the lighting arithmetic.
+struct Lighting {
+    Light lights[MAX_LIGHTS];  // the first LIGHT_COUNT are set
+    vec4 shading;              // ka, kd, ks, shininess
+    vec3 ambient;              // Ia
+    vec3 specular;             // Ms
+};
+Lighting S;
+
+void load_lights()
+{
+    for (int i = 0; i < LIGHT_COUNT; ++i)
+        S.lights[i] = P.lights[i];
+    S.shading = P.shading;
+    S.ambient = P.ambient.rgb;
+    S.specular = P.specular_color.rgb;
+}
+
 // Unit vector toward light i and its colour (attenuated for point lights) at world point pw.
+// Which lights are points is a specialization constant (bit i of POINT_LIGHTS), so a light
+// loop unrolled over LIGHT_COUNT has no branch on the kind.
 void light_at(int i, vec3 pw, out vec3 l, out vec3 color)
 {
-    Light L = P.lights[i];
-    color = L.color.rgb;
-    if (L.position.w > 0.5) {
-        vec3 d = L.position.xyz - pw;
+    color = S.lights[i].color.rgb;
+    if ((POINT_LIGHTS & (1 << i)) != 0) {
+        vec3 d = S.lights[i].position.xyz - pw;
         float dist = length(d);
         l = d / max(dist, 1e-20);
-        color /= L.attenuation.x + L.attenuation.y * dist + L.attenuation.z * dist * dist;
+        vec3 att = S.lights[i].attenuation.xyz;
+        color /= att.x + att.y * dist + att.z * dist * dist;
     } else {
-        l = L.position.xyz;
+        l = S.lights[i].position.xyz;
     }
 }
 
@@ -30,7 +52,7 @@ void light_at(int i, vec3 pw, out vec3 l, out vec3 color)
 float specular_power(float x)
 {
     x = max(x, 0.0);
-    if (SPECULAR_POWER == 0) return pow(x, P.shading.w);
+    if (SPECULAR_POWER == 0) return pow(x, S.shading.w);
     float r = 1.0;
     for (int e = SPECULAR_POWER; e > 0; e >>= 1) {
         if ((e & 1) != 0) r *= x;
@@ -42,40 +64,40 @@ float specular_power(float x)
 // n: unit normal, already turned toward the viewer when lighting is two-sided.
 vec3 shade_normal(vec3 base, vec3 n, vec3 pw, vec3 v)
 {
-    vec3 color = P.shading.x * base * P.ambient.rgb;
-    for (int i = 0; i < P.flags.x; ++i) {
+    vec3 color = S.shading.x * base * S.ambient;
+    for (int i = 0; i < LIGHT_COUNT; ++i) {
         vec3 l, lc;
         light_at(i, pw, l, lc);
         float ndl = dot(n, l);
         if (ndl <= 0.0) continue;
         float spec = SPECULAR_MODEL == SPECULAR_PHONG ? specular_power(dot(2.0 * ndl * n - l, v))
                                                       : specular_power(dot(normalize(v + l), n));
-        color += lc * (P.shading.y * base * ndl + P.shading.z * P.specular_color.rgb * spec);
+        color += lc * (S.shading.y * base * ndl + S.shading.z * S.specular * spec);
     }
     return color;
 }
 
 // Directional-derivative shading: <n, x> ~ -<g, x> / scale with the per-volume gradient scale
-// P.gradient.z, so the dot products grow with |grad f| (no normalization). Two-sided lighting
+// F.dir_scale (P.gradient.z), so the dot products grow with |grad f| (no normalization). Two-sided lighting
 // takes |<g, x>|.
 float directional_dot(vec3 p, vec4 s, vec3 x)
 {
-    float d = -gradient_directional(p, s, x) / P.gradient.z;
-    return P.flags.y != 0 ? abs(d) : d;
+    float d = -gradient_directional(p, s, x) / F.dir_scale;
+    return F.two_sided ? abs(d) : d;
 }
 
 vec3 shade_directional(vec3 base, vec3 p, vec4 s, vec3 pw, vec3 v)
 {
-    vec3 color = P.shading.x * base * P.ambient.rgb;
+    vec3 color = S.shading.x * base * S.ambient;
     float ndv = SPECULAR_MODEL == SPECULAR_PHONG ? directional_dot(p, s, v) : 0.0;
-    for (int i = 0; i < P.flags.x; ++i) {
+    for (int i = 0; i < LIGHT_COUNT; ++i) {
         vec3 l, lc;
         light_at(i, pw, l, lc);
         float ndl = directional_dot(p, s, l);
         if (ndl <= 0.0) continue;
         float spec = SPECULAR_MODEL == SPECULAR_PHONG ? specular_power(2.0 * ndl * ndv - dot(l, v))
                                                       : specular_power(directional_dot(p, s, normalize(v + l)));
-        color += lc * (P.shading.y * base * min(ndl, 1.0) + P.shading.z * P.specular_color.rgb * spec);
+        color += lc * (S.shading.y * base * min(ndl, 1.0) + S.shading.z * S.specular * spec);
     }
     return color;
 }

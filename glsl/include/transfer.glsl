@@ -2,26 +2,22 @@
 #define VKVOL_TRANSFER_GLSL
 
 // Expects sampler2D tf_tex: TF_WIDTH x TF_ROWS, row 0 the RGBA transfer function sampled at
-// u = i / (TF_WIDTH - 1), row 1 the gradient-opacity curve in r. Linear filtering between
-// texel centres makes the lookup exactly the piecewise-linear table.
+// u = i / (TF_WIDTH - 1), row 1 the gradient-opacity curve in r.
 
+// The piecewise-linear table at u: two texel fetches and a mix. (A bilinear texture() lookup
+// gives the same values but fetches four texels, and a GPU may round its weights to 8 bits.)
 vec4 classify(float u)
 {
-    float x = (clamp(u, 0.0, 1.0) * float(TF_WIDTH - 1) + 0.5) / float(TF_WIDTH);
-    return texture(tf_tex, vec2(x, 0.5 / float(TF_ROWS)));
+    float x = clamp(u, 0.0, 1.0) * float(TF_WIDTH - 1);
+    int i = clamp(int(x), 0, TF_WIDTH - 2);  // clamped again: int(NaN) is undefined
+    return mix(texelFetch(tf_tex, ivec2(i, 0), 0), texelFetch(tf_tex, ivec2(i + 1, 0), 0), x - float(i));
 }
 
-// g(|grad|) with |grad| in [0, P.gradient.w] mapped across the row.
+// g(|grad|) with |grad| in [0, F.go_max] (P.gradient.w) mapped across the row.
 float gradient_opacity(float magnitude)
 {
-    float x = (clamp(magnitude / P.gradient.w, 0.0, 1.0) * float(TF_WIDTH - 1) + 0.5) / float(TF_WIDTH);
+    float x = (clamp(magnitude / F.go_max, 0.0, 1.0) * float(TF_WIDTH - 1) + 0.5) / float(TF_WIDTH);
     return texture(tf_tex, vec2(x, 1.5 / float(TF_ROWS))).r;
-}
-
-// Opacity of one voxel length corrected for a segment of `len` voxels.
-float correct_opacity(float a, float len)
-{
-    return 1.0 - pow(max(1.0 - a, 0.0), len);
 }
 
 #endif

@@ -8,7 +8,7 @@
 vec4 classify2d(float u, float magnitude)
 {
     float x = (clamp(u, 0.0, 1.0) * float(TF2D_WIDTH - 1) + 0.5) / float(TF2D_WIDTH);
-    float y = (clamp(magnitude / P.tf2d.x, 0.0, 1.0) * float(TF2D_ROWS - 1) + 0.5) / float(TF2D_ROWS);
+    float y = (clamp(magnitude / F.tf2d_max, 0.0, 1.0) * float(TF2D_ROWS - 1) + 0.5) / float(TF2D_ROWS);
     return texture(tf2d_tex, vec2(x, y));
 }
 
