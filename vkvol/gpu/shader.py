@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from importlib import resources
 from pathlib import Path
 
@@ -15,7 +16,14 @@ _SOURCE_SPV = Path(__file__).resolve().parent.parent.parent / "spv"
 
 
 def load_spirv(name: str) -> bytes:
-    """The bytes of ``spv/<name>``."""
+    """The bytes of ``spv/<name>``; ``VKVOL_SPV_DIR`` names a folder to read instead (shader
+    development: tools/ab_shaders.py times two builds against each other in one process)."""
+    override = os.environ.get("VKVOL_SPV_DIR")
+    if override:
+        try:
+            return (Path(override) / name).read_bytes()
+        except OSError:
+            raise DeviceError(f"VKVOL_SPV_DIR={override}: no {name} there") from None
     try:
         return (resources.files("vkvol.spv") / name).read_bytes()
     except (ModuleNotFoundError, FileNotFoundError, OSError):
