@@ -230,3 +230,28 @@ def test_pipeline_cache_ignores_a_corrupt_file(tmp_path, monkeypatch):
     path.write_bytes(b"\x07" * 100)
     with vkvol.Renderer(validation=True) as r:
         np.testing.assert_array_equal(r.render(vol, size=(8, 8)).rgba, want)
+
+
+def test_spv_dir_override_loads_that_folder(tmp_path, monkeypatch):
+    """VKVOL_SPV_DIR=<folder> (tools/ab_shaders.py): a renderer built while it is set takes its
+    ray caster from that folder. A copy of the shipped spv/ renders the same image; a folder
+    without raycast.spv fails at renderer creation with an error naming the variable and the file."""
+    import shutil
+    from vkvol.errors import VkvolError
+    from vkvol.gpu.shader import _SOURCE_SPV, load_spirv
+    vol = vkvol.phantom("sphere", 8)
+    kw = dict(size=(8, 8), jitter=False)
+    good = tmp_path / "good"
+    shutil.copytree(_SOURCE_SPV, good, ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    monkeypatch.setenv("VKVOL_SPV_DIR", str(good))
+    assert load_spirv("raycast.spv") == (good / "raycast.spv").read_bytes()
+    with vkvol.Renderer(validation=True) as r:
+        got = r.render(vol, **kw).rgba
+    monkeypatch.delenv("VKVOL_SPV_DIR")
+    with vkvol.Renderer(validation=True) as r:
+        np.testing.assert_array_equal(got, r.render(vol, **kw).rgba)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    monkeypatch.setenv("VKVOL_SPV_DIR", str(empty))
+    with pytest.raises(VkvolError, match="VKVOL_SPV_DIR.*no raycast.spv"):
+        vkvol.Renderer(validation=True)
