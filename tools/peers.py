@@ -106,7 +106,8 @@ class VkvolPeer:
         self.scene = scene
         self.renderer = vkvol.Renderer(**renderer_kwargs)
         r = self.renderer
-        self.what = (("vkvol iso 0.5, first hit, 5 bisections + interpolation" if iso else "vkvol DVR, Blinn-Phong, ERT 0.99")
+        self.what = (("vkvol iso 0.5, first hit, 5 bisections + interpolation" if iso
+                      else "vkvol DVR, Blinn-Phong, ERT 0.99")
                      + f", central gradients, workgroup {r.workgroup[0]}x{r.workgroup[1]}, precision {r.precision}"
                      + ("" if skip_empty else ", no empty-space skipping") + f", {r.ctx.device_name}")
         self.kwargs = dict(scene.render_kwargs)

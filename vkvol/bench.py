@@ -391,7 +391,8 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
         "device": device,
         "settings": {
             "modes": list(modes), "scenes": [s.name for s in scenes], "size": list(size),
-            "volume_size": volume_size, "repeat": repeat, "march_repeat": march_repeat, "warmup": WARMUP, "step": step, "jitter": False,
+            "volume_size": volume_size, "repeat": repeat, "march_repeat": march_repeat, "warmup": WARMUP,
+            "step": step, "jitter": False,
             "lights": ["headlight"], "shading": {k: getattr(Shading(), k) for k in
                                                  ("ka", "kd", "ks", "shininess", "specular", "gradient_step",
                                                   "gradient_threshold")},
@@ -433,6 +434,7 @@ def _f(value, spec: str, scale: float | None = None) -> str:
 
 def _row_cells(row: dict) -> list[str]:
     g, acc, fps = row["gpu_ms"], row["accuracy"], row["fetches_per_shaded_sample"]
+    march = row["efficiency"]["march"]
     ang = acc["angular_error_deg"] or {}
     return [
         row["mode"],
@@ -447,7 +449,7 @@ def _row_cells(row: dict) -> list[str]:
         _f(acc["image_rmse"], ".4f"),
         _f(acc["image_psnr_db"], ".1f"),
         _f(row["efficiency"]["ratio"], ".0%"),
-        f"{_f(row['efficiency']['march']['ratio'], '.0%')} ({_f(row['efficiency']['march']['gpu_ms']['median'], '.0f')} ms)",
+        f"{_f(march['ratio'], '.0%')} ({_f(march['gpu_ms']['median'], '.0f')} ms)",
     ]
 
 

@@ -307,8 +307,8 @@ SPEC = {
     "SPECULAR_POWER": (13, 0),   # integer shininess 1..MAX_INT_SHININESS, raised by squaring; 0: pow()
     "TF2D": (14, 0),             # DVR samples classified by (u, |grad u|) through the TF2D image
     "EVENT_COUNT": (15, 4),      # used RenderParams.event_lo/hi intervals, 0..4 (the fetch loop tests only those)
-    "POINT_LIGHTS": (17, 0),     # bit i set: light i is a point light (else directional)
     "OPACITY_ROOTS": (16, -1),   # step = 2^-k voxels, k = 0..3: opacity correction by k square roots; -1: pow()
+    "POINT_LIGHTS": (17, 0),     # bit i set: light i is a point light (else directional)
 }
 
 MAX_INT_SHININESS = 256

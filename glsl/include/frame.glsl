@@ -6,7 +6,7 @@
 // Private copies of the RenderParams fields that per-sample code reads (sampling, the event
 // test, the brick table, the gradient estimators, shading), made once per invocation by
 // load_frame() at the top of main(). Reading a storage buffer inside the loops costs lavapipe
-// more than the arithmetic around it: docs/performance.md, changes 10 and 14.
+// more than the arithmetic around it: docs/performance.md, changes 11 and 15.
 struct Frame {
     vec3 tex_scale;    // P.inv_dims: texture coordinate = (index + 0.5) * tex_scale
     vec4 value_map;    // P.value_map: texel -> u

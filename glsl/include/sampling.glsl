@@ -15,7 +15,7 @@ bool uses_precomputed()
 
 vec3 index_to_texture(vec3 p)
 {
-    // A multiply by 1 / dims from the host: a division here made frames up to 25 % slower.
+    // A multiply by 1 / dims from the host: a division here made the head's frame 15 % slower.
     return (p + 0.5) * F.tex_scale;
 }
 
