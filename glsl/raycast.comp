@@ -124,13 +124,14 @@ vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, i
     return color;
 }
 
-// Opacity of one voxel length corrected for a segment of `len` voxels: 1 - (1 - a)^len. For a
-// step of 1/2, 1/4 or 1/8 voxel the power is that many square roots (correctly rounded, and on
-// lavapipe far cheaper than pow()'s exp2/log2 pair).
-float correct_opacity(float a, float len)
+// Opacity of one voxel length corrected for the march's step: 1 - (1 - a)^step. The host sets
+// OPACITY_ROOTS from that same step: for 1/2, 1/4 or 1/8 voxel the power is that many square
+// roots (correctly rounded, and on lavapipe far cheaper than pow()'s exp2/log2 pair), and only
+// other steps read `step`.
+float correct_opacity(float a, float step)
 {
     float t = max(1.0 - a, 0.0);
-    if (OPACITY_ROOTS < 0) return 1.0 - pow(t, len);
+    if (OPACITY_ROOTS < 0) return 1.0 - pow(t, step);
     for (int i = 0; i < OPACITY_ROOTS; ++i) t = sqrt(t);
     return 1.0 - t;
 }
@@ -382,7 +383,7 @@ void main()
             acc = march_project(ro, rd, t0, tb.y, step);
     }
     if (ENV_LIGHTING && P.flags.w != 0) {  // --env-background: the environment behind the volume
-        vec3 bg = textureLod(env_reflection, mat3(P.world_to_env) * rd_w, 0.0).rgb * P.env.x;
+        vec3 bg = textureLod(env_reflection, env_to_env * rd_w, 0.0).rgb * env_params.x;
         acc = vec4(acc.rgb + (1.0 - acc.a) * bg, 1.0);
     }
     imageStore(out_image, pix, acc);

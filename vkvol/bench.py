@@ -25,7 +25,7 @@ from . import __version__
 from .errors import VkvolError
 from .layout import GradientMode
 from .phantoms import ANALYTIC, MAX_PHANTOM_SIZE
-from .renderer import DIRECTIONAL_MODES, GRADIENT_MODES, MAX_IMAGE_SIDE, PRECOMPUTED_FORMAT, Upload
+from .renderer import DIRECTIONAL_MODES, GRADIENT_MODES, MAX_IMAGE_SIDE, PRECOMPUTED_FORMAT, PROBE_FORMATS, Upload
 from .scene import Iso, Light, Shading
 
 SCHEMA = "vkvol-bench/1"
@@ -37,7 +37,6 @@ DEFAULT_STEP = 0.5
 WARMUP = 1
 REFERENCE_GRADIENT = "central4"
 REFERENCE_STEP_DIVISOR = 4
-PROBE_FORMATS = ("r8", "r16", "r16f", "r32f", "rgba8", "rgba16f")
 PROBE = {"size": 128, "grid": (256, 256), "fetches": 256, "repeat": 3}
 QUICK_PROBE = {"size": 32, "grid": (64, 64), "fetches": 64, "repeat": 2}
 # The head is framed a little closer than its bounding sphere, as `vkvol render` does.

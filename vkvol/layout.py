@@ -98,7 +98,8 @@ MAX_LIGHTS = 8
 MAX_ISO = 8
 
 LIGHT = Struct("Light", [
-    Field("position", "vec4", doc="w = 0: xyz is the unit vector toward the light; w = 1: world position"),
+    Field("position", "vec4", doc="w = 0: xyz is the unit vector toward the light; w = 1: world position "
+                                  "(the shader takes the kind from POINT_LIGHTS, which the host builds from w)"),
     Field("color", "vec4", doc="rgb = colour * intensity"),
     Field("attenuation", "vec4", doc="point lights: 1 / (x + y d + z d^2)"),
 ], doc="One light in world space (the host resolves headlights and camera-space lights).")

@@ -30,9 +30,8 @@ NORMAL_MODES = {GradientMode.CENTRAL, GradientMode.FORWARD, GradientMode.BACKWAR
 DIRECTIONAL_MODES = {GradientMode.DIRECTIONAL_FORWARD, GradientMode.DIRECTIONAL_BACKWARD,
                      GradientMode.DIRECTIONAL_CENTRAL}
 PRECOMPUTED_FORMAT = {GradientMode.PRECOMPUTED: "rgba8", GradientMode.PRECOMPUTED16: "rgba16f"}
-# Formats the fetch probe can measure: (numpy dtype, channels).
-PROBE_DTYPES = {"r8": (np.uint8, 1), "r16": (np.uint16, 1), "r16f": (np.float16, 1), "r32f": (np.float32, 1),
-                "rgba8": (np.uint8, 4), "rgba16f": (np.float16, 4)}
+# Formats the fetch probe measures: every format a volume or a precomputed gradient is stored in.
+PROBE_FORMATS = ("r8", "r16", "r16f", "r32f", "rgba8", "rgba16f")
 MAX_IMAGE_SIDE = 16384
 
 
@@ -618,8 +617,8 @@ class Renderer:
             layout.spec_id("GRADIENT_MODE"): int(gmode),
             layout.spec_id("SPECULAR_MODEL"): int(SpecularModel[shading.specular.upper()]),
             layout.spec_id("LIGHT_COUNT"): len(lights),
-            layout.spec_id("POINT_LIGHTS"): sum(1 << k for k, light in enumerate(lights)
-                                                 if light.world_vector(camera)[1]),
+            layout.spec_id("POINT_LIGHTS"): sum(1 << k for k in range(len(lights))
+                                                 if p["lights"][k]["position"][3] > 0.5),
             layout.spec_id("AOV"): 1 if aov else 0,
             layout.spec_id("COUNT"): 1 if count else 0,
             layout.spec_id("GRADIENT_OF"): int(grad_of),
@@ -787,15 +786,15 @@ class Renderer:
         (r8, r16, r16f, r32f, or rgba8 / rgba16f as the precomputed-gradient textures). Returns the
         best of ``repeat`` runs as fetches per second."""
         gpu = self._gpu
-        if fmt not in PROBE_DTYPES:
-            raise VkvolError(f"probe format must be one of {', '.join(PROBE_DTYPES)}, got {fmt!r}")
+        if fmt not in PROBE_FORMATS:
+            raise VkvolError(f"probe format must be one of {', '.join(PROBE_FORMATS)}, got {fmt!r}")
         if self._probe is None:
             self._probe = self._program(layout.PROBE, "fetch_probe.spv")
-        rng = np.random.default_rng(1)
-        dtype, channels = PROBE_DTYPES[fmt]
-        data = rng.random((size, size, size) + ((channels,) if channels > 1 else ()))
-        data = (data * np.iinfo(dtype).max).astype(dtype) if dtype in (np.uint8, np.uint16) else data.astype(dtype)
         img = gpu.Image(self.ctx, (size, size, size), fmt, gpu.SAMPLED, view="3d")
+        dtype = img.channel_dtype
+        rng = np.random.default_rng(1)
+        data = rng.random((size, size, size) + ((img.channels,) if img.channels > 1 else ()))
+        data = (data * np.iinfo(dtype).max).astype(dtype) if dtype in (np.uint8, np.uint16) else data.astype(dtype)
         ubo = gpu.Buffer(self.ctx, layout.PROBE_PARAMS.dtype.itemsize, gpu.buffer_usage("storage"))
         out = gpu.Buffer(self.ctx, grid[0] * grid[1] * 4, gpu.buffer_usage("storage"))
         dset = gpu.DescriptorSet(self._probe)

@@ -101,7 +101,7 @@
 
 // One light in world space (the host resolves headlights and camera-space lights).
 struct Light {
-    vec4 position;  // offset 0  // w = 0: xyz is the unit vector toward the light; w = 1: world position
+    vec4 position;  // offset 0  // w = 0: xyz is the unit vector toward the light; w = 1: world position (the shader takes the kind from POINT_LIGHTS, which the host builds from w)
     vec4 color;  // offset 16  // rgb = colour * intensity
     vec4 attenuation;  // offset 32  // point lights: 1 / (x + y d + z d^2)
 };
