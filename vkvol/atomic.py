@@ -1,0 +1,91 @@
+"""The one way vkvol writes a file: a temporary beside the target, fsync, rename.
+
+Every file kind (images, scene files, transfer functions, bench reports, videos, the pipeline
+cache) goes through :func:`write_atomic`, so they agree on two things:
+
+* a reader never sees a partial file: the target is replaced by one ``os.replace`` (a rename
+  within one directory), and the temporary is removed on any failure;
+* permissions are ``0666`` less the process umask (0644 under the usual 022), as ``open()``
+  gives; ``mkstemp``'s 0600 would surprise a user who shares renders.
+
+This module imports nothing from vkvol but :mod:`vkvol.errors`, so every layer (gpu/ included)
+may use it.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from pathlib import Path
+from typing import Callable
+
+from .errors import VkvolError
+
+FILE_MODE = 0o666  # less the umask, as open() does
+
+
+def temp_path(path: Path) -> Path:
+    """A dot-prefixed unique name beside ``path`` that keeps its extension (OpenImageIO and
+    ffmpeg pick the format from it) and stays out of globs while it exists."""
+    return path.parent / f".{path.stem}.{uuid.uuid4().hex[:12]}.tmp{path.suffix}"
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _set_mode(path: Path) -> None:
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, FILE_MODE & ~umask)
+
+
+def write_atomic(path, write: Callable[[Path], None], what: str = "") -> None:
+    """Call ``write(tmp)`` to fill a temporary file beside ``path``, then rename it into place.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The target. Its directory must exist.
+    write : callable
+        Writes the whole file at the path it is given (any library may do the writing).
+    what : str
+        What the file is, for the error message (``"scene file"``); default none.
+
+    Raises
+    ------
+    VkvolError
+        The directory is missing or the file cannot be written (one line, the OS's reason);
+        nothing is left behind and an existing target is untouched.
+    """
+    path = Path(path)
+    label = f"{what} {path}" if what else str(path)
+    if not path.parent.is_dir():
+        raise VkvolError(f"cannot write {label}: directory {path.parent} does not exist; create it first")
+    tmp = temp_path(path)
+    try:
+        write(tmp)
+        _set_mode(tmp)
+        _fsync(tmp)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise VkvolError(f"cannot write {label}: {exc.strerror or exc}") from None
+    finally:
+        try:
+            tmp.unlink(missing_ok=True)  # gone already once renamed into place
+        except OSError:
+            pass  # the directory refused even the temporary: nothing of ours is there
+
+
+def write_bytes(path, data: bytes, what: str = "") -> None:
+    """Write ``data`` to ``path`` atomically (see :func:`write_atomic`)."""
+    write_atomic(path, lambda tmp: tmp.write_bytes(data), what)
+
+
+def write_text(path, text: str, what: str = "") -> None:
+    """Write UTF-8 ``text`` to ``path`` atomically (see :func:`write_atomic`)."""
+    write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"), what)
