@@ -81,6 +81,27 @@ def write_atomic(path, write: Callable[[Path], None], what: str = "") -> None:
             pass  # the directory refused even the temporary: nothing of ours is there
 
 
+def check_writable(path, what: str = "", extensions=None, hint: str = "") -> Path:
+    """Fail early (before minutes of rendering) when ``path`` cannot be written: an extension
+    not in ``extensions`` (when given; ``hint`` says which to use), a directory in its place, a
+    missing or read-only directory. Returns the path.
+
+    Every message is one line: ``cannot write WHAT PATH: REASON``.
+    """
+    path = Path(path)
+    label = f"{what} {path}" if what else str(path)
+    if extensions is not None and path.suffix.lower() not in extensions:
+        raise VkvolError(f"cannot write {label}: unknown extension {path.suffix!r}"
+                         + (f"; use {hint}" if hint else ""))
+    if path.is_dir():
+        raise VkvolError(f"cannot write {label}: it is a directory; give a file name")
+    if not path.parent.is_dir():
+        raise VkvolError(f"cannot write {label}: directory {path.parent} does not exist; create it first")
+    if not os.access(path.parent, os.W_OK):
+        raise VkvolError(f"cannot write {label}: directory {path.parent} is not writable")
+    return path
+
+
 def write_bytes(path, data: bytes, what: str = "") -> None:
     """Write ``data`` to ``path`` atomically (see :func:`write_atomic`)."""
     write_atomic(path, lambda tmp: tmp.write_bytes(data), what)
