@@ -73,3 +73,34 @@ def test_close_is_idempotent_and_with_closes():
     assert r.ctx.closed
     r.close()
     r.close()
+
+
+def test_dropped_gpu_objects_are_released_and_counted():
+    """Create and drop every kind of gpu object many times without destroying them: the safety
+    net (``__del__``) releases each once, ``Context.live_counts()`` returns to the same counts
+    after every cycle, and the validation layer reports nothing when the device is destroyed."""
+    import gc
+    from vkvol import gpu, layout
+    ctx = gpu.Context(validation=True)
+    try:
+        submitter = gpu.Submitter(ctx)
+        base = ctx.live_counts()
+        for i in range(20):
+            program = gpu.Program(ctx, layout.PROBE, "fetch_probe.spv")
+            program.pipeline({layout.spec_id("LOCAL_SIZE_X"): 4 + i % 2, layout.spec_id("LOCAL_SIZE_Y"): 4})
+            dset = gpu.DescriptorSet(program)
+            host = gpu.Buffer(ctx, 64, gpu.buffer_usage("storage"))
+            device = gpu.Buffer(ctx, 64, gpu.buffer_usage("storage"), location="device")
+            device.upload(submitter, bytes(range(64)))
+            image = gpu.Image(ctx, (2, 2, 2), "r8", gpu.SAMPLED, view="3d")
+            sampler = gpu.Sampler(ctx)
+            timestamps = gpu.Timestamps(ctx, 2)
+            assert ctx.live_counts()["pipeline"] == base.get("pipeline", 0) + 1
+            del program, dset, host, device, image, sampler, timestamps
+            gc.collect()
+            assert ctx.live_counts() == base, f"cycle {i}"
+        submitter.destroy()
+        assert not ctx.live_counts()
+    finally:
+        ctx.close()
+    assert not [m for level, m in ctx.messages if level in ("error", "warning")]

@@ -95,6 +95,13 @@ def buffer_barrier(cmd, buffer, size, src_access, dst_access, src_stage, dst_sta
     vk.vkCmdPipelineBarrier(cmd, src_stage, dst_stage, 0, 0, None, 1, barriers, 0, None)
 
 
+def memory_barrier(cmd, src_access, dst_access, src_stage, dst_stage) -> None:
+    """One global memory barrier: covers every buffer at once (several updates, one hazard)."""
+    barrier = vk.VkMemoryBarrier(srcAccessMask=src_access, dstAccessMask=dst_access)
+    barriers = [barrier]
+    vk.vkCmdPipelineBarrier(cmd, src_stage, dst_stage, 0, 1, barriers, 0, None, 0, None)
+
+
 class Timestamps(Resource):
     """A query pool of ``count`` GPU timestamps, read back in nanoseconds."""
 

@@ -4,7 +4,8 @@ A :class:`Context` owns the instance, the debug messenger, the logical device, o
 queue and a command pool. Every other Vulkan object is a :class:`Resource` registered with the
 context that created it: the resource destroys itself (idempotently, handle swapped out first),
 and ``Context.close()`` destroys whatever is still alive, newest first, before the device.
-``Context.live_counts()`` tells how many objects of each kind exist, which the lifetime tests use.
+``Context.live_counts()`` tells how many objects of each kind exist, which the lifetime tests use;
+each resource's ``uid`` is unique within its context and never reused.
 """
 
 from __future__ import annotations
@@ -49,12 +50,20 @@ class Resource:
 
     Subclasses set ``self._handles`` (a list of ``(destroy_fn, handle)`` pairs, destroyed in
     reverse order) and call ``ctx.register(self)`` once the handles exist.
+
+    Attributes
+    ----------
+    uid : int
+        Unique among the resources of its context, in creation order, never reused (unlike
+        ``id()`` or a Vulkan handle); set by ``Context.register``, -1 before. A cache key that
+        must change when a resource is replaced uses it.
     """
 
     kind = "resource"
 
     def __init__(self, ctx: "Context"):
         self.ctx = ctx
+        self.uid = -1
         self._handles: list[tuple] = []
 
     def destroy(self) -> None:
@@ -95,7 +104,7 @@ class Context:
         self.closed = False
         self.messages: list[tuple[str, str]] = []  # (severity, text) from the validation layer
         self._registry: "weakref.WeakValueDictionary[int, Resource]" = weakref.WeakValueDictionary()
-        self._order = itertools.count()
+        self._uids = itertools.count()
         self._live: Counter = Counter()
         self.instance = None
         self.device = None
@@ -179,7 +188,7 @@ class Context:
                         key=lambda i: (_DEVICE_TYPE_RANK[_device_type_name(props[i].deviceType)], i))
         self.physical_device = devices[index]
         self.properties = props[index]
-        self.limits = props[index].limits
+        self._limits = props[index].limits
         self.device_name = names[index]
         self.device_type = _device_type_name(props[index].deviceType)
         self.memory_properties = vk.vkGetPhysicalDeviceMemoryProperties(self.physical_device)
@@ -227,13 +236,43 @@ class Context:
         parts += [bytes(vk.ffi.buffer(u)) for u in (ids.deviceUUID, ids.driverUUID, p.pipelineCacheUUID)]
         return b"\0".join(parts)
 
+    # Plain numbers from VkPhysicalDeviceLimits, so no caller outside gpu/ reads the cffi struct.
+
+    @property
+    def max_image_dimension_2d(self) -> int:
+        return int(self._limits.maxImageDimension2D)
+
     @property
     def max_image_dimension_3d(self) -> int:
-        return int(self.limits.maxImageDimension3D)
+        return int(self._limits.maxImageDimension3D)
+
+    @property
+    def max_compute_workgroup_invocations(self) -> int:
+        """Most invocations in one workgroup (the product of local_size_x/y/z)."""
+        return int(self._limits.maxComputeWorkGroupInvocations)
+
+    @property
+    def max_compute_workgroup_size(self) -> tuple[int, int, int]:
+        """Largest local_size per axis (x, y, z)."""
+        return tuple(int(v) for v in self._limits.maxComputeWorkGroupSize)
+
+    @property
+    def max_compute_workgroup_count(self) -> tuple[int, int, int]:
+        """Most workgroups one dispatch may launch per axis (x, y, z)."""
+        return tuple(int(v) for v in self._limits.maxComputeWorkGroupCount)
+
+    @property
+    def max_storage_buffer_range(self) -> int:
+        """Largest range, in bytes, one storage-buffer descriptor may cover."""
+        return int(self._limits.maxStorageBufferRange)
+
+    @property
+    def max_uniform_buffer_range(self) -> int:
+        return int(self._limits.maxUniformBufferRange)
 
     @property
     def timestamp_period_ns(self) -> float:
-        return float(self.limits.timestampPeriod)
+        return float(self._limits.timestampPeriod)
 
     def device_local_heap_bytes(self) -> int:
         """Size of the largest device-local memory heap (all memory on lavapipe)."""
@@ -254,13 +293,18 @@ class Context:
     # -- registry -------------------------------------------------------------------------------
 
     def register(self, res: Resource) -> None:
-        res._order = next(self._order)
-        self._registry[res._order] = res
+        res.uid = next(self._uids)
+        self._registry[res.uid] = res
         self._live[res.kind] += 1
 
     def unregister(self, res: Resource) -> None:
-        self._registry.pop(getattr(res, "_order", -1), None)
+        self._registry.pop(res.uid, None)
         self._live[res.kind] -= 1
+
+    def count_children(self, kind: str, delta: int) -> None:
+        """Count objects a resource owns beyond its own registration (a program's pipelines,
+        destroyed with it), so that ``live_counts()`` shows them too."""
+        self._live[kind] += delta
 
     def live_counts(self) -> dict[str, int]:
         """Number of live Vulkan objects by kind (buffer, image, pipeline, ...)."""

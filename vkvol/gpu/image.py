@@ -87,9 +87,9 @@ class Image(Resource):
             self.view = vk.vkCreateImageView(ctx.device, vinfo, None)
             self._handles.append((vk.vkDestroyImageView, self.view))
         except Exception:
-            for fn, h in reversed(self._handles):
+            handles, self._handles = self._handles, []  # swap first: released once, never again
+            for fn, h in reversed(handles):
                 fn(ctx.device, h, None)
-            self._handles = []
             raise
         ctx.register(self)
 

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import vulkan as vk
 
+from ..atomic import write_bytes
+from ..errors import VkvolError
 from ..layout import Kind, ShaderLayout
 from .context import Context, Resource
 from .shader import Specialization, load_spirv
@@ -67,18 +69,18 @@ class Program(Resource):
             handle = vk.vkCreateComputePipelines(self.ctx.device, cache, 1, infos, None)[0]
             self._handles.append((vk.vkDestroyPipeline, handle))
             self._pipelines[key] = handle
-            self.ctx._live["pipeline"] += 1
+            self.ctx.count_children("pipeline", 1)
             del spec, stage, info, infos  # kept alive until here on purpose
         return self._pipelines[key]
 
-    @property
     def pipeline_count(self) -> int:
+        """How many pipelines (specialization variants) this program has created and still holds."""
         return len(self._pipelines)
 
     def destroy(self) -> None:
-        if self._handles:
-            self.ctx._live["pipeline"] -= len(self._pipelines)
-            self._pipelines = {}
+        pipelines, self._pipelines = self._pipelines, {}
+        if self._handles:  # the pipelines' handles are among them and go with super().destroy()
+            self.ctx.count_children("pipeline", -len(pipelines))
         super().destroy()
 
 
@@ -123,6 +125,11 @@ class PipelineCache(Resource):
         fn(self.ctx.device, self.handle, size, buf)
         return bytes(vk.ffi.buffer(buf, size[0]))
 
+    @property
+    def saved(self) -> bytes:
+        """The cache data as last read from or written to the file (b"" when none was)."""
+        return self._saved
+
     def save(self) -> bool:
         """Write the cache to its file when it holds something new (atomically: write a
         temporary file, then rename). Returns whether a file was written."""
@@ -131,17 +138,11 @@ class PipelineCache(Resource):
         data = self.data()
         if data == self._saved:
             return False
-        part = self.path.with_name(f"{self.path.name}.{os.getpid()}.part")
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            part.write_bytes(data)
-            os.replace(part, self.path)
-        except OSError:
-            try:
-                part.unlink(missing_ok=True)
-            except OSError:
-                pass
-            return False
+            write_bytes(self.path, data, "pipeline cache")
+        except (OSError, VkvolError):
+            return False  # a cache that cannot be written only costs the next process compile time
         self._saved = data
         return True
 
@@ -176,7 +177,7 @@ class DescriptorSet(Resource):
         writes, keep = [], []
         for name, res in resources.items():
             b = self.program.shader_layout[name]
-            key = tuple(r._order for r in res)  # unique per resource, unlike id() or handles
+            key = tuple(r.uid for r in res)  # unique per resource, unlike id() or handles
             if self._bound.get(b.binding) == key:
                 continue
             self._bound[b.binding] = key

@@ -12,7 +12,7 @@ import vulkan as vk
 from ..errors import DeviceError
 
 # Installed: vkvol/spv/ (package data mapped from the repo's spv/). From a source tree: ../../spv.
-_SOURCE_SPV = Path(__file__).resolve().parent.parent.parent / "spv"
+SOURCE_SPV = Path(__file__).resolve().parent.parent.parent / "spv"
 
 
 def load_spirv(name: str) -> bytes:
@@ -28,7 +28,7 @@ def load_spirv(name: str) -> bytes:
         return (resources.files("vkvol.spv") / name).read_bytes()
     except (ModuleNotFoundError, FileNotFoundError, OSError):
         pass
-    path = _SOURCE_SPV / name
+    path = SOURCE_SPV / name
     try:
         return path.read_bytes()
     except OSError:
