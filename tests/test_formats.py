@@ -148,9 +148,13 @@ def nrrd_lib():
     return pytest.importorskip("nrrd")
 
 
+LPS_TO_RAS = np.diag([-1.0, -1.0, 1.0])
+
+
 def test_nrrd_negative_direction_flips_not_mirrors(tmp_path):
-    """space directions diag(0.5, -0.7, 2): y is flipped so spacing is (0.5, 0.7, 2), origin moves to
-    the far y end, every voxel keeps its world position; raw data stay memory-mapped."""
+    """LPS space directions diag(0.5, -0.7, 2) are diag(-0.5, 0.7, 2) in RAS+: x is flipped so
+    spacing is (0.5, 0.7, 2), origin (10, -5, 3) LPS = (-10, 5, 3) RAS moves to the far x end, every
+    voxel keeps its (RAS) world position; raw data stay memory-mapped."""
     nrrd = nrrd_lib()
     data = ramp(np.int16)
     axes = np.diag([0.5, -0.7, 2.0])
@@ -158,11 +162,12 @@ def test_nrrd_negative_direction_flips_not_mirrors(tmp_path):
     nrrd.write(str(tmp_path / "v.nrrd"), data, {"encoding": "raw", "space": "left-posterior-superior",
                "space directions": axes.T, "space origin": origin}, index_order="C")
     vol = load(tmp_path / "v.nrrd")
-    np.testing.assert_array_equal(vol.data, data[:, ::-1, :])
+    np.testing.assert_array_equal(vol.data, data[:, :, ::-1])
     np.testing.assert_allclose(vol.spacing, (0.5, 0.7, 2.0), atol=1e-9)
-    np.testing.assert_allclose(vol.origin, (10.0, -5.0 - 0.7 * (NY - 1), 3.0), atol=1e-9)
-    assert_world(vol, data, grid_world(data.shape, origin, axes))
+    np.testing.assert_allclose(vol.origin, (-10.0 - 0.5 * (NX - 1), 5.0, 3.0), atol=1e-9)
+    assert_world(vol, data, grid_world(data.shape, LPS_TO_RAS @ origin, LPS_TO_RAS @ axes))
     assert vol.data.dtype == np.int16 and is_mapped(vol.data)
+    assert vol.orientation.axes == "LAS -> RAS"  # i towards left (+L), j anterior (-P), k superior
 
 
 def test_nrrd_permuted_axes(tmp_path):
@@ -384,8 +389,9 @@ def dicom_raw():
 
 def test_dicom_series_sorted_and_rescaled(tmp_path):
     """Shuffled file names, positions descending in z: sorted by position along the normal, spacing
-    (PixelSpacing[1], PixelSpacing[0], gap) = (0.8, 0.6, 2.5), origin = lowest slice's position,
-    intercept -1024 gives int16 HU; a text file and a DICOM text report in the folder are ignored."""
+    (PixelSpacing[1], PixelSpacing[0], gap) = (0.8, 0.6, 2.5); rows run to the left (+x LPS) and
+    columns posterior, so in RAS+ x and y are flipped and the origin is the lowest slice's far
+    corner; intercept -1024 gives int16 HU; a text file and a DICOM text report are ignored."""
     pytest.importorskip("pydicom")
     raw = dicom_raw()
     positions = [(-20.0, 30.0, 40.0 - 2.5 * k) for k in range(NZ)]      # raw[k] lies at z = 40 - 2.5 k
@@ -395,9 +401,11 @@ def test_dicom_series_sorted_and_rescaled(tmp_path):
     write_report(tmp_path / "ct" / "REPORT")
     vol = load(tmp_path / "ct")
     assert vol.data.dtype == np.int16 and vol.data.shape == (NZ, NY, NX)
-    np.testing.assert_array_equal(vol.data, raw[::-1].astype(np.int32) - 1024)
+    np.testing.assert_array_equal(vol.data, raw[::-1, ::-1, ::-1].astype(np.int32) - 1024)
     np.testing.assert_allclose(vol.spacing, (0.8, 0.6, 2.5), atol=1e-9)
-    np.testing.assert_allclose(vol.origin, (-20.0, 30.0, 40.0 - 2.5 * (NZ - 1)), atol=1e-9)
+    np.testing.assert_allclose(vol.origin, (20.0 - 0.8 * (NX - 1), -30.0 - 0.6 * (NY - 1),
+                                            40.0 - 2.5 * (NZ - 1)), atol=1e-9)
+    assert vol.orientation.axes == "LPS -> RAS" and vol.orientation.space == "LPS"  # k: along the normal
     single = load(tmp_path / "ct" / "IM0")  # one file stands for its series
     np.testing.assert_array_equal(single.data, vol.data)
 
@@ -409,12 +417,12 @@ def test_dicom_fractional_slope_is_float32(tmp_path):
     write_dicom_series(tmp_path / "ct", raw, [(0, 0, 2.0 * k) for k in range(NZ)], slope=0.5)
     vol = load(tmp_path / "ct")
     assert vol.data.dtype == np.float32
-    np.testing.assert_array_equal(vol.data, raw * 0.5 - 1024)
+    np.testing.assert_array_equal(vol.data, raw[:, ::-1, ::-1] * 0.5 - 1024)  # LPS rows/columns
 
 
 def test_dicom_sagittal_reoriented_into_patient_frame(tmp_path):
-    """Sagittal slices (rows along +y, columns along -z, normal -x) land in LPS order with every pixel
-    at its patient position row*dx*c + col*dy*r + position."""
+    """Sagittal slices (rows along +y, columns along -z, normal -x) land in RAS+ order with every pixel
+    at its patient position row*dx*c + col*dy*r + position (LPS), x and y negated."""
     pytest.importorskip("pydicom")
     raw = dicom_raw()
     row, col = np.array([0, 1.0, 0]), np.array([0, 0, -1.0])
@@ -424,8 +432,9 @@ def test_dicom_sagittal_reoriented_into_patient_frame(tmp_path):
     world = np.concatenate([positions[k] + grid_world((1, NY, NX), (0, 0, 0),
                                                       np.column_stack([row * 0.8, col * 0.6, [0, 0, 0]]))
                             for k in range(NZ)])
-    assert_world(vol, raw, world)
+    assert_world(vol, raw, world @ LPS_TO_RAS)
     np.testing.assert_allclose(vol.spacing, (3.0, 0.8, 0.6))
+    assert vol.orientation.axes == "PIR -> RAS"  # rows +y LPS (posterior), columns -z, normal -x LPS
 
 
 def test_dicom_errors(tmp_path):

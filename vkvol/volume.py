@@ -5,6 +5,9 @@ Conventions (the README repeats them):
 * ``Volume.data`` is indexed ``[z, y, x]`` (x fastest, the order a GPU 3D image lays out texels).
 * The centre of voxel ``(x, y, z)`` lies at world position ``origin + spacing * (x, y, z)``.
 * The volume's world box is the hull of voxel centres: ``[origin, origin + spacing * (dims - 1)]``.
+* Volumes read from files that record a patient frame are in RAS+ world coordinates (x to the
+  patient's right, y anterior, z superior; see :mod:`vkvol.formats`), with ``orientation`` saying
+  how the file's voxel axes were turned into that frame.
 """
 
 from __future__ import annotations
@@ -34,6 +37,36 @@ def _triple(name: str, value, positive: bool) -> tuple[float, float, float]:
     return tuple(float(v) for v in arr)
 
 
+@dataclass(frozen=True)
+class Orientation:
+    """How a file's voxel axes were placed in vkvol's world frame (recorded by :func:`vkvol.formats.load`).
+
+    Parameters
+    ----------
+    space : str
+        The frame the file states positions in, in the file's words: NRRD's ``space`` value (e.g.
+        ``left-posterior-superior``), ``LPS`` for DICOM, ``RAS`` for NIfTI.
+    file_axes : str or None
+        Where each stored voxel axis runs towards (fastest first) as RAS letters before
+        reorientation: ``LSA`` means index i increases to the patient's left, j superior, k
+        anterior. None when the space has no anatomical meaning.
+    world : str
+        The Volume's world frame: ``RAS`` (patient RAS+), or for a space without anatomy the file's
+        own x, y, z (``as stored``, or ``z negated`` for a left-handed space).
+    """
+
+    space: str
+    file_axes: str | None
+    world: str
+
+    @property
+    def axes(self) -> str:
+        """One line: ``LSA -> RAS``, or ``as stored (3D-right-handed has no anatomical directions)``."""
+        if self.file_axes is None:
+            return f"{self.world} ({self.space} has no anatomical directions)"
+        return f"{self.file_axes} -> {self.world}"
+
+
 @dataclass(eq=False)
 class Volume:
     """A 3D scalar field sampled on a regular, axis-aligned grid.
@@ -48,6 +81,9 @@ class Volume:
         World position of the centre of voxel ``(0, 0, 0)``.
     name : str
         Shown in messages and image metadata.
+    orientation : Orientation, optional
+        How a file's voxel axes became the world axes; None for arrays, phantoms and files that
+        record no patient frame (their axes are kept as given).
     """
 
     data: np.ndarray
@@ -58,6 +94,7 @@ class Volume:
     analytic: object = field(default=None, repr=False)
     # Cached statistics; computed lazily because a 512^3 scan makes them cost a second.
     _range: tuple[float, float] | None = field(default=None, repr=False)
+    orientation: Orientation | None = None
 
     def __post_init__(self):
         data = np.asarray(self.data)

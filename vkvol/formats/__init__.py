@@ -4,8 +4,26 @@ One module per format; the libraries for NRRD, NIfTI, DICOM and TIFF are optiona
 only when such a file is read. Every problem with an input file is raised as :class:`VkvolError`
 naming the file.
 
-World frames: NIfTI comes out in RAS+, DICOM and NRRD in the file's own patient/space frame (LPS
-for DICOM); flipped or permuted axes are undone so spacing is positive and nothing is mirrored.
+The patient frame: every file that says where the patient is comes out in **RAS+** world
+coordinates, as NIfTI and 3D Slicer use: +x towards the patient's right, +y anterior, +z superior,
+in the file's units (mm). So one head renders the same from every format under one camera.
+
+* NIfTI: the affine (sform, else qform) is RAS+ already.
+* DICOM: ImagePositionPatient / ImageOrientationPatient are LPS; x and y are negated.
+* NRRD: every ``space`` value is honoured. ``right-anterior-superior`` (``RAS``) is kept,
+  ``left-anterior-superior`` (``LAS``) has x negated, ``left-posterior-superior`` (``LPS``) x and
+  y; their ``-time`` forms (``RAST``, ``LAST``, ``LPST``) likewise, for a grid at one time.
+  ``scanner-xyz`` and ``3D-right-handed`` have no anatomical meaning and keep their axes;
+  ``3D-left-handed`` has z negated so that the grid is not mirrored in vkvol's right-handed world.
+  A NRRD without ``space`` (directions only, or only ``spacings``) keeps its axes as given.
+* NumPy, raw, TIFF and VTI record no patient frame: their x, y, z are the array's axes as given.
+
+Flipped or permuted voxel axes are then undone (the data array is flipped and transposed, never
+resampled) so that data index ``[z, y, x]`` runs along +z, +y, +x with positive spacing and every
+voxel keeps its world position: nothing is mirrored. Oblique grids are refused. The result's
+``Volume.orientation`` records the file's space and its voxel-axis code, e.g. ``LSA -> RAS``: the
+stored axes i, j, k ran towards the patient's left, superior and anterior. :func:`describe` prints
+it with the dims, spacing and world origin (``vkvol info FILE``).
 """
 
 from __future__ import annotations
@@ -21,7 +39,7 @@ from ..volume import Volume
 from . import dicom, nifti, npy, nrrd, raw, tiff, vti
 from ._common import fail, one_line
 
-__all__ = ["SUPPORTED", "describe_formats", "load"]
+__all__ = ["SUPPORTED", "describe", "describe_formats", "load"]
 
 # (suffixes, reader module, what it is, library module, pip extra); the order is the help order.
 _FORMATS = (
@@ -62,8 +80,8 @@ def load(path, *, spacing=None, origin=None, shape=None, dtype=None, endian="lit
     path : str or os.PathLike
         A file with a suffix from :data:`SUPPORTED`, or a folder of DICOM or TIFF slices.
     spacing, origin : float or 3 floats, optional
-        Override the voxel spacing / origin (x, y, z) the file records (default 1 and 0 when it
-        records none).
+        Override the voxel spacing / origin (x, y, z of the world frame, RAS+ for patient files)
+        that the file records (default 1 and 0 when it records none).
     shape : 3 ints, optional
         ``(X, Y, Z)`` voxel counts; raw files only.
     dtype : str or numpy dtype, optional
@@ -77,7 +95,8 @@ def load(path, *, spacing=None, origin=None, shape=None, dtype=None, endian="lit
     -------
     Volume
         Data ``[z, y, x]`` in the file's dtype and value range (DICOM and scaled NIfTI: the rescaled
-        values), memory-mapped where the format stores raw voxels.
+        values), memory-mapped where the format stores raw voxels, in the world frame described
+        above; ``orientation`` says how the file's axes were mapped (None: no patient frame).
 
     Raises
     ------
@@ -118,9 +137,58 @@ def load(path, *, spacing=None, origin=None, shape=None, dtype=None, endian="lit
         return Volume(data,
                       spacing=spacing if spacing is not None else loaded.spacing or (1.0, 1.0, 1.0),
                       origin=origin if origin is not None else loaded.origin or (0.0, 0.0, 0.0),
-                      name=path.name)
+                      name=path.name, orientation=loaded.orientation)
     except VkvolError as exc:  # dtype, NaN or spacing problems: say which file
         raise fail(path, str(exc)) from None
+
+
+def describe(volume, **load_options) -> str:
+    """A few lines on a volume's grid and frame: dims, dtype and values, spacing, origin, axes.
+
+    Parameters
+    ----------
+    volume : Volume, str or os.PathLike
+        A loaded volume, or a file or folder to :func:`load`.
+    **load_options
+        Passed to :func:`load` when ``volume`` is a path (e.g. ``shape`` and ``dtype`` for raw).
+
+    Returns
+    -------
+    str
+        Lines ``name: value``; ``axes`` reads e.g. ``LPS -> RAS`` (the file's voxel axes ran
+        towards left, posterior, superior and were turned into RAS+).
+
+    Raises
+    ------
+    VkvolError
+        When ``volume`` is a path that :func:`load` cannot read.
+    """
+    if not isinstance(volume, Volume):
+        volume = load(volume, **load_options)
+    lo, hi = volume.value_range
+    orientation = volume.orientation
+    if orientation is None:
+        frame = "none recorded: x, y, z are the file's axes as given"
+        axes = "as given"
+    elif orientation.file_axes is None:
+        frame = f"{orientation.space} (no patient directions), {orientation.world}"
+        axes = orientation.axes
+    else:
+        frame = f"RAS+ patient (x right, y anterior, z superior); file space {orientation.space}"
+        axes = orientation.axes
+    rows = (("volume", volume.name),
+            ("dims", " x ".join(str(n) for n in volume.dims) + " voxels (x, y, z)"),
+            ("values", f"{volume.data.dtype}, {lo:g} .. {hi:g}"),
+            ("spacing", " x ".join(f"{v:g}" for v in volume.spacing)),
+            ("world origin", _point(volume.world_min) + "  (centre of voxel 0, 0, 0)"),
+            ("world max", _point(volume.world_max)),
+            ("frame", frame),
+            ("axes", axes))
+    return "\n".join(f"{key + ':':<14}{value}" for key, value in rows)
+
+
+def _point(xyz) -> str:
+    return "(" + ", ".join(f"{float(v):g}" for v in xyz) + ")"
 
 
 def _reader(path: Path):

@@ -10,6 +10,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import VkvolError
+from ..volume import Orientation
 
 # Largest relative off-axis component a direction vector may have and still count as axis-aligned.
 # 1e-4 is far above float32 rounding of stored direction cosines and moves a voxel centre by at most
@@ -23,6 +24,7 @@ class Loaded(NamedTuple):
     data: np.ndarray  # [z, y, x]
     spacing: tuple[float, float, float] | None = None
     origin: tuple[float, float, float] | None = None
+    orientation: Orientation | None = None  # None: the file records no patient frame
 
 
 def fail(path, problem: str) -> VkvolError:
@@ -95,6 +97,38 @@ def axis_aligned(path, data: np.ndarray, axes, origin) -> Loaded:
     data = np.transpose(data, [2 - source[2 - a] for a in range(3)])
     spacing = tuple(float(norms[source[w]]) for w in range(3))
     return Loaded(data, spacing, tuple(float(v) for v in origin))
+
+
+# RAS letters: where +x, +y, +z of RAS+ point, and where their negatives point.
+_TOWARDS = (("R", "L"), ("A", "P"), ("S", "I"))
+
+
+def patient_frame(path, data, axes, origin, space: str, to_ras=(1, 1, 1), anatomical: bool = True) -> Loaded:
+    """Place a grid given in a file's patient frame into vkvol's RAS+ world, axis-aligned.
+
+    Parameters
+    ----------
+    path, data, axes, origin
+        As for :func:`axis_aligned`, with ``axes`` and ``origin`` in the file's frame.
+    space : str
+        The file's name for its frame, recorded in the result's ``orientation``.
+    to_ras : 3 of +1 / -1
+        Sign that takes each coordinate of the file's frame to RAS+ (LPS: ``(-1, -1, 1)``). For a
+        space without anatomy, the sign that makes it right-handed.
+    anatomical : bool
+        False for spaces without patient directions: no axis codes, world named as stored.
+    """
+    sign = np.asarray(to_ras, dtype=np.float64)
+    axes = np.asarray(axes, dtype=np.float64).reshape(3, 3) * sign[:, None]
+    loaded = axis_aligned(path, data, axes, np.asarray(origin, dtype=np.float64).reshape(3) * sign)
+    if anatomical:
+        # axis_aligned has checked that each column runs along one world axis.
+        world_axis = np.argmax(np.abs(axes), axis=0)
+        code = "".join(_TOWARDS[w][0 if axes[w, n] > 0 else 1] for n, w in enumerate(world_axis))
+        orientation = Orientation(space, code, "RAS")
+    else:
+        orientation = Orientation(space, None, "as stored" if np.all(sign > 0) else "z negated")
+    return loaded._replace(orientation=orientation)
 
 
 def rescale(raw: np.ndarray, slope, intercept) -> np.ndarray:

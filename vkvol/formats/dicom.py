@@ -2,7 +2,8 @@
 
 Slices are sorted by ImagePositionPatient projected on the slice normal (row x column cosine), so z
 runs along the normal. x runs along the rows' direction (spacing PixelSpacing[1]), y along the
-columns' (PixelSpacing[0]). An axis-aligned series is then reoriented into the patient (LPS) frame
+columns' (PixelSpacing[0]). DICOM's patient frame is LPS (x to the patient's left, y posterior, z
+superior); an axis-aligned series is mapped into vkvol's RAS+ world (x and y negated) and reoriented
 like NRRD; an oblique or sheared (gantry-tilted) one is refused. Modality rescale gives Hounsfield
 units for CT.
 """
@@ -13,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import AXIS_TOLERANCE, Loaded, axis_aligned, fail, require, rescale
+from ._common import AXIS_TOLERANCE, Loaded, fail, patient_frame, require, rescale
 
 # Slice gaps may differ by this fraction of their mean (decimal rounding of positions) and no more:
 # a missing slice doubles one gap, and variable-thickness series differ by far more.
@@ -150,4 +151,4 @@ def _assemble(pydicom, folder, headers) -> Loaded:
     data = rescale(raw, slopes, intercepts)
     # PixelSpacing is (between rows, between columns) = (y, x).
     axes = np.column_stack([row * pixel[1], col * pixel[0], normal * dz])
-    return axis_aligned(folder, data, axes, positions[0])
+    return patient_frame(folder, data, axes, positions[0], "LPS", to_ras=(-1, -1, 1))

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import Loaded, axis_aligned, check_size, fail, require, rescale
+from ._common import Loaded, check_size, fail, patient_frame, require, rescale
 
 
 def read(path, frame: int) -> Loaded:
@@ -33,4 +33,5 @@ def read(path, frame: int) -> Loaded:
     if raw.ndim == 4:
         raw = raw[..., frame]
     data = rescale(raw.T, proxy.slope, proxy.inter)    # nibabel indexes [x, y, z]
-    return axis_aligned(path, data, img.affine[:3, :3], img.affine[:3, 3])
+    # nibabel's affine (sform, else qform, else the Analyze default) already maps voxels to RAS+.
+    return patient_frame(path, data, img.affine[:3, :3], img.affine[:3, 3], "RAS")

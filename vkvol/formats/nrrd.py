@@ -1,6 +1,10 @@
 """NRRD ``.nrrd`` and detached-header ``.nhdr`` files, read with pynrrd.
 
 NRRD axis 0 is the fastest (x); ``space directions`` row ``n`` is the world step along axis ``n``.
+Every ``space`` the NRRD spec names is honoured: the patient spaces (RAS, LAS, LPS and their
+``-time`` forms) are turned into RAS+; ``scanner-xyz`` and ``3D-right-handed`` keep their axes;
+``3D-left-handed`` has z negated so the grid is not mirrored in vkvol's right-handed world. A file
+with directions but no ``space`` keeps its axes as given.
 Raw-encoded data is memory-mapped and gzip data inflated here (so a cut stream is caught);
 pynrrd parses the header and decodes the other encodings (ascii, bzip2).
 """
@@ -11,7 +15,7 @@ import zlib
 
 import numpy as np
 
-from ._common import Loaded, axis_aligned, check_size, fail, require
+from ._common import Loaded, axis_aligned, check_size, fail, patient_frame, require
 
 # NRRD type names (spec section "type") to numpy kinds; byte order comes from the "endian" field.
 _TYPES = {}
@@ -29,6 +33,23 @@ for _names, _kind in (
     _TYPES.update(dict.fromkeys(_names.split("|"), _kind))
 
 
+# NRRD ``space`` values (spec section 4; Teem compares them case-insensitively) -> (sign taking the
+# space's x, y, z to vkvol's world, whether the space is anatomical, its dimension). The -time forms
+# are 4D spaces that map the same way; a 3D grid in them must not step in time.
+_SPACES = {}
+for _names, _sign, _anatomical in (
+        ("right-anterior-superior|RAS", (1, 1, 1), True),
+        ("left-anterior-superior|LAS", (-1, 1, 1), True),
+        ("left-posterior-superior|LPS", (-1, -1, 1), True),
+        ("scanner-xyz", (1, 1, 1), False),
+        ("3D-right-handed", (1, 1, 1), False),
+        ("3D-left-handed", (1, 1, -1), False)):
+    for _name in _names.split("|"):
+        _time = _name + ("T" if len(_name) == 3 else "-time")
+        _SPACES[_name.lower()] = (_sign, _anatomical, 3)
+        _SPACES[_time.lower()] = (_sign, _anatomical, 4)
+
+
 def read(path) -> Loaded:
     """Read an NRRD volume; spacing and origin from ``space directions`` / ``spacings`` / ``space origin``."""
     pynrrd = require("nrrd", "pynrrd", ".nrrd", "nrrd")
@@ -41,16 +62,36 @@ def read(path) -> Loaded:
         raise fail(path, f"holds a {data.ndim}D array of sizes {list(header['sizes'])}; vkvol needs 3D")
     directions = header.get("space directions")
     if directions is not None:
-        directions = np.asarray(directions, dtype=np.float64)
-        if directions.shape != (3, 3) or not np.all(np.isfinite(directions)):
-            raise fail(path, f"space directions {directions.tolist()} are not three 3D vectors")
-        origin = header.get("space origin", np.zeros(3))
-        return axis_aligned(path, data, directions.T, origin)
+        space = header.get("space")
+        directions, origin = _space_vectors(path, header, space)
+        if space is None:  # no named frame: nothing says which way is left, so keep the axes
+            return axis_aligned(path, data, directions.T, origin)
+        sign, anatomical, _ = _SPACES[space.lower()]
+        return patient_frame(path, data, directions.T, origin, space, sign, anatomical)
     spacing = header.get("spacings")
     if spacing is not None:
         spacing = tuple(float(s) if np.isfinite(s) else 1.0 for s in spacing)
     origin = header.get("space origin")
     return Loaded(data, spacing, None if origin is None else tuple(float(v) for v in origin))
+
+
+def _space_vectors(path, header, space):
+    """``space directions`` (one row per axis) and ``space origin`` as 3D vectors, checked."""
+    if space is not None and space.lower() not in _SPACES:
+        raise fail(path, f"space {space!r} is not a NRRD space; use one of right-anterior-superior, "
+                         "left-anterior-superior, left-posterior-superior (or RAS, LAS, LPS), "
+                         "scanner-xyz, 3D-right-handed, 3D-left-handed or a -time form of these")
+    directions = np.asarray(header["space directions"], dtype=np.float64)
+    origin = np.asarray(header.get("space origin", np.zeros(directions.shape[-1])), dtype=np.float64)
+    width = 3 if space is None else _SPACES[space.lower()][2]
+    if directions.shape != (3, width) or not np.all(np.isfinite(directions)):
+        raise fail(path, f"space directions {directions.tolist()} are not three {width}D vectors")
+    if origin.shape != (width,):
+        raise fail(path, f"space origin {origin.tolist()} is not a {width}D point")
+    if width == 4 and np.any(directions[:, 3] != 0):
+        raise fail(path, f"space directions {directions.tolist()} step in time; vkvol reads a 3D grid "
+                         "at one time (the fourth component of every direction must be 0)")
+    return directions[:, :3], origin[:3]
 
 
 def _read_raw_or_gzip(path, header, fh):
