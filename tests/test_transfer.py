@@ -1,13 +1,17 @@
 """Transfer functions: exact tables, VTK curve semantics, colour spaces, ParaView JSON, helpers."""
 
 import json
+import os
 import sys
 
 import numpy as np
 import pytest
 
+from vkvol.classification import auto_window
+from vkvol.cli_parsers import resolve_tf
 from vkvol.errors import VkvolError
-from vkvol.transfer import (PRESETS, TransferFunction, auto_window, parse_opacity, resolve_tf)
+from vkvol.presets import PRESETS
+from vkvol.transfer import TransferFunction, parse_opacity
 
 # float32 table entries against float64 answers
 F32 = 1e-6
@@ -259,6 +263,21 @@ def test_save_load_round_trip(tmp_path, tf):
     assert [p.name for p in tmp_path.iterdir()] == ["saved.json"]
 
 
+def test_saved_file_is_0644_under_umask_022(tmp_path):
+    """A saved TF is readable by everyone, as any file open() makes: mode 0666 less the umask,
+    0644 under umask 022 (not mkstemp's 0600), also when it replaces an older file."""
+    path = tmp_path / "shared.json"
+    old = os.umask(0o022)
+    try:
+        TransferFunction.preset("hot").save(path)
+        assert path.stat().st_mode & 0o777 == 0o644
+        path.chmod(0o600)
+        TransferFunction.preset("grayscale").save(path)
+        assert path.stat().st_mode & 0o777 == 0o644
+    finally:
+        os.umask(old)
+
+
 def test_save_into_missing_folder_raises(tmp_path):
     """Writing where no folder exists raises VkvolError naming the path."""
     with pytest.raises(VkvolError, match="nowhere"):
@@ -466,3 +485,38 @@ def test_from_cmap_matches_viridis_preset():
     np.testing.assert_allclose(cmap_table, TransferFunction.preset("viridis").table(), atol=0.02)
     with pytest.raises(VkvolError, match="no-such-map"):
         TransferFunction.from_cmap("no-such-map")
+
+
+def test_moved_names_left_transfer():
+    """The names that moved to their own modules (issue 11) live only there now."""
+    import vkvol.transfer
+    for name in ("TransferFunction2D", "auto_window", "resolve_tf", "PRESETS"):
+        assert not hasattr(vkvol.transfer, name), name
+
+
+LAYERS = {  # module -> the vkvol modules it may import (at any depth in the file)
+    "colorspace": set(),
+    "presets": {"errors"},
+    "paraview": {"atomic", "colorspace", "errors"},
+    "transfer": {"colorspace", "errors", "paraview", "presets"},
+    "classification": {"errors", "imageio", "transfer"},
+    "cli_parsers": {"classification", "errors", "presets", "transfer"},
+}
+
+
+@pytest.mark.parametrize("module", sorted(LAYERS))
+def test_transfer_modules_import_only_downward(module):
+    """Each module of the split transfer.py imports only the modules below it, so there is no
+    cycle: colorspace nothing of vkvol, transfer no parser and no classification (the
+    temporary re-exports resolve lazily, by name, and are not imports)."""
+    import ast
+    from pathlib import Path
+    path = Path(__file__).resolve().parent.parent / "vkvol" / f"{module}.py"
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level == 1:
+            found |= {node.module} if node.module else {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("vkvol"):
+            found.add(node.module.split(".")[1])
+    assert found <= LAYERS[module]
+
