@@ -9,9 +9,9 @@ import OpenImageIO as oiio
 import pytest
 
 from vkvol import cli
-from vkvol.bench import (PROBE_FORMATS, QUICK, SCHEMA, angular_error_deg, draw_label, image_error, label_height,
-                         parse_scenes, sheet_size, theoretical_fetches)
-from vkvol.renderer import GRADIENT_MODES
+from vkvol.bench import PROBE_FORMATS, QUICK, SCHEMA, angular_error_deg, image_error, parse_scenes, theoretical_fetches
+from vkvol.bench_plot import draw_label, label_height, sheet_size
+from vkvol.modes import GRADIENTS as GRADIENT_MODES
 
 SCENES = ["marschner-lobb", "sphere", "head"]
 # Fetches per shaded sample, the sample's own fetch included, with one headlight (Blinn).
@@ -184,12 +184,17 @@ def test_label_font_draws_glyphs():
     (["--modes", "central,bogus"], "unknown gradient mode 'bogus'"),
     (["--scenes", "teapot"], "unknown scene 'teapot'"),
     (["--scenes", "head:iso"], "no analytic iso value"),
-    (["--size", "0x64"], "--size must be between"),
+    (["--size", "0x64"], "--size: image size must be between"),
     (["--size", "big"], "--size must be WxH"),
     (["--repeat", "0"], "--repeat must be at least 1"),
     (["--volume-size", "1"], "--volume-size must be between 2"),
     (["--step", "0"], "--step must be between"),
-    (["--json", "/nonexistent-dir/x.json"], "does not exist"),
+    (["--json", "/nonexistent-dir/x.json"], "cannot write --json /nonexistent-dir/x.json: directory /nonexistent-dir "
+                                            "does not exist"),
+    (["--markdown", "/"], "cannot write --markdown /: it is a directory"),
+    (["--plot", "chart.bmp"], "cannot write --plot chart.bmp: unknown extension '.bmp'; use .png, .pdf, .svg"),
+    (["--sheet", "/nonexistent-dir/s.png"], "cannot write --sheet /nonexistent-dir/s.png: directory"),
+    (["--sheet", "sheet.jpg"], "cannot write --sheet sheet.jpg: unknown extension '.jpg'"),
 ])
 def test_bad_arguments_are_one_line_errors(argv, words, capsys):
     """Bad arguments fail before any rendering with exit code 2 and one line naming the flag."""

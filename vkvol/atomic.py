@@ -1,7 +1,8 @@
 """The one way vkvol writes a file: a temporary beside the target, fsync, rename.
 
 Every file kind (images, scene files, transfer functions, bench reports, videos, the pipeline
-cache) goes through :func:`write_atomic`, so they agree on two things:
+cache) goes through :func:`write_atomic` (or :class:`PendingFile`, for a video written frame by
+frame), so they agree on two things:
 
 * a reader never sees a partial file: the target is replaced by one ``os.replace`` (a rename
   within one directory), and the temporary is removed on any failure;
@@ -44,6 +45,52 @@ def _set_mode(path: Path) -> None:
     os.chmod(path, FILE_MODE & ~umask)
 
 
+class PendingFile:
+    """A file written over time (a video, frame by frame) that appears at ``path`` only when
+    complete: fill :attr:`tmp`, then :meth:`commit` renames it into place, or :meth:`discard`
+    removes it. :func:`write_atomic` is this for a file written in one call.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The target. Its directory must exist.
+    what : str
+        What the file is, for error messages (``"video"``); default none.
+
+    Raises
+    ------
+    VkvolError
+        The directory is missing.
+    """
+
+    def __init__(self, path, what: str = ""):
+        self.path = Path(path)
+        self.label = f"{what} {self.path}" if what else str(self.path)
+        if not self.path.parent.is_dir():
+            raise VkvolError(f"cannot write {self.label}: directory {self.path.parent} does not exist; "
+                             "create it first")
+        self.tmp = temp_path(self.path)
+
+    def commit(self) -> None:
+        """Give the finished temporary the one permission, flush it to disk and rename it onto the
+        target; on failure the temporary is removed and the target left as it was."""
+        try:
+            _set_mode(self.tmp)
+            _fsync(self.tmp)
+            os.replace(self.tmp, self.path)
+        except OSError as exc:
+            raise VkvolError(f"cannot write {self.label}: {exc.strerror or exc}") from None
+        finally:
+            self.discard()
+
+    def discard(self) -> None:
+        """Remove the temporary (idempotent; nothing to do once committed)."""
+        try:
+            self.tmp.unlink(missing_ok=True)
+        except OSError:
+            pass  # the directory refused even the temporary: nothing of ours is there
+
+
 def write_atomic(path, write: Callable[[Path], None], what: str = "") -> None:
     """Call ``write(tmp)`` to fill a temporary file beside ``path``, then rename it into place.
 
@@ -62,23 +109,14 @@ def write_atomic(path, write: Callable[[Path], None], what: str = "") -> None:
         The directory is missing or the file cannot be written (one line, the OS's reason);
         nothing is left behind and an existing target is untouched.
     """
-    path = Path(path)
-    label = f"{what} {path}" if what else str(path)
-    if not path.parent.is_dir():
-        raise VkvolError(f"cannot write {label}: directory {path.parent} does not exist; create it first")
-    tmp = temp_path(path)
+    pending = PendingFile(path, what)
     try:
-        write(tmp)
-        _set_mode(tmp)
-        _fsync(tmp)
-        os.replace(tmp, path)
+        write(pending.tmp)
+        pending.commit()
     except OSError as exc:
-        raise VkvolError(f"cannot write {label}: {exc.strerror or exc}") from None
+        raise VkvolError(f"cannot write {pending.label}: {exc.strerror or exc}") from None
     finally:
-        try:
-            tmp.unlink(missing_ok=True)  # gone already once renamed into place
-        except OSError:
-            pass  # the directory refused even the temporary: nothing of ours is there
+        pending.discard()  # whatever ``write`` raised, even KeyboardInterrupt
 
 
 def check_writable(path, what: str = "", extensions=None, hint: str = "") -> Path:

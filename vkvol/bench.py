@@ -5,27 +5,29 @@ frames (no counters, no AOVs), then one frame with the shader's counters on and,
 estimates a normal and the scene has analytic normals, one with AOVs. Every figure is measured
 on the device; the JSON schema, the defaults and how to read the numbers are in
 docs/benchmarks.md. Nothing here imports ``vulkan``: the GPU is driven through
-:class:`vkvol.Renderer`.
+:class:`vkvol.Renderer`. This module measures and holds the command line; the tables, Markdown
+and JSON are :mod:`vkvol.bench_report`'s, the plot and contact sheet :mod:`vkvol.bench_plot`'s.
 """
 
 from __future__ import annotations
 
 import datetime
-import json
-import os
-import subprocess
 import sys
-import uuid
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from . import __version__
+from .atomic import check_writable
+from .bench_plot import PLOT_FORMATS, contact_sheet, display_rgb, require_matplotlib, write_plot
+from .bench_report import format_table, git_commit, json_safe, write_json, write_markdown
 from .errors import VkvolError
-from .layout import GradientMode
+from .modes import GRADIENTS
+from .modes import gradient as gradient_info
 from .phantoms import ANALYTIC, MAX_PHANTOM_SIZE
-from .renderer import DIRECTIONAL_MODES, GRADIENT_MODES, MAX_IMAGE_SIDE, PRECOMPUTED_FORMAT, PROBE_FORMATS, Upload
+from .renderer import PROBE_FORMATS
+from .settings import parse_size as _image_size
+from .upload import Upload
 from .scene import Iso, Light, Shading
 
 SCHEMA = "vkvol-bench/1"
@@ -44,6 +46,8 @@ HEAD_ZOOM = 1.35
 # Analytic phantoms are windowed to [0, 1] so the TF coordinate u equals the value: the
 # "iso-like" TF then peaks in opacity at the phantoms' iso value 0.5 in DVR too.
 PHANTOM_WINDOW = (0.0, 1.0)
+# The shading settings a report records (every bench frame uses the defaults).
+_SHADING_KEYS = ("ka", "kd", "ks", "shininess", "specular", "gradient_step", "gradient_threshold")
 
 
 @dataclass(frozen=True)
@@ -63,13 +67,13 @@ class SceneSpec:
 def parse_modes(text: str | None) -> list[str]:
     """``--modes``: comma-separated gradient-mode names (default: all of them)."""
     if text is None:
-        return list(GRADIENT_MODES)
+        return list(GRADIENTS)
     modes = [m.strip().lower() for m in str(text).split(",") if m.strip()]
     if not modes:
         raise VkvolError("--modes is empty; give a comma-separated list such as central,forward")
     for m in modes:
-        if m not in GRADIENT_MODES:
-            raise VkvolError(f"--modes: unknown gradient mode {m!r}; choose from {', '.join(GRADIENT_MODES)}")
+        if m not in GRADIENTS:
+            raise VkvolError(f"--modes: unknown gradient mode {m!r}; choose from {', '.join(GRADIENTS)}")
     return list(dict.fromkeys(modes))
 
 
@@ -97,7 +101,7 @@ def parse_scenes(text: str | None) -> list[SceneSpec]:
 
 
 def parse_size(text) -> tuple[int, int]:
-    """``--size WxH`` as positive integers up to the renderer's limit."""
+    """``--size WxH`` as positive integers up to the renderer's limit (settings.parse_size)."""
     if isinstance(text, (tuple, list)):
         w, h = text
     else:
@@ -105,23 +109,19 @@ def parse_size(text) -> tuple[int, int]:
             w, h = (int(v) for v in str(text).lower().split("x"))
         except ValueError:
             raise VkvolError(f"--size must be WxH, e.g. 512x512, got {text!r}") from None
-    if not (0 < w <= MAX_IMAGE_SIDE and 0 < h <= MAX_IMAGE_SIDE):
-        raise VkvolError(f"--size must be between 1 and {MAX_IMAGE_SIDE} pixels per side, got {w}x{h}")
-    return int(w), int(h)
+    try:
+        return _image_size((w, h))
+    except VkvolError as exc:
+        raise VkvolError(f"--size: {exc}") from None
 
 
 def theoretical_fetches(mode: str, n_lights: int = 1) -> int | None:
-    """Texture fetches per shaded sample the mode's formula needs, the sample's own included.
-
-    Directional derivatives take one extra fetch along each light vector and each Blinn half
-    vector (two each for the central form). ``none`` shades nothing: None.
+    """Texture fetches per shaded sample the mode's formula needs, the sample's own included
+    (from the mode table, :data:`vkvol.modes.GRADIENTS`). Directional derivatives take one extra
+    fetch along each light vector and each Blinn half vector (two each for the central form).
+    ``none`` shades nothing: None.
     """
-    m = GRADIENT_MODES[mode]
-    return {GradientMode.NONE: None, GradientMode.CENTRAL: 7, GradientMode.FORWARD: 4,
-            GradientMode.BACKWARD: 4, GradientMode.CENTRAL4: 13, GradientMode.PRECOMPUTED: 1,
-            GradientMode.PRECOMPUTED16: 1, GradientMode.DIRECTIONAL_FORWARD: 1 + 2 * n_lights,
-            GradientMode.DIRECTIONAL_BACKWARD: 1 + 2 * n_lights,
-            GradientMode.DIRECTIONAL_CENTRAL: 1 + 4 * n_lights}[m]
+    return gradient_info(mode).fetches_per_shaded_sample(n_lights)
 
 
 def angular_error_deg(normals, reference) -> np.ndarray:
@@ -150,15 +150,10 @@ def normal_error_stats(aov: dict, field) -> dict | None:
             "pixels": int(err.size)}
 
 
-def _display(rgba: np.ndarray) -> np.ndarray:
-    """Premultiplied linear RGB over black, clipped to the displayable [0, 1]."""
-    return np.clip(np.nan_to_num(rgba[..., :3], nan=0.0), 0.0, 1.0)
-
-
 def image_error(rgba, reference) -> tuple[float, float | None]:
     """(RMSE, PSNR in dB) of linear RGB over black, both clipped to [0, 1]; peak 1.
     PSNR is None for identical images."""
-    d = _display(np.asarray(rgba, np.float64)) - _display(np.asarray(reference, np.float64))
+    d = display_rgb(np.asarray(rgba, np.float64)) - display_rgb(np.asarray(reference, np.float64))
     rmse = float(np.sqrt(np.mean(d * d)))
     return rmse, (float(20.0 * np.log10(1.0 / rmse)) if rmse > 0 else None)
 
@@ -173,25 +168,6 @@ def _stats(values) -> dict:
 
 def _per_second(count, ms) -> float | None:
     return count / (ms / 1e3) if count is not None and ms else None
-
-
-def _git(*args) -> str | None:
-    try:
-        out = subprocess.run(["git", *args], cwd=Path(__file__).resolve().parent, capture_output=True,
-                             text=True, timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout if out.returncode == 0 else None
-
-
-def git_commit() -> tuple[str | None, bool | None]:
-    """(commit, dirty) of the checkout vkvol runs from: dirty when tracked files differ from the
-    commit; (None, None) when it is not a git checkout or git is missing."""
-    sha = (_git("rev-parse", "HEAD") or "").strip()
-    if len(sha) != 40:
-        return None, None
-    status = _git("status", "--porcelain", "--untracked-files=no")
-    return sha, (bool(status.strip()) if status is not None else None)
 
 
 # --------------------------------------------------------------------------------------------
@@ -218,10 +194,10 @@ def _scene_setup(spec: SceneSpec, volume_size: int):
 
 
 def _no_normal_reason(mode: str, volume) -> str | None:
-    gm = GRADIENT_MODES[mode]
-    if gm == GradientMode.NONE:
+    g = gradient_info(mode)
+    if g.fetches is None:
         return "gradient mode none estimates no gradient"
-    if gm in DIRECTIONAL_MODES:
+    if g.directional:
         return ("directional modes estimate no normal: they difference along each light and half "
                 "vector only (the AOV normal would be a central-difference fallback)")
     if volume.analytic is None:
@@ -238,7 +214,6 @@ def _efficiency(fetches: int, gpu_ms: float, probe: dict | None) -> dict:
 
 
 def _bench_mode(r, volume, kwargs, mode, size, step, repeat, reference, probes, value_format, march_repeat):
-    gm = GRADIENT_MODES[mode]
     frames = [r.render(volume, size=size, step=step, gradient=mode, **kwargs) for _ in range(WARMUP + repeat)]
     timed = frames[WARMUP:]
     counters = r.render(volume, size=size, step=step, gradient=mode, count=True, **kwargs).counters
@@ -262,7 +237,7 @@ def _bench_mode(r, volume, kwargs, mode, size, step, repeat, reference, probes, 
 
     mem = r.memory_bytes(volume)
     voxels = int(volume.data.size)
-    fmt = PRECOMPUTED_FORMAT.get(gm)
+    fmt = gradient_info(mode).precomputed_format
     gradient_bytes = int(mem.get(f"gradient_{fmt}", 0)) if fmt else 0
     memory = {"value_bytes": int(mem["value"]), "gradient_bytes": gradient_bytes, "tf_bytes": int(mem["tf"]),
               "output_bytes": int(mem.get("output_rgba", 0))}
@@ -294,6 +269,35 @@ def _bench_mode(r, volume, kwargs, mode, size, step, repeat, reference, probes, 
     }, rgba
 
 
+def _run_probes(r, bar, probe_params: dict) -> dict:
+    """The fetch probe of every format: the rate a frame's fetches are measured against."""
+    probes = {}
+    for fmt in PROBE_FORMATS:
+        bar.set_postfix_str(f"probe {fmt}")
+        probes[fmt] = {k: (float(v) if isinstance(v, (float, np.floating)) else v)
+                       for k, v in r.fetch_probe(fmt, size=probe_params["size"], grid=tuple(probe_params["grid"]),
+                                                 fetches=probe_params["fetches"],
+                                                 repeat=probe_params["repeat"]).items()}
+        bar.update()
+    return probes
+
+
+def _scene_info(spec: SceneSpec, volume, kwargs: dict, fmt: str, ref, ref_step: float) -> dict:
+    """The report's description of one scene and of its reference frame."""
+    return {
+        "volume": spec.volume, "render_mode": spec.mode, "tf": spec.tf,
+        "iso": float(volume.analytic.iso) if spec.mode == "iso" else None,
+        "value_range": list(kwargs.get("value_range", volume.value_range)),
+        "dims": list(volume.dims), "voxels": int(volume.data.size), "dtype": str(volume.data.dtype),
+        "format": fmt, "analytic_normals": volume.analytic is not None,
+        "camera": {"position": list(kwargs["camera"].position), "target": list(kwargs["camera"].target),
+                   "fov": kwargs["camera"].fov},
+        "reference": {"gradient": REFERENCE_GRADIENT, "step": ref_step, "gpu_ms": ref.gpu_ms,
+                      "angular_error_deg": normal_error_stats(ref.aov, volume.analytic)
+                      if volume.analytic is not None else None},
+    }
+
+
 def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS["volume_size"],
                   repeat=DEFAULTS["repeat"], step=DEFAULT_STEP, probe_params=None, validation=None,
                   progress=True, keep_frames=False, march_repeat=DEFAULTS["march_repeat"]):
@@ -302,7 +306,7 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
     Parameters
     ----------
     modes : list of str
-        Gradient-mode names (keys of ``vkvol.renderer.GRADIENT_MODES``).
+        Gradient-mode names (keys of ``vkvol.modes.GRADIENTS``).
     scenes : list of SceneSpec
     size : (width, height)
     volume_size : int
@@ -339,14 +343,7 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
             tqdm(total=len(PROBE_FORMATS) + len(scenes) * (1 + len(modes)), file=sys.stderr,
                  unit="run", desc="vkvol bench", disable=not progress) as bar:
         validation_on = bool(r.ctx.validation)
-        probes = {}
-        for fmt in PROBE_FORMATS:
-            bar.set_postfix_str(f"probe {fmt}")
-            probes[fmt] = {k: (float(v) if isinstance(v, (float, np.floating)) else v)
-                           for k, v in r.fetch_probe(fmt, size=probe_params["size"], grid=tuple(probe_params["grid"]),
-                                                     fetches=probe_params["fetches"],
-                                                     repeat=probe_params["repeat"]).items()}
-            bar.update()
+        probes = _run_probes(r, bar, probe_params)
         for spec in scenes:
             bar.set_postfix_str(f"{spec.name} reference")
             volume, kwargs = _scene_setup(spec, volume_size)
@@ -355,18 +352,7 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
                            aov=volume.analytic is not None, **kwargs)
             bar.update()
             fmt = Upload.choose(volume.data, r.precision).fmt
-            scene_info[spec.name] = {
-                "volume": spec.volume, "render_mode": spec.mode, "tf": spec.tf,
-                "iso": float(volume.analytic.iso) if spec.mode == "iso" else None,
-                "value_range": list(kwargs.get("value_range", volume.value_range)),
-                "dims": list(volume.dims), "voxels": int(volume.data.size), "dtype": str(volume.data.dtype),
-                "format": fmt, "analytic_normals": volume.analytic is not None,
-                "camera": {"position": list(kwargs["camera"].position), "target": list(kwargs["camera"].target),
-                           "fov": kwargs["camera"].fov},
-                "reference": {"gradient": REFERENCE_GRADIENT, "step": ref_step, "gpu_ms": ref.gpu_ms,
-                              "angular_error_deg": normal_error_stats(ref.aov, volume.analytic)
-                              if volume.analytic is not None else None},
-            }
+            scene_info[spec.name] = _scene_info(spec, volume, kwargs, fmt, ref, ref_step)
             if keep_frames:
                 frames[spec.name] = {"reference": ref.rgba}
             for mode in modes:
@@ -380,6 +366,20 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
             r.release(volume)
         device = {"name": r.ctx.device_name, "driver_version": str(r.ctx.driver_version),
                   "api_version": str(r.ctx.api_version)}
+    settings = {
+        "modes": list(modes), "scenes": [s.name for s in scenes], "size": list(size),
+        "volume_size": volume_size, "repeat": repeat, "march_repeat": march_repeat, "warmup": WARMUP,
+        "step": step, "jitter": False,
+        "lights": ["headlight"], "shading": {k: getattr(Shading(), k) for k in _SHADING_KEYS},
+        "reference": {"gradient": REFERENCE_GRADIENT, "step_divisor": REFERENCE_STEP_DIVISOR},
+        "probe": {"formats": list(PROBE_FORMATS), **probe_params, "grid": list(probe_params["grid"])},
+        "validation": validation_on,
+    }
+    return _report(device, settings, probes, scene_info, results), frames
+
+
+def _report(device: dict, settings: dict, probes: dict, scene_info: dict, results: list) -> dict:
+    """The JSON-safe report (schema in docs/benchmarks.md) with its provenance."""
     commit, dirty = git_commit()
     report = {
         "schema": SCHEMA,
@@ -388,333 +388,12 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
         "git_commit": commit,
         "git_dirty": dirty,
         "device": device,
-        "settings": {
-            "modes": list(modes), "scenes": [s.name for s in scenes], "size": list(size),
-            "volume_size": volume_size, "repeat": repeat, "march_repeat": march_repeat, "warmup": WARMUP,
-            "step": step, "jitter": False,
-            "lights": ["headlight"], "shading": {k: getattr(Shading(), k) for k in
-                                                 ("ka", "kd", "ks", "shininess", "specular", "gradient_step",
-                                                  "gradient_threshold")},
-            "reference": {"gradient": REFERENCE_GRADIENT, "step_divisor": REFERENCE_STEP_DIVISOR},
-            "probe": {"formats": list(PROBE_FORMATS), **probe_params, "grid": list(probe_params["grid"])},
-            "validation": validation_on,
-        },
+        "settings": settings,
         "probe": probes,
         "scenes": scene_info,
         "results": results,
     }
-    return _clean(report), frames
-
-
-def _clean(obj):
-    """JSON-safe copy: numpy scalars to Python, NaN and infinities to None."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if np.isfinite(obj) else None
-    return obj
-
-
-# --------------------------------------------------------------------------------------------
-# Reporting
-# --------------------------------------------------------------------------------------------
-
-def _f(value, spec: str, scale: float | None = None) -> str:
-    if value is None:
-        return "-"
-    return format(value if scale is None else value * scale, spec)
-
-
-def _row_cells(row: dict) -> list[str]:
-    g, acc, fps = row["gpu_ms"], row["accuracy"], row["fetches_per_shaded_sample"]
-    march = row["efficiency"]["march"]
-    ang = acc["angular_error_deg"] or {}
-    return [
-        row["mode"],
-        f"{_f(g['median'], '.1f')} [{_f(g['min'], '.1f')}-{_f(g['max'], '.1f')}]",
-        _f(row["wall_ms"]["median"], ".1f"),
-        _f(row["samples_per_second"], ".3g", 1e-6),
-        _f(row["shaded_samples_per_second"], ".3g", 1e-6),
-        f"{_f(fps['measured'], '.2f')} ({_f(fps['theoretical'], 'd')})",
-        f"{row['memory']['volume_bytes_per_voxel']:.3g}",
-        _f(row["precompute_ms"], ".1f"),
-        "/".join(_f(ang.get(k), ".2f") for k in ("mean", "p95", "max")),
-        _f(acc["image_rmse"], ".4f"),
-        _f(acc["image_psnr_db"], ".1f"),
-        _f(row["efficiency"]["ratio"], ".0%"),
-        f"{_f(march['ratio'], '.0%')} ({_f(march['gpu_ms']['median'], '.0f')} ms)",
-    ]
-
-
-HEADERS = ["mode", "GPU ms med [min-max]", "wall ms", "Msamples/s", "Mshaded/s", "fetch/shaded (theory)",
-           "B/voxel", "precompute ms", "angle deg mean/p95/max", "RMSE", "PSNR dB", "efficiency",
-           "march eff. (ms)"]
-
-
-def _scene_title(report: dict, name: str) -> str:
-    s = report["scenes"][name]
-    what = f"iso {s['iso']:g}" if s["iso"] is not None else f"DVR, TF {s['tf']}"
-    return f"{name} ({what}, {'x'.join(map(str, s['dims']))} {s['format']})"
-
-
-def format_table(report: dict) -> str:
-    """The terminal table: one block per scene, a row per mode."""
-    lines = [f"device: {report['device']['name']} (driver {report['device']['driver_version']}), "
-             f"{report['settings']['size'][0]}x{report['settings']['size'][1]}, "
-             f"{report['settings']['repeat']} timed frames"]
-    lines.append("probe (raw trilinear fetches/s): " + ", ".join(
-        f"{fmt} {_f(p['fetches_per_second'], '.3g')}" for fmt, p in report["probe"].items()))
-    for name in report["scenes"]:
-        rows = [_row_cells(r) for r in report["results"] if r["scene"] == name]
-        widths = [max(len(h), *(len(c[i]) for c in rows)) for i, h in enumerate(HEADERS)]
-        lines += ["", _scene_title(report, name)]
-        lines.append("  ".join(h.ljust(w) for h, w in zip(HEADERS, widths)))
-        lines += ["  ".join(c.ljust(w) for c, w in zip(cells, widths)) for cells in rows]
-    return "\n".join(lines) + "\n"
-
-
-def format_markdown(report: dict) -> str:
-    """A Markdown report: device, settings, probe and one table per scene."""
-    st, dev = report["settings"], report["device"]
-    out = ["# vkvol bench", "",
-           f"- device: {dev['name']}, driver {dev['driver_version']}, Vulkan {dev['api_version']}",
-           f"- vkvol {report['vkvol_version']}, commit {report['git_commit'] or 'unknown'}"
-           f"{' with local changes' if report.get('git_dirty') else ''}, {report['created']}",
-           f"- image {st['size'][0]}x{st['size'][1]}, phantoms {st['volume_size']}^3, step {st['step']} voxels, "
-           f"{st['warmup']} warm-up + {st['repeat']} timed frames, validation {'on' if st['validation'] else 'off'}",
-           f"- reference: {st['reference']['gradient']} at step / {st['reference']['step_divisor']}", "",
-           "| probe format | fetches/s |", "|---|---|"]
-    out += [f"| {fmt} | {_f(p['fetches_per_second'], '.3g')} |" for fmt, p in report["probe"].items()]
-    for name in report["scenes"]:
-        out += ["", f"## {_scene_title(report, name)}", "",
-                "| " + " | ".join(HEADERS) + " |", "|" + "---|" * len(HEADERS)]
-        out += ["| " + " | ".join(_row_cells(r)) + " |" for r in report["results"] if r["scene"] == name]
-    return "\n".join(out) + "\n"
-
-
-def _atomic_write(path: Path, write) -> None:
-    """``write(tmp_path)`` then rename into place; the temporary never outlives a failure."""
-    tmp = path.parent / f".{path.name}.{uuid.uuid4().hex[:12]}.tmp{path.suffix}"
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise VkvolError(f"cannot write {path}: {exc.strerror or exc}") from None
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def write_text(path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically."""
-    path = Path(path)
-    _atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-
-
-def write_json(path, report: dict) -> None:
-    write_text(path, json.dumps(report, indent=2, allow_nan=False) + "\n")
-
-
-PLOT_FORMATS = (".png", ".pdf", ".svg")
-
-
-def _require_matplotlib():
-    try:
-        import matplotlib
-    except ImportError:
-        raise VkvolError("--plot needs matplotlib: pip install 'vkvol[plot]'") from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
-def write_plot(path, report: dict) -> None:
-    """GPU time per frame against mean angular error (left) and image RMSE (right), per mode
-    and scene; modes without a normal appear on the right only."""
-    plt = _require_matplotlib()
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5), constrained_layout=True)
-    for name in report["scenes"]:
-        rows = [r for r in report["results"] if r["scene"] == name and r["gpu_ms"]["median"] is not None]
-        for ax, key in zip(axes, ("angle", "rmse")):
-            pts = []
-            for r in rows:
-                acc = r["accuracy"]
-                y = (acc["angular_error_deg"] or {}).get("mean") if key == "angle" else acc["image_rmse"]
-                if y is not None:
-                    pts.append((r["gpu_ms"]["median"], y, r["mode"]))
-            if not pts:
-                continue
-            ax.scatter([p[0] for p in pts], [p[1] for p in pts], label=name)
-            for x, y, mode in pts:
-                ax.annotate(mode, (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
-    axes[0].set_ylabel("mean angular error of the normal (deg)")
-    axes[1].set_ylabel(f"image RMSE vs {REFERENCE_GRADIENT} at step/{REFERENCE_STEP_DIVISOR}")
-    for ax in axes:
-        # Errors span decades (RGBA8 vs central4, sphere vs Marschner-Lobb): log where possible.
-        ys = [y for c in ax.collections for y in c.get_offsets()[:, 1]]
-        if ys and min(ys) > 0:
-            ax.set_yscale("log")
-        ax.set_xlabel("GPU time per frame (ms, median)")
-        ax.grid(alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend()
-    fig.suptitle(f"vkvol bench on {report['device']['name']}")
-    path = Path(path)
-    try:
-        _atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format=path.suffix.lstrip(".") or "png"))
-    finally:
-        plt.close(fig)
-
-
-# --------------------------------------------------------------------------------------------
-# Contact sheet
-# --------------------------------------------------------------------------------------------
-
-# A 5x7 bitmap font (rows top to bottom, '#' = ink): labels need no font files or FreeType.
-_GLYPHS = {
-    "A": ".###. #...# #...# ##### #...# #...# #...#", "B": "####. #...# #...# ####. #...# #...# ####.",
-    "C": ".###. #...# #.... #.... #.... #...# .###.", "D": "####. #...# #...# #...# #...# #...# ####.",
-    "E": "##### #.... #.... ####. #.... #.... #####", "F": "##### #.... #.... ####. #.... #.... #....",
-    "G": ".###. #...# #.... #.### #...# #...# .####", "H": "#...# #...# #...# ##### #...# #...# #...#",
-    "I": ".###. ..#.. ..#.. ..#.. ..#.. ..#.. .###.", "J": "..### ...#. ...#. ...#. ...#. #..#. .##..",
-    "K": "#...# #..#. #.#.. ##... #.#.. #..#. #...#", "L": "#.... #.... #.... #.... #.... #.... #####",
-    "M": "#...# ##.## #.#.# #.#.# #...# #...# #...#", "N": "#...# #...# ##..# #.#.# #..## #...# #...#",
-    "O": ".###. #...# #...# #...# #...# #...# .###.", "P": "####. #...# #...# ####. #.... #.... #....",
-    "Q": ".###. #...# #...# #...# #.#.# #..#. .##.#", "R": "####. #...# #...# ####. #.#.. #..#. #...#",
-    "S": ".#### #.... #.... .###. ....# ....# ####.", "T": "##### ..#.. ..#.. ..#.. ..#.. ..#.. ..#..",
-    "U": "#...# #...# #...# #...# #...# #...# .###.", "V": "#...# #...# #...# #...# #...# .#.#. ..#..",
-    "W": "#...# #...# #...# #.#.# #.#.# #.#.# .#.#.", "X": "#...# #...# .#.#. ..#.. .#.#. #...# #...#",
-    "Y": "#...# #...# .#.#. ..#.. ..#.. ..#.. ..#..", "Z": "##### ....# ...#. ..#.. .#... #.... #####",
-    "0": ".###. #...# #..## #.#.# ##..# #...# .###.", "1": "..#.. .##.. ..#.. ..#.. ..#.. ..#.. .###.",
-    "2": ".###. #...# ....# ...#. ..#.. .#... #####", "3": "##### ...#. ..#.. ...#. ....# #...# .###.",
-    "4": "...#. ..##. .#.#. #..#. ##### ...#. ...#.", "5": "##### #.... ####. ....# ....# #...# .###.",
-    "6": "..##. .#... #.... ####. #...# #...# .###.", "7": "##### ....# ...#. ..#.. .#... .#... .#...",
-    "8": ".###. #...# #...# .###. #...# #...# .###.", "9": ".###. #...# #...# .#### ....# ...#. .##..",
-    " ": "..... ..... ..... ..... ..... ..... .....", "-": "..... ..... ..... ##### ..... ..... .....",
-    ".": "..... ..... ..... ..... ..... .##.. .##..", ":": "..... .##.. .##.. ..... .##.. .##.. .....",
-    "/": "....# ....# ...#. ..#.. .#... #.... #....", "%": "##..# ##..# ...#. ..#.. .#... #..## #..##",
-    "(": "...#. ..#.. .#... .#... .#... ..#.. ...#.", ")": ".#... ..#.. ...#. ...#. ...#. ..#.. .#...",
-    "=": "..... ..... ##### ..... ##### ..... .....", "+": "..... ..#.. ..#.. ##### ..#.. ..#.. .....",
-    ",": "..... ..... ..... ..... .##.. ..#.. .#...", "_": "..... ..... ..... ..... ..... ..... #####",
-    "?": ".###. #...# ....# ...#. ..#.. ..... ..#..",
-}
-GLYPH_W, GLYPH_H = 5, 7
-LABEL_LINES = 3
-SHEET_GAP = 2
-_BG = 0.02  # linear grey of gaps and label bands
-_INK = 1.0
-
-
-def _glyph(ch: str) -> np.ndarray:
-    rows = _GLYPHS.get(ch, _GLYPHS["?"]).split()
-    return np.array([[c == "#" for c in row] for row in rows], dtype=bool)
-
-
-def _scale(width: int) -> int:
-    return max(1, width // 160)
-
-
-def label_height(width: int) -> int:
-    """Height of the label band above a tile ``width`` pixels wide."""
-    s = _scale(width)
-    return LABEL_LINES * (GLYPH_H + 2) * s + 2 * s
-
-
-def _wrap(text: str, max_chars: int) -> list[str]:
-    """Greedy wrap at spaces and after hyphens; overlong words are cut."""
-    words, cur, out = [], "", []
-    for ch in text:
-        cur += ch
-        if ch in " -":
-            words.append(cur)
-            cur = ""
-    words.append(cur)
-    line = ""
-    for w in words:
-        while len(w) > max_chars:
-            if line:
-                out.append(line.rstrip())
-                line = ""
-            out.append(w[:max_chars])
-            w = w[max_chars:]
-        if len(line) + len(w.rstrip()) > max_chars and line:
-            out.append(line.rstrip())
-            line = ""
-        line += w
-    if line.strip():
-        out.append(line.rstrip())
-    return out
-
-
-def draw_label(width: int, text: str) -> np.ndarray:
-    """A (label_height(width), width) float mask with ``text`` (upper-cased) drawn in the
-    built-in 5x7 font, wrapped onto up to LABEL_LINES lines."""
-    s = _scale(width)
-    mask = np.zeros((label_height(width), width), np.float32)
-    per_line = max(1, (width - 2 * s) // ((GLYPH_W + 1) * s))
-    for li, line in enumerate(_wrap(text.upper(), per_line)[:LABEL_LINES]):
-        y0 = s + li * (GLYPH_H + 2) * s + s
-        for ci, ch in enumerate(line):
-            x0 = s + ci * (GLYPH_W + 1) * s
-            g = np.kron(_glyph(ch), np.ones((s, s), bool))
-            mask[y0:y0 + g.shape[0], x0:x0 + g.shape[1]][g] = 1.0
-    return mask
-
-
-def sheet_size(n_modes: int, n_scenes: int, size) -> tuple[int, int]:
-    """(width, height) of the contact sheet: a reference column plus one per mode; per scene a
-    row of images and a row of error heat maps, each tile under a label band."""
-    w, h = size
-    cols, rows = n_modes + 1, 2 * n_scenes
-    return cols * w + (cols + 1) * SHEET_GAP, rows * (h + label_height(w)) + (rows + 1) * SHEET_GAP
-
-
-def _heat(err: np.ndarray, vmax: float) -> np.ndarray:
-    """black -> red -> yellow -> white as display values in [0, 1]."""
-    t = np.clip(err / vmax, 0.0, 1.0) if vmax > 0 else np.zeros_like(err)
-    return np.stack([np.clip(3 * t, 0, 1), np.clip(3 * t - 1, 0, 1), np.clip(3 * t - 2, 0, 1)], axis=-1)
-
-
-def contact_sheet(report: dict, frames: dict) -> np.ndarray:
-    """All modes side by side, per scene: the shaded images (reference first), and below each
-    the per-pixel RGB RMS error against the reference on a common scale per scene (saturating
-    above it; the scale is the largest 99th percentile over the lit modes). Returns linear
-    opaque RGBA for :func:`vkvol.imageio.write_image`."""
-    from .imageio import srgb_decode
-    modes = report["settings"]["modes"]
-    w, h = report["settings"]["size"]
-    lh = label_height(w)
-    W, H = sheet_size(len(modes), len(report["scenes"]), (w, h))
-    sheet = np.full((H, W, 3), _BG, np.float32)
-
-    def place(row, col, rgb, label):
-        x = SHEET_GAP + col * (w + SHEET_GAP)
-        y = SHEET_GAP + row * (lh + h + SHEET_GAP)
-        band = draw_label(w, label)[..., None]
-        sheet[y:y + lh, x:x + w] = _BG * (1 - band) + _INK * band
-        sheet[y + lh:y + lh + h, x:x + w] = rgb
-
-    for si, name in enumerate(report["scenes"]):
-        ref = _display(frames[name]["reference"])
-        errs = {m: np.sqrt(np.mean((_display(frames[name][m]) - ref) ** 2, axis=-1)) for m in modes}
-        lit = [m for m in modes if m != "none"] or modes
-        vmax = max(float(np.percentile(errs[m], 99)) for m in lit) or 1e-6
-        rows = {r["mode"]: r for r in report["results"] if r["scene"] == name}
-        place(2 * si, 0, ref, f"{name} reference {REFERENCE_GRADIENT} step/{REFERENCE_STEP_DIVISOR}")
-        bar = np.broadcast_to(np.linspace(0, vmax, w, dtype=np.float32), (h, w))
-        place(2 * si + 1, 0, srgb_decode(_heat(bar, vmax)), f"error scale 0 to {vmax:.3g}")
-        for mi, m in enumerate(modes, start=1):
-            acc = rows[m]["accuracy"]
-            ang = acc["angular_error_deg"]
-            place(2 * si, mi, _display(frames[name][m]), m)
-            place(2 * si + 1, mi, srgb_decode(_heat(errs[m], vmax)),
-                  f"rmse {acc['image_rmse']:.4f} " + (f"angle {ang['mean']:.2f} deg" if ang else "angle n/a"))
-    return np.concatenate([sheet, np.ones((H, W, 1), np.float32)], axis=-1)
+    return json_safe(report)
 
 
 # --------------------------------------------------------------------------------------------
@@ -724,7 +403,7 @@ def contact_sheet(report: dict, frames: dict) -> np.ndarray:
 def add_arguments(p) -> None:
     """Add the ``vkvol bench`` flags to an argparse parser."""
     p.add_argument("--modes", metavar="LIST",
-                   help=f"comma-separated gradient modes (default: all: {', '.join(GRADIENT_MODES)})")
+                   help=f"comma-separated gradient modes (default: all: {', '.join(GRADIENTS)})")
     p.add_argument("--scenes", metavar="LIST",
                    help=f"comma-separated NAME[:iso|:dvr] from head, {', '.join(ANALYTIC)} "
                         f"(default {','.join(DEFAULT_SCENES)})")
@@ -755,16 +434,6 @@ def _positive_int(text, flag: str, lo: int = 1, hi: int | None = None) -> int:
     return v
 
 
-def _check_writable(path, flag: str) -> None:
-    p = Path(path)
-    if p.is_dir():
-        raise VkvolError(f"{flag} {path}: it is a directory; give a file name")
-    if not p.parent.is_dir():
-        raise VkvolError(f"{flag} {path}: directory {p.parent} does not exist; create it first")
-    if not os.access(p.parent, os.W_OK):
-        raise VkvolError(f"{flag} {path}: directory {p.parent} is not writable")
-
-
 def bench_command(args) -> int:
     """Run ``vkvol bench`` from parsed arguments; prints the table, writes the requested files."""
     base = QUICK if args.quick else DEFAULTS
@@ -781,16 +450,17 @@ def bench_command(args) -> int:
     min_step = 0.01 * REFERENCE_STEP_DIVISOR  # the reference's step must stay in the renderer's range
     if not (np.isfinite(step) and min_step <= step <= 64):
         raise VkvolError(f"--step must be between {min_step:g} and 64 voxels, got {args.step}")
-    for flag in ("json", "markdown", "plot"):
+    # Fail before minutes of rendering, not after; the messages name the flag.
+    for flag in ("json", "markdown"):
         if getattr(args, flag):
-            _check_writable(getattr(args, flag), f"--{flag}")
-    if args.plot and Path(args.plot).suffix.lower() not in PLOT_FORMATS:
-        raise VkvolError(f"--plot {args.plot}: unknown extension; use {', '.join(PLOT_FORMATS)}")
+            check_writable(getattr(args, flag), f"--{flag}")
+    if args.plot:
+        check_writable(args.plot, "--plot", extensions=PLOT_FORMATS, hint=", ".join(PLOT_FORMATS))
     if args.sheet:
         from .imageio import check_output_path
-        check_output_path(args.sheet)
+        check_output_path(args.sheet, "--sheet")
     if args.plot:
-        _require_matplotlib()  # fail before minutes of rendering, not after
+        require_matplotlib()
 
     report, frames = run_benchmark(modes, scenes, size=size, volume_size=volume_size, repeat=repeat, step=step,
                                    probe_params=QUICK_PROBE if args.quick else PROBE,
@@ -802,7 +472,7 @@ def bench_command(args) -> int:
     if args.json:
         write_json(args.json, report)
     if args.markdown:
-        write_text(args.markdown, format_markdown(report))
+        write_markdown(args.markdown, report)
     if args.plot:
         write_plot(args.plot, report)
     if args.sheet:

@@ -6,20 +6,20 @@ Conventions:
 * The renderer's output is premultiplied (associated) RGBA.
 * ``.png`` (8-bit) and ``.tif``/``.tiff`` (16-bit) hold opaque sRGB-encoded RGB: the frame is composited
   over a background colour first. ``.exr`` holds float32 linear RGBA plus optional AOV channels.
-* Writes are atomic: a temporary file beside the target, then :func:`os.replace`.
+* Writes are atomic, through :mod:`vkvol.atomic` (a temporary beside the target, fsync, rename,
+  0666 less the umask).
 """
 
 from __future__ import annotations
 
 import json
-import os
 import tempfile
-import uuid
 from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
 
+from .atomic import check_writable, write_atomic
 from .errors import VkvolError
 
 # Extension -> OIIO pixel type of the stored colour channels.
@@ -154,6 +154,30 @@ def _flatten(rgba: np.ndarray, background) -> np.ndarray:
     return np.clip(np.nan_to_num(rgb, nan=0.0), 0.0, 1.0)
 
 
+def display_pixels(rgba, background=(0.0, 0.0, 0.0), bits: int = 8) -> np.ndarray:
+    """The opaque sRGB pixels a PNG (``bits=8``) or TIFF (``bits=16``) of a frame holds.
+
+    Parameters
+    ----------
+    rgba : array_like
+        ``(h, w, 4)`` float linear premultiplied RGBA, row 0 = top.
+    background : sequence of 3 floats
+        Linear RGB composited under the frame: ``rgb + (1 - a) * bg``, then clipped to [0, 1]
+        (NaN counts as 0).
+    bits : {8, 16}
+        Code width of the result.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(h, w, 3)`` uint8 or uint16 sRGB codes, rounded to nearest.
+    """
+    if bits not in (8, 16):
+        raise VkvolError(f"display pixels are 8 or 16 bits, got {bits!r}")
+    encoded = srgb_encode(_flatten(_check_rgba(rgba), background))
+    return np.round(encoded * float(2 ** bits - 1)).astype(np.uint8 if bits == 8 else np.uint16)
+
+
 def _tiff_metadata(metadata: dict[str, str]) -> dict[str, str]:
     native = {k: v for k, v in metadata.items() if k in _TIFF_NATIVE}
     packed = {k: v for k, v in metadata.items() if k not in _TIFF_NATIVE}
@@ -213,10 +237,7 @@ def write_image(path, rgba, *, background=(0.0, 0.0, 0.0), aov=None, metadata=No
     else:
         if aov:
             raise VkvolError(f"cannot write AOVs {sorted(aov)} to {path}: AOVs need an .exr file")
-        encoded = srgb_encode(_flatten(arr, background))
-        scale = 255.0 if ext == ".png" else 65535.0
-        dtype = np.uint8 if ext == ".png" else np.uint16
-        pixels = np.round(encoded * scale).astype(dtype)
+        pixels = display_pixels(arr, background, bits=8 if ext == ".png" else 16)
         names = ["R", "G", "B"]
         if ext in (".tif", ".tiff"):
             meta = _tiff_metadata(meta)
@@ -245,32 +266,21 @@ def encode_png(rgba, *, background=(0.0, 0.0, 0.0)) -> bytes:
 
 
 def _write_atomic(path: Path, spec, pixels: np.ndarray) -> None:
-    directory = path.parent
-    if not directory.is_dir():
-        raise VkvolError(f"cannot write {path}: directory {directory} does not exist; create it first")
-    # Same directory (so os.replace is an atomic rename) and same extension (OIIO picks the format
-    # from it); a dot-prefixed random name keeps it out of globs while it exists.
-    tmp = directory / f".{path.stem}.{uuid.uuid4().hex[:12]}.tmp{path.suffix}"
-    try:
+    def write(tmp: Path) -> None:
+        # OIIO picks the format from the temporary's extension, which vkvol.atomic keeps.
         out = oiio.ImageOutput.create(str(tmp))
         if out is None:
             raise VkvolError(f"cannot write {path}: {_oiio_error(oiio)}")
         try:
             if not out.open(str(tmp), spec):
                 raise VkvolError(f"cannot write {path}: {_oiio_error(out, oiio)}; "
-                                 f"check that {directory} is writable")
+                                 f"check that {path.parent} is writable")
             if not out.write_image(pixels):
                 raise VkvolError(f"cannot write {path}: {_oiio_error(out, oiio)}")
         finally:
             out.close()
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise VkvolError(f"cannot write {path}: {exc.strerror or exc}") from None
-    finally:
-        try:
-            tmp.unlink(missing_ok=True)  # gone already when renamed into place or never created
-        except OSError:
-            pass  # the directory refused even the temp file: nothing of ours is there
+
+    write_atomic(path, write)
 
 
 def _open(path):
@@ -349,16 +359,8 @@ def read_metadata(path) -> dict[str, str]:
     return meta
 
 
-def check_output_path(path) -> None:
+def check_output_path(path, what: str = "image") -> None:
     """Fail early (before rendering) when ``path`` cannot be written: unknown extension, missing
-    directory, a directory in its place, or no write permission."""
-    path = Path(path)
-    if path.suffix.lower() not in _WRITE_FORMATS:
-        raise VkvolError(f"cannot write {path}: unknown image extension {path.suffix!r}; use {_SUPPORTED}")
-    directory = path.parent
-    if not directory.is_dir():
-        raise VkvolError(f"cannot write {path}: directory {directory} does not exist; create it first")
-    if path.is_dir():
-        raise VkvolError(f"cannot write {path}: it is a directory")
-    if not os.access(directory, os.W_OK):
-        raise VkvolError(f"cannot write {path}: directory {directory} is not writable")
+    directory, a directory in its place, or no write permission. ``what`` names the file in the
+    message (``"--sheet"``)."""
+    check_writable(path, what, extensions=_WRITE_FORMATS, hint=_SUPPORTED)
