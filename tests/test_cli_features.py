@@ -17,7 +17,8 @@ import pytest
 import vkvol
 from vkvol import cli, commands, scenefile
 from vkvol.imageio import read_image, read_metadata
-from vkvol.transfer import TransferFunction, auto_window
+from vkvol.classification import auto_window
+from vkvol.transfer import TransferFunction
 
 SPHERE = ["phantom:sphere:16", "--size", "16x16", "--no-jitter"]
 

@@ -7,7 +7,7 @@ import os
 import sys
 import traceback
 
-from . import __version__
+from . import __version__, schema
 from .errors import VkvolError
 
 DEFAULT_OUTPUT = "vkvol.png"
@@ -51,6 +51,7 @@ INFO_EXAMPLES = """\
 examples:
   vkvol info               the device, its limits, and the versions of vkvol's dependencies
   vkvol info --validate    the same with the Vulkan validation layer (checks that it is installed)
+  vkvol info scan.nrrd     also the volume's dimensions, spacing, world origin and axis codes
 """
 
 MAIN_EXAMPLES = """\
@@ -62,164 +63,92 @@ examples:
 exit status: 0 done, 2 bad input (one line on stderr says what to fix), 1 a bug in vkvol, 130 interrupted
 """
 
-# Render flags that say where and how to write, not what to render: they stay out of scenes.
-NOT_SCENE = ("output", "aov", "turntable", "fps", "progress", "scene", "save_scene", "validate", "debug")
+#: Render settings that say where and how to write, not what to render: they stay out of scenes.
+NOT_SCENE = tuple(f.name for f in schema.RENDER_FIELDS if not f.scene) + ("debug",)
+
+
+def one_line(text: str) -> str:
+    """``text`` with line breaks and other unprintable characters escaped (``\\n``, ``\\x0b``):
+    messages quote what the user gave, and an error must stay one line on stderr."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
 
 
 class _Parser(argparse.ArgumentParser):
     """argparse that reports a bad command line as one line and exit code 2."""
 
     def error(self, message):
-        self.exit(2, f"vkvol: error: {message} (see vkvol {self.prog.split()[-1]} --help)\n")
+        # prog is "vkvol" or "vkvol render": the full command whose --help to read
+        self.exit(2, f"vkvol: error: {one_line(message)} (see {self.prog} --help)\n")
 
 
-class Numbers:
-    """argparse type: ``count`` numbers in one argument (``1,1,2``; sizes ``512x512``).
-
-    ``count``, ``element`` and ``describe`` also tell :mod:`vkvol.scenefile` what a scene file's
-    value for the flag looks like (a list of ``count`` numbers, or this same text).
-    """
-
-    def __init__(self, count: int, element: type = float, flag: str = "", sep: str = ",",
-                 positive: bool = False):
-        self.count, self.element, self.flag, self.sep, self.positive = count, element, flag, sep, positive
-        self.words = "integers" if element is int else "numbers"
-        self.describe = ("[width, height] or 'WxH', e.g. [512, 512]" if sep == "x"
-                         else f"a list of {count} {self.words}")
-
-    def __call__(self, text: str):
-        hint = (f"size must be WxH, e.g. 512x512, got {text!r}" if self.sep == "x"
-                else f"{self.flag} must be {self.count} comma-separated {self.words}, got {text!r}")
+def _value_type(field: schema.Field):
+    """An argparse ``type`` that parses and checks the flag's text by the schema."""
+    def parse(text: str):
         try:
-            vals = tuple(self.element(v) for v in str(text).lower().split(self.sep))
-        except ValueError:
-            raise argparse.ArgumentTypeError(hint) from None
-        if len(vals) != self.count:
-            raise argparse.ArgumentTypeError(hint)
-        if self.positive and min(vals) <= 0:
-            raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
-        return vals
+            return field.from_text(text)
+        except schema.FieldError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+    parse.__name__ = field.name  # argparse names the type in some messages
+    return parse
 
 
-def _frames(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number of frames, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1 frame, got {n}")
-    return n
+def _help(text: str) -> str:
+    return text.replace("%", "%%")  # argparse %-formats help text (%(default)s)
 
 
-def add_scene_arguments(p: argparse.ArgumentParser) -> None:
-    """Flags shared by render and bench-like commands: volume, TF, camera, shading, lights."""
-    g = p.add_argument_group("volume")
-    g.add_argument("volume", nargs="?", default=None,
-                   help="volume file (.npy/.npz/.nrrd/.nii/.vti/.raw/.tif or a DICOM folder) or "
-                        "phantom:NAME[:SIZE] (head, sphere, marschner-lobb, torus); default: the MRI head")
-    g.add_argument("--spacing", type=Numbers(3, float, "--spacing"), metavar="SX,SY,SZ",
-                   help="voxel spacing (overrides the file)")
-    g.add_argument("--origin", type=Numbers(3, float, "--origin"), metavar="X,Y,Z",
-                   help="world position of voxel 0,0,0")
-    g.add_argument("--shape", type=Numbers(3, int, "--shape"), metavar="X,Y,Z", help="raw files: voxel counts")
-    g.add_argument("--dtype", help="raw files: voxel type, e.g. uint16")
-    g.add_argument("--endian", choices=("little", "big"), default="little", help="raw files: byte order")
-    g.add_argument("--frame", type=int, default=0, help="4D NIfTI: which volume")
-
-    g = p.add_argument_group("classification")
-    g.add_argument("--mode", default="dvr", choices=("dvr", "mip", "minip", "average", "iso"))
-    colors = g.add_mutually_exclusive_group()
-    colors.add_argument("--tf", default=None,
-                        help="transfer-function preset or ParaView JSON file (default: default)")
-    colors.add_argument("--cmap", metavar="NAME",
-                        help="colours from a matplotlib colour map, e.g. viridis, magma, bone (needs "
-                             "matplotlib); opacity from --opacity, default a ramp 0:0,1:1")
-    g.add_argument("--opacity", metavar="X:A,...",
-                   help="opacity points x:a (x in the window, 0..1), e.g. 0:0,0.3:0,0.5:0.8,1:1; "
-                        "replaces the opacity of --tf or --cmap")
-    tf2d = g.add_mutually_exclusive_group()
-    tf2d.add_argument("--tf2d", metavar="FILE.png|FILE.exr",
-                      help="2D transfer function over (value, gradient magnitude) painted as an RGBA "
-                           "image: columns the window 0..1 left to right, rows |grad u| from 0 at the "
-                           "bottom to --tf2d-max at the top; colour sRGB-decoded for 8/16-bit files, "
-                           "alpha (opacity per voxel) as stored; replaces --tf for DVR samples")
-    tf2d.add_argument("--tf2d-box", action="append", metavar="U0,U1,M0,M1:R,G,B,A",
-                      help="repeatable: a 2D transfer function of boxes over u (window 0..1) and "
-                           "|grad u| (window widths per voxel), later boxes over earlier ones, "
-                           "e.g. 0,1,0.05,10:1,0.9,0.8,0.3 keeps only edges")
-    g.add_argument("--tf2d-max", type=float, metavar="M",
-                   help="|grad u| of the top row of --tf2d / the table of --tf2d-box (default: the "
-                        "99th percentile of the volume's |grad u|)")
-    g.add_argument("--range", type=Numbers(2, float, "--range"), metavar="LO,HI",
-                   help="value window the TF spans (default: the TF's domain, else the data range)")
-    g.add_argument("--auto", action="store_true",
-                   help="window from the histogram: from the Otsu threshold between background and "
-                        "material to the data maximum, so the background is clear and the TF spans "
-                        "the material; --range wins over it")
-    g.add_argument("--step", type=float, default=0.5, help="ray step in voxels (default 0.5)")
-    g.add_argument("--iso", action="append", metavar="V[:r,g,b[,a]]",
-                   help="iso value(s) in data units; repeatable; V1,V2 or V:r,g,b,a")
-    g.add_argument("--ert", type=float, default=0.99, help="early ray termination alpha (default 0.99)")
-    g.add_argument("--seed", type=int, default=0, help="jitter seed")
-    g.add_argument("--no-jitter", action="store_true", help="start every ray exactly at the volume")
-
-    g = p.add_argument_group("camera")
-    g.add_argument("--azimuth", type=float, default=None, help="orbit azimuth in degrees (default 60)")
-    g.add_argument("--elevation", type=float, default=None, help="orbit elevation in degrees (default 20)")
-    g.add_argument("--zoom", type=float, default=None, help="orbit zoom (>1 is closer)")
-    g.add_argument("--camera-pos", type=Numbers(3, float, "--camera-pos"), metavar="X,Y,Z")
-    g.add_argument("--camera-target", type=Numbers(3, float, "--camera-target"), metavar="X,Y,Z")
-    g.add_argument("--up", type=Numbers(3, float, "--up"), metavar="X,Y,Z", help="camera up (default 0,0,1)")
-    proj = g.add_mutually_exclusive_group()
-    proj.add_argument("--fov", type=float, default=30.0, help="vertical field of view in degrees")
-    proj.add_argument("--ortho", type=float, metavar="HEIGHT", help="orthographic with this world height")
-
-    g = p.add_argument_group("shading")
-    g.add_argument("--gradient", default="central",
-                   choices=("none", "central", "forward", "backward", "central4", "precomputed",
-                            "precomputed16", "directional-forward", "directional-backward",
-                            "directional-central"),
-                   help="gradient estimation (default central)")
-    g.add_argument("--gradient-step", type=float, default=1.0, help="difference step h in voxels")
-    g.add_argument("--gradient-threshold", type=float, default=1e-3,
-                   help="|grad| below which samples stay unlit (windowed units per voxel)")
-    g.add_argument("--gradient-of", choices=("value", "opacity"), default="value")
-    g.add_argument("--gradient-opacity", metavar="M:F,...",
-                   help="modulate opacity by a piecewise-linear g(|grad|), e.g. 0:0,0.05:1")
-    g.add_argument("--ka", type=float, default=0.1)
-    g.add_argument("--kd", type=float, default=0.7)
-    g.add_argument("--ks", type=float, default=0.2)
-    g.add_argument("--shininess", type=float, default=32.0)
-    g.add_argument("--specular", choices=("blinn", "phong"), default="blinn")
-    g.add_argument("--light", action="append", metavar="SPEC",
-                   help="repeatable: headlight[:I] | directional:dx,dy,dz[:I][:r,g,b][:camera] | "
-                        "point:x,y,z[:I][:att=c,l,q] (default: one headlight)")
-    g.add_argument("--lights", choices=("none",), help="no Blinn/Phong lights (environment only)")
-    g.add_argument("--fill", action="store_true", help="add a dim fill light from the upper left")
-    sided = g.add_mutually_exclusive_group()
-    sided.add_argument("--two-sided", dest="two_sided", action="store_true", default=True)
-    sided.add_argument("--one-sided", dest="two_sided", action="store_false")
-
-    g = p.add_argument_group("environment")
-    g.add_argument("--env", help="environment: sky, studio, white, a lat-long/cross image or a folder of faces")
-    g.add_argument("--env-intensity", type=float, default=1.0)
-    g.add_argument("--env-rotate", type=float, default=0.0, help="degrees about the up axis")
-    g.add_argument("--env-up", type=Numbers(3, float, "--env-up"), default=(0.0, 0.0, 1.0), metavar="X,Y,Z",
-                   help="world direction of the environment's up (default 0,0,1)")
-    g.add_argument("--env-blur", type=float, default=0.0, help="reflection roughness 0..1 (mip level)")
-    g.add_argument("--env-background", action="store_true", help="show the environment behind the volume")
-    g.add_argument("--env-emission", action="store_true",
-                   help="add environment light as emission onto the TF colour (classic) instead of "
-                        "lighting the material")
-    g.add_argument("--env-size", type=int, default=128, help="cube face size for loaded environments")
-
-    g = p.add_argument_group("device")
-    g.add_argument("--validate", action="store_true", help="run with the Vulkan validation layer")
-    g.add_argument("--precision", choices=("auto", "half"), default="auto",
-                   help="half: float volumes as R16F (faster on a CPU, less precise)")
+def _add_switch(container, field: schema.Field, default) -> None:
+    if field.off_flag is None:
+        container.add_argument(*field.flags, dest=field.name, action="store_true", default=default,
+                               help=_help(field.help))
+    elif field.off_flag == "--no-" + field.flag[2:]:
+        container.add_argument(*field.flags, dest=field.name, action=argparse.BooleanOptionalAction,
+                               default=default, help=_help(field.help))
+    else:  # two spellings, e.g. --two-sided / --one-sided: one or the other
+        pair = container.add_mutually_exclusive_group()
+        pair.add_argument(*field.flags, dest=field.name, action="store_true", default=default,
+                          help=_help(field.help))
+        pair.add_argument(field.off_flag, dest=field.name, action="store_false", default=default,
+                          help=_help(field.off_help))
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _add_field(container, field: schema.Field, suppress: bool) -> None:
+    """One schema field as an argparse argument; ``suppress``: no default, so that only the
+    settings given on the command line appear in the parsed namespace."""
+    default = argparse.SUPPRESS if suppress else field.default
+    if field.kind == "bool":
+        return _add_switch(container, field, default)
+    kw = dict(default=default, type=_value_type(field), choices=field.choices, metavar=field.metavar,
+              help=_help(field.help))
+    if not field.flags:
+        container.add_argument(field.name, nargs="?", **kw)
+    else:
+        container.add_argument(*field.flags, dest=field.name,
+                               action="append" if field.kind == "strings" else "store", **kw)
+
+
+def add_scene_arguments(p: argparse.ArgumentParser, fields=schema.RENDER_FIELDS, suppress: bool = False) -> None:
+    """The flags of ``fields`` (default: every render setting), in argument groups and
+    mutually exclusive groups as the schema arranges them."""
+    groups: dict = {}  # group name -> argument group
+    exclusive: dict = {}  # exclusive name -> mutually exclusive group
+    for field in fields:
+        group = groups.get(field.group)
+        if group is None:
+            group = groups[field.group] = p.add_argument_group(field.group or None)
+        if field.exclusive is not None:
+            if field.exclusive not in exclusive:
+                exclusive[field.exclusive] = group.add_mutually_exclusive_group()
+            group = exclusive[field.exclusive]
+        _add_field(group, field, suppress)
+
+
+def _add_debug(p: argparse.ArgumentParser) -> None:
+    # The top-level --debug, accepted after the command too (vkvol render ... --debug).
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+
+
+def build_parser(suppress: bool = False) -> argparse.ArgumentParser:
+    """The ``vkvol`` parser; ``suppress``: render settings get no defaults (see given_options)."""
     ap = _Parser(prog="vkvol", description="Volume ray casting with Vulkan compute shaders.",
                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=MAIN_EXAMPLES)
     ap.add_argument("--version", action="version", version=f"vkvol {__version__}")
@@ -230,72 +159,115 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=RENDER_EXAMPLES,
                        description="Render a volume (or the built-in MRI head) to PNG, EXR or TIFF,\n"
                                    "or a turntable of it to numbered frames, MP4 or GIF.")
-    g = r.add_argument_group("output")
-    g.add_argument("-o", "--output", default=DEFAULT_OUTPUT,
-                   help=f"output .png/.exr/.tif (default {DEFAULT_OUTPUT}); with --turntable a pattern "
-                        "such as frames/f_%%03d.png, or .mp4/.gif")
-    g.add_argument("--size", type=Numbers(2, int, sep="x", positive=True), default=(512, 512), metavar="WxH",
-                   help="WxH (default 512x512)")
-    g.add_argument("--background", type=Numbers(3, float, "--background"), default=(0.0, 0.0, 0.0),
-                   metavar="R,G,B", help="linear background colour for PNG/TIFF/video (default black)")
-    g.add_argument("--aov", help="extra EXR channels: any of normal,position,depth,alpha")
-    g.add_argument("--turntable", type=_frames, metavar="N",
-                   help="N frames, the camera's azimuth turning 360/N degrees from one to the next")
-    g.add_argument("--fps", type=float, default=24.0, help="frames per second of .mp4/.gif (default 24)")
-    g.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                   help="turntable progress bar on stderr: always / never (default: once it runs "
-                        "longer than a second)")
-    g.add_argument("--scene", metavar="FILE",
-                   help="read settings from a .toml/.json scene file or a vkvol image; flags win")
-    g.add_argument("--save-scene", metavar="OUT", help="write the effective settings to OUT.toml or OUT.json")
-    r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
-    add_scene_arguments(r)
+    _add_debug(r)
+    add_scene_arguments(r, suppress=suppress)
 
     b = sub.add_parser("bench", help="compare gradient modes on speed, memory and accuracy",
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=BENCH_EXAMPLES,
                        description="Compare gradient modes side by side (see docs/benchmarks.md).")
     from .bench import add_arguments as add_bench_arguments
     add_bench_arguments(b)
-    b.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    _add_debug(b)
 
     i = sub.add_parser("info", help="print the Vulkan device, limits and versions",
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=INFO_EXAMPLES,
                        description="Print the Vulkan device vkvol would render on, its limits, and\n"
-                                   "the versions of vkvol and its dependencies.")
+                                   "the versions of vkvol and its dependencies; given a volume file,\n"
+                                   "also what vkvol reads from it.")
+    i.add_argument("volume_file", nargs="?", default=None, metavar="FILE",
+                   help="a volume file: also print its dimensions, spacing, world origin and axis codes")
     i.add_argument("--validate", action="store_true", help="load the Vulkan validation layer")
-    i.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    _add_debug(i)
+    ap.commands = {"render": r, "bench": b, "info": i}  # so that errors can name the command's --help
     return ap
 
 
-def _subparsers(ap: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
-    action = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
-    return action.choices
+def parse(ap: argparse.ArgumentParser, argv: list[str]) -> argparse.Namespace:
+    """``ap.parse_args(argv)``, but an unknown argument after a command is reported by that
+    command's parser (argparse hands it up to the top one), so the message names its --help."""
+    args, extra = ap.parse_known_args(argv)
+    if extra:
+        ap.commands.get(args.command, ap).error(f"unrecognized arguments: {' '.join(extra)}")
+    if args.command == "render":
+        for field in schema.RENDER_FIELDS:
+            # argparse drops a value of exactly "--" (--fov=--) and stores [] without calling the
+            # type, which the settings would then choke on.
+            value = getattr(args, field.name, None)
+            if any(isinstance(v, list) for v in (value if field.kind == "strings" and value else [value])):
+                ap.commands["render"].error(f"argument {field.flag}: expected one argument")
+    return args
+
+
+def _option_fields(fields) -> dict[str, schema.Field | None]:
+    """Every option string of the render command -> its field (None: takes no value)."""
+    options: dict[str, schema.Field | None] = {"-h": None, "--help": None, "--debug": None}
+    for field in fields:
+        for flag in (*field.flags, *([field.off_flag] if field.off_flag else [])):
+            options[flag] = field
+    return options
+
+
+def _resolve(token: str, options: dict):
+    """The field of an option token as argparse reads it: an exact option string, or a unique
+    prefix of long ones (argparse's abbreviations); None if none, several or a switch."""
+    if token in options:
+        return options[token]
+    if not token.startswith("--"):
+        return None
+    matches = {id(f): f for o, f in options.items() if o.startswith(token)}
+    return next(iter(matches.values())) if len(matches) == 1 else None
+
+
+def join_signed_values(argv: list[str], fields=schema.RENDER_FIELDS) -> list[str]:
+    """``--camera-pos -127,500,400`` -> ``--camera-pos=-127,500,400`` for the render command.
+
+    argparse takes any argument that starts with ``-`` and is not a plain negative number
+    (``-127,500,400``, ``-5x10``, ``-1e3``, ``-500:1,0,0``) for a flag and then reports
+    "expected one argument"; world coordinates and windows are often negative. Each value of a
+    field the schema calls ``signed`` is joined to its flag with ``=``, which argparse always
+    takes as the value. Arguments before the ``render`` command, after ``--`` and of other
+    commands are left alone.
+    """
+    command = next((k for k, a in enumerate(argv) if not a.startswith("-")), None)
+    if command is None or argv[command] != "render":
+        return list(argv)
+    options = _option_fields(fields)
+    out, rest = list(argv[:command + 1]), iter(argv[command + 1:])
+    for token in rest:
+        out.append(token)
+        if token == "--":
+            out.extend(rest)
+            break
+        field = _resolve(token, options) if token.startswith("-") and "=" not in token else None
+        if field is None or not field.takes_value:
+            continue
+        value = next(rest, None)
+        if value is None:
+            break
+        # A value that is itself an option is left for argparse to report as a missing value.
+        if field.signed and value.startswith("-") and not value.startswith("--") and value not in options:
+            out[-1] = f"{token}={value}"
+        else:
+            out.append(value)
+    return out
 
 
 def given_options(argv) -> set[str]:
     """The destinations set on the command line itself (not by a default), so that they can win
-    over a scene file: the same arguments parsed again with every default suppressed."""
-    ap = build_parser()
-    for p in [ap, *_subparsers(ap).values()]:
-        for action in p._actions:  # argparse has no public way to list or change all defaults
-            action.default = argparse.SUPPRESS
-    return set(vars(ap.parse_args(argv)))
+    over a scene file: the same arguments parsed again by a parser without defaults."""
+    return set(vars(parse(build_parser(suppress=True), argv)))
 
 
 def scene_fields() -> dict:
-    """The keys of a scene file: the render flags, less those in NOT_SCENE; what to render
-    (volume first) before how large an image to make of it."""
-    from .scenefile import fields_from_parser
-    fields = fields_from_parser(_subparsers(build_parser())["render"], exclude=NOT_SCENE)
-    image = ("size", "background")
-    return {k: fields[k] for k in sorted(fields, key=lambda k: k in image)}
+    """The keys of a scene file (:func:`vkvol.schema.scene_fields`)."""
+    return schema.scene_fields()
 
 
 def main(argv=None) -> int:
     """Run the ``vkvol`` command line (``argv`` default: ``sys.argv[1:]``); returns the exit status."""
     ap = build_parser()
-    argv = sys.argv[1:] if argv is None else list(map(str, argv))
-    args = ap.parse_args(argv)
+    argv = join_signed_values(sys.argv[1:] if argv is None else list(map(str, argv)))
+    args = parse(ap, argv)
     if args.command is None:
         ap.print_help()
         return 2
@@ -311,7 +283,7 @@ def main(argv=None) -> int:
     except VkvolError as exc:
         if args.debug:
             traceback.print_exc()
-        print(f"vkvol: error: {exc}", file=sys.stderr)
+        print(f"vkvol: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("vkvol: interrupted", file=sys.stderr)
@@ -319,8 +291,8 @@ def main(argv=None) -> int:
     except Exception as exc:  # a bug in vkvol: one line unless --debug
         if args.debug or os.environ.get("VKVOL_DEBUG"):
             traceback.print_exc()
-        print(f"vkvol: internal error: {type(exc).__name__}: {exc} (rerun with --debug and report it)",
-              file=sys.stderr)
+        print(f"vkvol: internal error: {type(exc).__name__}: {one_line(exc)} "
+              "(rerun with --debug and report it)", file=sys.stderr)
         return 1
 
 

@@ -13,23 +13,23 @@ Conventions:
 * Relative paths (``volume``, ``tf``, ``tf2d``, ``env``) are relative to the scene file's folder.
 * A scene can also be read back from an image vkvol wrote: its ``vkvol:scene`` metadata.
 
-Which keys exist and what type each has is not written down here: :func:`fields_from_parser`
-reads both from the command's argparse parser, so the flags and the file cannot drift apart.
+Which keys exist, what type and range each has, is not written down here: :mod:`vkvol.schema`
+declares every setting once, and the command-line flags are generated from the same records, so
+the flags and the file cannot drift apart.
 """
 
 from __future__ import annotations
 
-import argparse
 import difflib
 import json
 import math
 import os
-import uuid
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from . import atomic
 from .errors import VkvolError
+from .schema import Field, FieldError
 
 SCENE_EXTENSIONS = (".toml", ".json")
 IMAGE_EXTENSIONS = (".png", ".exr", ".tif", ".tiff")
@@ -37,108 +37,12 @@ IMAGE_EXTENSIONS = (".png", ".exr", ".tif", ".tiff")
 METADATA_KEY = "vkvol:scene"
 
 
-@dataclass(frozen=True)
-class Field:
-    """One scene key: what values it takes, as its argparse action says.
-
-    ``kind`` is ``bool``, ``int``, ``float``, ``str``, ``numbers`` (a fixed-length tuple of
-    ``element``) or ``strings`` (a list of str). ``parse`` turns the flag's text into the value
-    (``None`` for plain strings); ``describe`` words the expected value for messages.
-    """
-
-    key: str
-    kind: str
-    parse: Callable | None = None
-    choices: tuple | None = None
-    count: int = 0
-    element: type = float
-    describe: str = ""
-
-
-def fields_from_parser(parser: argparse.ArgumentParser, exclude=()) -> dict[str, Field]:
-    """The scene keys of a command: one :class:`Field` per argparse destination.
-
-    Parameters
-    ----------
-    parser : argparse.ArgumentParser
-        The command's parser. A ``type`` callable that carries ``count`` and ``element``
-        attributes (see ``vkvol.cli.Numbers``) makes a ``numbers`` field.
-    exclude : iterable of str
-        Destinations that are not part of a scene (output, run-time switches, help).
-
-    Returns
-    -------
-    dict[str, Field]
-        In the parser's order.
-    """
-    skip = set(exclude) | {"help"}
-    fields: dict[str, Field] = {}
-    for action in parser._actions:  # argparse has no public list of its actions
-        key = action.dest
-        if key in skip or key in fields or key == argparse.SUPPRESS:
-            continue
-        choices = tuple(action.choices) if action.choices is not None else None
-        if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction,
-                               argparse.BooleanOptionalAction)):
-            fields[key] = Field(key, "bool", describe="true or false")
-        elif isinstance(action, argparse._AppendAction):
-            fields[key] = Field(key, "strings", describe="a list of strings")
-        elif hasattr(action.type, "count"):
-            fields[key] = Field(key, "numbers", parse=action.type, count=action.type.count,
-                                element=action.type.element, describe=action.type.describe)
-        elif action.type in (int, float):
-            fields[key] = Field(key, action.type.__name__, parse=action.type,
-                                describe="an integer" if action.type is int else "a number")
-        else:
-            fields[key] = Field(key, "str", parse=action.type, choices=choices,
-                                describe=("one of " + ", ".join(map(str, choices))) if choices else "a string")
-    return fields
-
-
-def _is_number(value, element=float) -> bool:
-    if isinstance(value, bool):
-        return False
-    return isinstance(value, int) or (element is float and isinstance(value, float))
-
-
 def _convert(field: Field, value, where: str):
     """A file's value for ``field`` as the parsed flag would hold it; VkvolError if it cannot be."""
-    def bad(detail=""):
-        return VkvolError(f"{where}: key '{field.key}' must be {field.describe}, got {value!r}{detail}")
-
-    if field.kind == "bool":
-        if not isinstance(value, bool):
-            raise bad()
-        return value
-    if field.kind in ("int", "float"):
-        if not _is_number(value, int if field.kind == "int" else float):
-            raise bad()
-        return field.parse(value)
-    if field.kind == "strings":
-        items = [value] if isinstance(value, str) else value
-        if not isinstance(items, list) or not all(isinstance(v, str) or _is_number(v) for v in items):
-            raise bad()
-        return [v if isinstance(v, str) else repr(v) for v in items]
-    if field.kind == "numbers":
-        if isinstance(value, str):
-            try:
-                return field.parse(value)
-            except argparse.ArgumentTypeError:
-                raise bad() from None
-        if (not isinstance(value, list) or len(value) != field.count
-                or not all(_is_number(v, field.element) for v in value)):
-            raise bad()
-        return tuple(field.element(v) for v in value)
-    if not isinstance(value, str):
-        raise bad()
-    if field.choices is not None and value not in field.choices:
-        raise bad()
-    if field.parse is not None:
-        try:
-            return field.parse(value)
-        except (argparse.ArgumentTypeError, ValueError) as exc:
-            raise bad(f" ({exc})") from None
-    return value
+    try:
+        return field.from_value(value)
+    except FieldError as exc:
+        raise VkvolError(f"{where}: key '{field.name}' {exc}") from None
 
 
 def _read_table(path: Path) -> dict:
@@ -199,7 +103,7 @@ def load(path, fields: dict[str, Field], is_path: Callable[[str, str], bool] | N
         A ``.toml`` or ``.json`` scene file, or a ``.png``/``.exr``/``.tif`` image vkvol rendered
         (its ``vkvol:scene`` metadata).
     fields : dict[str, Field]
-        The keys a scene may hold (:func:`fields_from_parser`).
+        The keys a scene may hold, by name (:func:`vkvol.schema.scene_fields`).
     is_path : callable, optional
         ``is_path(key, value)`` tells whether a string value names a file or folder (rather than,
         say, a preset); relative ones are then taken relative to the scene file's folder.
@@ -300,16 +204,7 @@ def to_toml(scene: dict, comment: str = "") -> str:
 
 def check_writable(path) -> None:
     """Fail before rendering when ``path`` cannot take a scene file (extension, folder)."""
-    path = Path(path)
-    if path.suffix.lower() not in SCENE_EXTENSIONS:
-        raise VkvolError(f"cannot write scene file {path}: use a .toml or .json extension")
-    if path.is_dir():
-        raise VkvolError(f"cannot write scene file {path}: it is a directory")
-    if not path.parent.is_dir():
-        raise VkvolError(f"cannot write scene file {path}: directory {path.parent} does not exist; "
-                         "create it first")
-    if not os.access(path.parent, os.W_OK):
-        raise VkvolError(f"cannot write scene file {path}: directory {path.parent} is not writable")
+    atomic.check_writable(path, "scene file", SCENE_EXTENSIONS, hint=".toml or .json")
 
 
 def save(path, scene: dict) -> None:
@@ -333,14 +228,4 @@ def save(path, scene: dict) -> None:
         text = to_toml(scene, f"A vkvol scene; render it with: vkvol render --scene {path.name} -o OUT.png")
     else:
         text = to_json(scene)
-    # A dot-prefixed name beside the target, so os.replace is an atomic rename; open() (unlike
-    # mkstemp) gives the file the user's umask permissions.
-    tmp = path.parent / f".{path.name}.{uuid.uuid4().hex[:12]}.tmp"
-    try:
-        with open(tmp, "x", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise VkvolError(f"cannot write scene file {path}: {exc.strerror or exc}") from None
-    finally:
-        tmp.unlink(missing_ok=True)  # gone already when renamed into place
+    atomic.write_text(path, text, "scene file")
