@@ -11,7 +11,7 @@ layout(local_size_x = 64) in;
 layout(constant_id = SPEC_GRADIENT_MODE) const int GRADIENT_MODE = GRADIENT_CENTRAL;
 layout(constant_id = SPEC_GRADIENT_OF) const int GRADIENT_OF = GRADIENT_OF_VALUE;
 
-layout(std140, set = SET_MAIN, binding = BINDING_GO_PARAMS) readonly buffer ParamsBlock { RenderParams P; };
+layout(std140, set = SET_MAIN, binding = BINDING_GO_PARAMS) readonly buffer ParamsBlock { OracleParams P; };
 layout(set = SET_MAIN, binding = BINDING_GO_VOLUME) uniform sampler3D volume_tex;
 layout(set = SET_MAIN, binding = BINDING_GO_GRADIENT) uniform sampler3D gradient_tex;
 layout(set = SET_MAIN, binding = BINDING_GO_TF) uniform sampler2D tf_tex;
@@ -20,16 +20,13 @@ layout(std430, set = SET_MAIN, binding = BINDING_GO_RESULTS) writeonly buffer Re
 
 uint n_fetch = 0u;
 
-#include "frame.glsl"
-#include "sampling.glsl"
-#include "transfer.glsl"
 #include "gradients.glsl"
 
 void main()
 {
     uint i = gl_GlobalInvocationID.x;
-    if (i >= uint(P.frame.x)) return;
-    load_frame();
+    if (i >= uint(P.count)) return;
+    load_frame(P.volume, P.gradient);
     vec3 p = points[i].xyz;
     vec4 s = fetch_sample(p);
     vec3 g;

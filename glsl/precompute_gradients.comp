@@ -8,7 +8,7 @@
 
 layout(local_size_x = 4, local_size_y = 4, local_size_z = 4) in;
 
-layout(std140, set = SET_MAIN, binding = BINDING_GP_PARAMS) readonly buffer ParamsBlock { GradientParams G; };
+layout(std140, set = SET_MAIN, binding = BINDING_GP_PARAMS) readonly buffer ParamsBlock { PrecomputeParams G; };
 layout(set = SET_MAIN, binding = BINDING_GP_VALUE) uniform sampler3D value_tex;
 layout(set = SET_MAIN, binding = BINDING_GP_OUT, OUT_FORMAT) uniform writeonly image3D out_image;
 

@@ -51,7 +51,6 @@ uint n_samples = 0u;
 uint n_shaded = 0u;
 uint n_shaded_fetch = 0u;
 
-#include "frame.glsl"
 #include "raybox.glsl"
 #include "hash.glsl"
 #include "sampling.glsl"
@@ -70,7 +69,7 @@ float aov_depth;
 
 vec3 index_to_world(vec3 p)
 {
-    return F.origin + F.spacing * p;
+    return V.origin + V.spacing * p;
 }
 
 vec3 normal_for_aov(vec3 p, vec4 s, vec3 g, bool have_g)
@@ -86,9 +85,9 @@ void record_aov(vec3 p, vec4 s, vec3 g, bool have_g)
     aov_done = true;
     aov_normal = normal_for_aov(p, s, g, have_g);
     aov_position = index_to_world(p);
-    aov_depth = length(aov_position - P.eye.xyz);
-    if (P.eye.w > 0.5)  // orthographic: distance from the image plane
-        aov_depth = dot(aov_position - P.eye.xyz, P.cam_forward.xyz);
+    aov_depth = length(aov_position - P.camera.eye);
+    if (P.camera.orthographic != 0)  // distance from the image plane
+        aov_depth = dot(aov_position - P.camera.eye, P.camera.forward);
 }
 
 // Shades a sample of base colour `base`; `alpha` may be modulated by gradient opacity.
@@ -112,10 +111,10 @@ vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, i
         float m = length(g);
         if (GRADIENT_OPACITY) alpha *= gradient_opacity(m);
         // RGBA8 gradients keep no magnitude: only an all-zero gradient (stored as 0.5) is gated.
-        float gate = GRADIENT_MODE == GRADIENT_PRECOMPUTED ? 0.5 : F.gate;
+        float gate = GRADIENT_MODE == GRADIENT_PRECOMPUTED ? 0.5 : G.gate;
         if (lit && m > gate) {
             vec3 n = -g / m;
-            if (F.two_sided && dot(n, v) < 0.0) n = -n;
+            if (S.two_sided != 0 && dot(n, v) < 0.0) n = -n;
             color = LIGHTING ? shade_normal(base, n, pw, v) : vec3(0.0);
             if (ENV_LIGHTING) color += env_light(base, n, v);
         }
@@ -145,7 +144,7 @@ void composite(inout vec4 acc, vec3 rgb, float a)
 
 float iso_value(int k)
 {
-    return P.iso_value[k / 4][k % 4];
+    return P.iso.value[k / 4][k % 4];
 }
 
 // The crossing of iso value `iso` between t0 (value u0) and t1 (value u1, on the other side)
@@ -192,7 +191,7 @@ void composite_iso(inout vec4 acc, inout uint hit_mask, vec3 ro, vec3 rd, float 
         hit_mask |= 1u << best;
         vec3 p = ro + t_hit[best] * rd;
         vec4 s = fetch_sample(p);
-        vec4 c = P.iso_color[best];
+        vec4 c = P.iso.color[best];
         vec3 g = vec3(0.0);
         bool have_g = false;
         vec3 rgb = shade(c.rgb, c.a, p, s, v, g, have_g);
@@ -224,13 +223,13 @@ void live_iso(uint hit_mask, out vec4 live0, out vec4 live1)
 }
 
 // Whether u may classify to an opacity of at least ALPHA_EPS: u lies in one of the host's
-// intervals [F.event_lo[i], F.event_hi[i]], which cover every TF segment that reaches it. A
+// intervals [M.event_lo[i], M.event_hi[i]], which cover every TF segment that reaches it. A
 // superset is harmless: the caller classifies and checks again.
 bool may_be_visible(float u)
 {
     bool inside = false;
     for (int i = 0; i < EVENT_COUNT; ++i)  // unrolled: EVENT_COUNT is a specialization constant
-        inside = inside || (u >= F.event_lo[i] && u <= F.event_hi[i]);
+        inside = inside || (u >= M.event_lo[i] && u <= M.event_hi[i]);
     return inside;
 }
 
@@ -244,7 +243,7 @@ bool may_be_visible(float u)
 vec4 march_composite(vec3 ro, vec3 rd, float t0, float t_end, float step, vec3 v)
 {
     vec4 acc = vec4(0.0);
-    float ert = P.march.y;
+    float ert = M.ert;
     BrickWalk walk = brick_walk(rd);
     uint iso_hits = 0u;
     vec4 live0, live1;
@@ -344,46 +343,47 @@ void main()
     // clears the rest. (On lavapipe a ray that misses still costs a pass through the march loops.)
     // Workgroup rows are permuted: lavapipe hands each CPU thread one contiguous run of
     // workgroups, so without it one thread gets the top of the image and another the bottom.
-    uint row = gl_WorkGroupID.y * uint(P.tiles.y) % uint(P.tiles.x);
-    ivec2 pix = ivec2(gl_GlobalInvocationID.x, row * gl_WorkGroupSize.y + gl_LocalInvocationID.y) + P.rect.xy;
-    if (pix.x >= P.rect.z || pix.y >= P.rect.w) return;
-    load_frame();
+    uint row = gl_WorkGroupID.y * uint(P.image.tile_stride) % uint(P.image.tile_rows);
+    ivec2 pix = ivec2(gl_GlobalInvocationID.x, row * gl_WorkGroupSize.y + gl_LocalInvocationID.y) + P.image.rect.xy;
+    if (pix.x >= P.image.rect.z || pix.y >= P.image.rect.w) return;
+    load_frame(P.volume, P.gradient);
+    load_march(P.march);
     load_lights();
     if (ENV_LIGHTING) load_env();
 
     // Pixel centre in [-1, 1]^2, row 0 at the top.
-    vec2 ndc = vec2(2.0 * (float(pix.x) + 0.5) / float(P.frame.x) - 1.0,
-                    1.0 - 2.0 * (float(pix.y) + 0.5) / float(P.frame.y));
+    vec2 ndc = vec2(2.0 * (float(pix.x) + 0.5) / float(P.image.size.x) - 1.0,
+                    1.0 - 2.0 * (float(pix.y) + 0.5) / float(P.image.size.y));
     vec3 ro_w, rd_w;
-    if (P.eye.w > 0.5) {
-        ro_w = P.eye.xyz + ndc.x * P.cam_right.xyz + ndc.y * P.cam_up.xyz;
-        rd_w = P.cam_forward.xyz;
+    if (P.camera.orthographic != 0) {
+        ro_w = P.camera.eye + ndc.x * P.camera.right + ndc.y * P.camera.up;
+        rd_w = P.camera.forward;
     } else {
-        ro_w = P.eye.xyz;
-        rd_w = normalize(P.cam_forward.xyz + ndc.x * P.cam_right.xyz + ndc.y * P.cam_up.xyz);
+        ro_w = P.camera.eye;
+        rd_w = normalize(P.camera.forward + ndc.x * P.camera.right + ndc.y * P.camera.up);
     }
     vec3 v = -rd_w;
     // The ray in index space, with a unit-length direction there: t counts voxels.
-    vec3 ro = (ro_w - P.origin.xyz) / P.spacing.xyz;
-    vec3 rd = normalize(rd_w / P.spacing.xyz);
-    vec2 tb = intersect_box(ro, rd, vec3(0.0), vec3(P.dims.xyz - 1));
+    vec3 ro = (ro_w - V.origin) / V.spacing;
+    vec3 rd = normalize(rd_w / V.spacing);
+    vec2 tb = intersect_box(ro, rd, vec3(0.0), vec3(V.dims - 1));
     tb.x = max(tb.x, 0.0);
 
     vec4 acc = vec4(0.0);
     bool hit_box = tb.x <= tb.y;
     if (hit_box) {
-        float step = P.march.x;
+        float step = M.step;
         // Sample k stands for the segment [k, k + 1) * step; without jitter it sits at the segment's
         // middle, so a path of L voxels gets L / step samples and alpha 1 - (1 - a)^L.
-        float jitter = P.frame.w != 0 ? jitter01(uvec2(pix), uint(P.frame.x), uint(P.frame.z)) : 0.5;
+        float jitter = P.image.jitter != 0 ? jitter01(uvec2(pix), uint(P.image.size.x), uint(P.image.seed)) : 0.5;
         float t0 = tb.x + jitter * step;
-        if (RENDER_MODE == RENDER_DVR || RENDER_MODE == RENDER_ISO)
+        if (RENDER_COMPOSITES(RENDER_MODE))
             acc = march_composite(ro, rd, t0, tb.y, step, v);
         else
             acc = march_project(ro, rd, t0, tb.y, step);
     }
-    if (ENV_LIGHTING && P.flags.w != 0) {  // --env-background: the environment behind the volume
-        vec3 bg = textureLod(env_reflection, env_to_env * rd_w, 0.0).rgb * env_params.x;
+    if (ENV_LIGHTING && E.background != 0) {  // the environment behind the volume
+        vec3 bg = textureLod(env_reflection, env_to_env * rd_w, 0.0).rgb * E.intensity;
         acc = vec4(acc.rgb + (1.0 - acc.a) * bg, 1.0);
     }
     imageStore(out_image, pix, acc);

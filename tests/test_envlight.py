@@ -10,7 +10,8 @@ import pytest
 import vkvol
 import vkvol.envmap
 from vkvol.envmap import CubeMap, face_directions, latlong_directions, latlong_to_cube
-from vkvol.renderer import Environment
+from vkvol.settings import Environment
+from vkvol.transfer import TransferFunction
 from vkvol.scene import Camera, Iso, Shading
 
 EMPTY = vkvol.TransferFunction.from_points([(0, 0, 0, 0), (1, 0, 0, 0)], [(0, 0), (1, 0)])
@@ -69,7 +70,7 @@ def _plane(renderer, normal, camera_dir, env, shading, color=(0.6, 0.4, 0.2)):
     v = np.asarray(camera_dir, float) / np.linalg.norm(camera_dir)
     up = (0.0, 1.0, 0.0) if abs(v[1]) < 0.9 else (1.0, 0.0, 0.0)
     cam = Camera(position=tuple(c + 60 * v), target=tuple(c), up=up, ortho_height=3.0)
-    res = renderer.render(vol, cam, "grayscale", size=(5, 5), mode="iso", iso=[Iso(iso, color=color)],
+    res = renderer.render(vol, cam, TransferFunction.preset("grayscale"), size=(5, 5), mode="iso", iso=[Iso(iso, color=color)],
                           gradient="central", lights=[], env=env, shading=shading, jitter=False)
     return res.rgba[2, 2, :3], cam
 
@@ -121,9 +122,9 @@ def test_env_and_lights_add_up(renderer):
     env = Environment(vkvol.envmap.load_environment("sky", 32))
     kw = dict(size=(24, 24), mode="iso", iso=[Iso(0.5)], gradient="central", jitter=False,
               shading=Shading(ka=0.0))
-    both = renderer.render(vol, None, "iso-like", env=env, **kw).rgba
-    lights = renderer.render(vol, None, "iso-like", **kw).rgba
-    envonly = renderer.render(vol, None, "iso-like", env=env, lights=[], **kw).rgba
+    both = renderer.render(vol, None, TransferFunction.preset("iso-like"), env=env, **kw).rgba
+    lights = renderer.render(vol, None, TransferFunction.preset("iso-like"), **kw).rgba
+    envonly = renderer.render(vol, None, TransferFunction.preset("iso-like"), env=env, lights=[], **kw).rgba
     np.testing.assert_allclose(both[..., :3], lights[..., :3] + envonly[..., :3], atol=1e-4)
 
 
@@ -131,7 +132,7 @@ def test_env_and_lights_add_up(renderer):
 def test_builtin_environments_render(renderer, name):
     """Each built-in environment lights the sphere's isosurface: finite, non-black image."""
     env = Environment(vkvol.envmap.load_environment(name, 32))
-    res = renderer.render(vkvol.phantom("sphere", 24), None, "iso-like", size=(16, 16), mode="iso",
+    res = renderer.render(vkvol.phantom("sphere", 24), None, TransferFunction.preset("iso-like"), size=(16, 16), mode="iso",
                           iso=[Iso(0.5)], env=env, lights=[])
     assert np.all(np.isfinite(res.rgba)) and res.rgba[..., :3].max() > 0.05
 
@@ -139,6 +140,6 @@ def test_builtin_environments_render(renderer, name):
 def test_real_hdr_environment_from_disk(renderer, shared_data):
     """courtyard.exr (lat-long HDR) loads as a cube and lights a render."""
     env = Environment(vkvol.envmap.load_environment(str(shared_data / "courtyard.exr"), 64))
-    res = renderer.render(vkvol.phantom("sphere", 24), None, "iso-like", size=(16, 16), mode="iso",
+    res = renderer.render(vkvol.phantom("sphere", 24), None, TransferFunction.preset("iso-like"), size=(16, 16), mode="iso",
                           iso=[Iso(0.5)], env=env, lights=[])
     assert np.all(np.isfinite(res.rgba)) and res.rgba[..., :3].max() > 0.05

@@ -56,6 +56,10 @@ class Module:
                 self.spec_consts.append(args[1])
             i += count
 
+    def has_block_struct(self, name: str) -> bool:
+        """Whether the module lays ``name`` out in a buffer (not only as a private copy)."""
+        return any(v == name and any(s == k for s, _ in self.member_offsets) for k, v in self.names.items())
+
     def struct_id(self, name: str) -> int:
         # Only the block-layout copy carries Offsets; a function-local copy of the struct is a
         # second, undecorated type of the same name.
@@ -137,8 +141,8 @@ def test_spirv_struct_offsets_match_layout(struct):
     found = 0
     for path in sorted(SPV.glob("*.spv")):
         module = Module(path)
-        if struct.name not in module.names.values():
-            continue
+        if not module.has_block_struct(struct.name):
+            continue  # absent, or only a private copy (frame.glsl's) without offsets
         sid = module.struct_id(struct.name)
         offsets = module.struct_offsets(sid)
         assert offsets == struct.offsets, path.name
@@ -155,8 +159,8 @@ def test_spirv_array_strides_match_layout():
             strides[args[0]] = module.decorations[tid][DEC_ARRAY_STRIDE]
     light = module.struct_id("Light")
     assert strides[light] == layout.LIGHT.dtype.itemsize == 48
-    rp = layout.RENDER_PARAMS.dtype
-    assert rp["lights"].base.itemsize == 48 and rp.fields["lights"][1] == layout.RENDER_PARAMS.offsets["lights"]
+    lp = layout.LIGHTING_PARAMS.dtype
+    assert lp["lights"].base.itemsize == 48 and lp.fields["lights"][1] == layout.LIGHTING_PARAMS.offsets["lights"]
 
 
 def test_spirv_spec_ids_match_layout():
@@ -175,8 +179,8 @@ def test_spirv_spec_ids_match_layout():
 def test_render_params_dtype_packs_as_declared():
     """Writing a field through the dtype puts its bytes at the declared std140 offset."""
     p = layout.render_params()
-    p["march"][1] = 0.75
+    p["march"]["ert"] = 0.75
     raw = p.tobytes()
-    off = layout.RENDER_PARAMS.offsets["march"] + 4
+    off = layout.RENDER_PARAMS.offsets["march"] + layout.MARCH_PARAMS.offsets["ert"]
     assert np.frombuffer(raw[off:off + 4], "<f4")[0] == 0.75
     assert len(raw) == layout.RENDER_PARAMS.dtype.itemsize

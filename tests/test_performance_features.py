@@ -10,7 +10,7 @@ import pytest
 
 import vkvol
 from vkvol import Camera, Iso, TransferFunction, layout
-from vkvol import renderer as vr
+from vkvol import passes
 from vkvol.renderer import default_camera
 from vkvol.skipping import empty_radius, event_intervals, screen_rect
 
@@ -87,7 +87,9 @@ def test_brick_ranges_match_numpy_with_apron(renderer):
     rng = np.random.default_rng(3)
     data = rng.normal(size=(13, 17, 21)).astype(np.float32)  # z, y, x
     vol = vkvol.Volume(data)
-    got = renderer._brick_ranges(renderer.upload(vol))
+    gv = renderer.upload(vol)
+    renderer.render(vol, size=(4, 4))  # the frame's brick_ranges pass fills them
+    got = gv.brick_ranges
     b = layout.BRICK_SIZE
     grid = [-(-n // b) for n in data.shape]
     assert got.shape == (*grid, 2)
@@ -171,8 +173,8 @@ def test_rect_and_row_permutation_change_no_pixel(renderer, monkeypatch):
     for cam in cams:
         kw = dict(camera=cam, tf=ISO_LIKE, size=(61, 43), mode="dvr")
         part = renderer.render(vol, **kw).rgba
-        monkeypatch.setattr(vr, "screen_rect", lambda c, lo, hi, size: (0, 0, size[0], size[1]))
-        monkeypatch.setattr(renderer, "_row_stride", lambda rows: 1)
+        monkeypatch.setattr(passes, "screen_rect", lambda c, lo, hi, size: (0, 0, size[0], size[1]))
+        monkeypatch.setattr(passes, "row_stride", lambda rows, cpu: 1)
         whole = renderer.render(vol, **kw).rgba
         monkeypatch.undo()
         np.testing.assert_array_equal(part, whole)
@@ -182,7 +184,7 @@ def test_rect_and_row_permutation_change_no_pixel(renderer, monkeypatch):
 @pytest.mark.parametrize("rows", [1, 2, 3, 7, 64, 100, 2048])
 def test_row_stride_permutes_the_rows(renderer, rows):
     """The row map r -> r * stride % rows is a bijection for every row count."""
-    stride = renderer._row_stride(rows)
+    stride = passes.row_stride(rows, cpu_device=True)
     assert sorted((r * stride) % rows for r in range(rows)) == list(range(rows))
 
 
@@ -210,14 +212,14 @@ def test_pipeline_cache_persists_in_the_named_folder(tmp_path, monkeypatch):
     files = list((tmp_path / "c").glob("pipelines-*.bin"))
     assert files == [path] and path.stat().st_size > 0
     with vkvol.Renderer(validation=True) as r:
-        assert r.pipeline_cache._saved == path.read_bytes()
+        assert r.pipeline_cache.saved == path.read_bytes()
     monkeypatch.setenv("VKVOL_PIPELINE_CACHE", "0")
     with vkvol.Renderer(validation=True) as r:
         r.render(vol, size=(8, 8))
         assert r.pipeline_cache.path is None
     monkeypatch.delenv("VKVOL_PIPELINE_CACHE")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert vr.pipeline_cache_dir() == tmp_path / "xdg" / "vkvol"
+    assert vkvol.renderer.pipeline_cache_dir() == tmp_path / "xdg" / "vkvol"
 
 
 def test_pipeline_cache_ignores_a_corrupt_file(tmp_path, monkeypatch):
@@ -238,11 +240,11 @@ def test_spv_dir_override_loads_that_folder(tmp_path, monkeypatch):
     without raycast.spv fails at renderer creation with an error naming the variable and the file."""
     import shutil
     from vkvol.errors import VkvolError
-    from vkvol.gpu.shader import _SOURCE_SPV, load_spirv
+    from vkvol.gpu.shader import SOURCE_SPV, load_spirv
     vol = vkvol.phantom("sphere", 8)
     kw = dict(size=(8, 8), jitter=False)
     good = tmp_path / "good"
-    shutil.copytree(_SOURCE_SPV, good, ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    shutil.copytree(SOURCE_SPV, good, ignore=shutil.ignore_patterns("*.py", "__pycache__"))
     monkeypatch.setenv("VKVOL_SPV_DIR", str(good))
     assert load_spirv("raycast.spv") == (good / "raycast.spv").read_bytes()
     with vkvol.Renderer(validation=True) as r:

@@ -8,7 +8,9 @@ import pytest
 
 import vkvol
 from vkvol import reference
-from vkvol.renderer import GRADIENT_MODES, default_camera
+from vkvol.modes import GRADIENTS as GRADIENT_MODES
+from vkvol.renderer import default_camera
+from vkvol.transfer import TransferFunction
 from vkvol.scene import Camera, Iso, Light, Shading
 
 ALL_MODES = [m for m in GRADIENT_MODES if m != "none"]
@@ -81,7 +83,7 @@ def test_sphere_iso_normals_match_analytic(renderer, mode):
     per-mode tolerances above; hit positions lie on the radius-0.5 sphere."""
     vol = vkvol.phantom("sphere", 48)
     cam = default_camera(vol, zoom=3.0)
-    res = renderer.render(vol, cam, "iso-like", size=(48, 48), mode="iso", iso=[Iso(0.5)], gradient=mode,
+    res = renderer.render(vol, cam, TransferFunction.preset("iso-like"), size=(48, 48), mode="iso", iso=[Iso(0.5)], gradient=mode,
                           aov=True, jitter=False)
     n, p = res.aov["N"], res.aov["P"]
     hit = np.isfinite(n[..., 0])
@@ -105,7 +107,7 @@ def _plane_scene(renderer, mode, light, shading, color=(0.8, 0.5, 0.2), sign=1.0
     toward_viewer = -RAMP_A / np.linalg.norm(RAMP_A)
     cam = Camera(position=tuple(c + 60 * toward_viewer), target=tuple(c), up=(0, 0, 1), ortho_height=4.0)
     iso = sign * float(np.dot(RAMP_A, c))
-    res = renderer.render(vol, cam, "grayscale", size=(8, 8), mode="iso", iso=[Iso(iso, color=color)],
+    res = renderer.render(vol, cam, TransferFunction.preset("grayscale"), size=(8, 8), mode="iso", iso=[Iso(iso, color=color)],
                           gradient=mode, lights=[light], shading=shading, jitter=False)
     return res.rgba, np.asarray(color)
 
@@ -194,9 +196,9 @@ def test_gradient_opacity_modulation(renderer):
     """g(|grad|) = 0 everywhere removes all opacity; g = 1 changes nothing."""
     vol = vkvol.phantom("marschner-lobb", 20)
     kw = dict(size=(16, 16), jitter=False, gradient="central")
-    base = renderer.render(vol, None, "iso-like", **kw).rgba
-    one = renderer.render(vol, None, "iso-like", gradient_opacity=[(0, 1), (1, 1)], **kw).rgba
-    zero = renderer.render(vol, None, "iso-like", gradient_opacity=[(0, 0), (1, 0)], **kw).rgba
+    base = renderer.render(vol, None, TransferFunction.preset("iso-like"), **kw).rgba
+    one = renderer.render(vol, None, TransferFunction.preset("iso-like"), gradient_opacity=[(0, 1), (1, 1)], **kw).rgba
+    zero = renderer.render(vol, None, TransferFunction.preset("iso-like"), gradient_opacity=[(0, 0), (1, 0)], **kw).rgba
     np.testing.assert_allclose(one, base, atol=1e-6)
     assert zero.max() == 0 and base[..., 3].max() > 0.5
 
@@ -209,9 +211,9 @@ def test_counted_fetches_per_shaded_sample(renderer):
     expected = {"central": 7, "forward": 4, "backward": 4, "central4": 13, "precomputed": 1, "precomputed16": 1,
                 "directional-forward": 3, "directional-backward": 3, "directional-central": 5}
     for mode, per in expected.items():
-        c = renderer.render(vol, None, "iso-like", size=(24, 24), gradient=mode, count=True, jitter=False).counters
+        c = renderer.render(vol, None, TransferFunction.preset("iso-like"), size=(24, 24), gradient=mode, count=True, jitter=False).counters
         assert c["shaded"] > 0 and c["shaded_fetches"] == per * c["shaded"], mode
-    c = renderer.render(vol, None, "iso-like", size=(24, 24), gradient="none", count=True).counters
+    c = renderer.render(vol, None, TransferFunction.preset("iso-like"), size=(24, 24), gradient="none", count=True).counters
     assert c["shaded"] == 0 and c["fetches"] == c["samples"]
 
 
@@ -222,7 +224,7 @@ def test_multiple_isosurfaces_composite_front_to_back(renderer):
     cam = default_camera(vol, zoom=2.0)
     outer = Iso(0.4, color=(1.0, 0.0, 0.0), opacity=0.5)
     inner = Iso(0.6, color=(0.0, 0.0, 1.0), opacity=1.0)
-    res = renderer.render(vol, cam, "grayscale", size=(9, 9), mode="iso", iso=[inner, outer], gradient="none",
+    res = renderer.render(vol, cam, TransferFunction.preset("grayscale"), size=(9, 9), mode="iso", iso=[inner, outer], gradient="none",
                           jitter=False)
     np.testing.assert_allclose(res.rgba[4, 4], [0.5, 0.0, 0.5, 1.0], atol=1e-5)
 
@@ -248,7 +250,7 @@ def test_iso_hits_lie_on_the_interpolated_surface(renderer, skip):
     after a jump) and without. A midpoint after the same bisections would be ~8e-3 at p95."""
     vol = vkvol.phantom("marschner-lobb", 40)
     cam = default_camera(vol, zoom=1.4)
-    res = renderer.render(vol, cam, "iso-like", size=(64, 64), mode="iso", iso=[Iso(0.5)], gradient="central",
+    res = renderer.render(vol, cam, TransferFunction.preset("iso-like"), size=(64, 64), mode="iso", iso=[Iso(0.5)], gradient="central",
                           aov=True, jitter=False, skip_empty=skip)
     p = res.aov["P"]
     hit = np.isfinite(p[..., 0])
@@ -271,7 +273,7 @@ def test_every_nested_isosurface_composites_once(renderer, count):
     values = np.linspace(0.15, 0.85, count) if count > 1 else [0.5]
     order = np.random.default_rng(count).permutation(count)
     isos = [Iso(float(values[i]), color=(1.0, 1.0, 1.0), opacity=0.3) for i in order]
-    res = renderer.render(vol, cam, "grayscale", size=(9, 9), mode="iso", iso=isos, gradient="none", jitter=False)
+    res = renderer.render(vol, cam, TransferFunction.preset("grayscale"), size=(9, 9), mode="iso", iso=isos, gradient="none", jitter=False)
     np.testing.assert_allclose(res.rgba[4, 4, 3], 1 - 0.7 ** count, atol=5e-5)
 
 

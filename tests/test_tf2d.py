@@ -13,7 +13,9 @@ from vkvol.errors import VkvolError
 from vkvol.imageio import read_image, srgb_decode
 from vkvol.renderer import default_camera
 from vkvol.scene import Camera
-from vkvol.transfer import TransferFunction, TransferFunction2D, parse_box
+from vkvol.classification import TransferFunction2D
+from vkvol.cli_parsers import parse_box
+from vkvol.transfer import TransferFunction
 
 WHITE = (1.0, 1.0, 1.0)
 
@@ -162,7 +164,7 @@ def test_skipping_uses_the_u_intervals_of_any_row(renderer):
     (dict(gradient="none"), ["gradient mode none"]),
     (dict(gradient="directional-central"), ["directional-central"]),
     (dict(gradient="precomputed"), ["precomputed"]),
-    (dict(mode="mip"), ["--mode dvr"]),
+    (dict(mode="mip"), ["render mode dvr"]),
     (dict(gradient_of="opacity"), ["gradient-of value"]),
 ])
 def test_modes_without_a_gradient_magnitude_are_refused(renderer, kw, words):
@@ -188,7 +190,7 @@ def test_cli_box_renders_edges(tmp_path, capsys):
 
 @pytest.mark.parametrize("extra,words", [
     (["--tf2d-box", "0,1,0.1:1,1,1,1"], ["--tf2d-box"]),
-    (["--tf2d-box", "0,1,0,1:1,1,1,1", "--tf2d-max", "-1"], ["maximum"]),
+    (["--tf2d-box", "0,1,0,1:1,1,1,1", "--tf2d-max", "-1"], ["--tf2d-max", "> 0"]),
     (["--tf2d-max", "0.5"], ["--tf2d-max needs"]),
     (["--tf2d", "MISSING.png"], ["missing.png"]),
     (["--tf2d-box", "0,1,0,1:1,1,1,1", "--gradient", "none"], ["gradient mode none"]),

@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Regenerate glsl/include/layout.glsl from vkvol/layout.py and compile glsl/ into spv/.
+"""Regenerate glsl/include/layout.glsl and modes.glsl from vkvol/layout.py and vkvol/modes.py, and
+compile glsl/ into spv/.
 
     python tools/compile_shaders.py           # regenerate + compile what is stale
     python tools/compile_shaders.py --force   # compile everything
@@ -29,7 +30,11 @@ SPV = ROOT / "spv"
 MANIFEST = SPV / "manifest.json"
 sys.path.insert(0, str(ROOT))
 
-from vkvol import layout  # noqa: E402  (needs ROOT on the path)
+from vkvol import layout, modes  # noqa: E402  (needs ROOT on the path)
+
+# Headers generated from Python: the single sources of truth for the host/shader contract and
+# the mode tables.
+GENERATED = {"layout.glsl": layout.glsl_header, "modes.glsl": modes.glsl_header}
 
 # output name -> (source, defines). One source may build several variants whose difference
 # cannot be a specialization constant (a storage-image format qualifier).
@@ -51,7 +56,7 @@ def input_hash(source: str, defines: dict[str, str], layout_text: str) -> str:
     h = hashlib.sha256()
     h.update((GLSL / source).read_bytes())
     for inc in sorted(INCLUDE.glob("*.glsl")):
-        if inc.name != "layout.glsl":
+        if inc.name not in GENERATED:
             h.update(inc.name.encode() + b"\0" + inc.read_bytes())
     h.update(layout_text.encode())
     h.update(json.dumps(defines, sort_keys=True).encode())
@@ -94,15 +99,16 @@ def compile_target(out: str, tmp: Path) -> bytes:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--check", action="store_true", help="fail when spv/ or layout.glsl is stale")
+    ap.add_argument("--check", action="store_true", help="fail when spv/ or a generated header is stale")
     ap.add_argument("--force", action="store_true", help="recompile every shader")
     args = ap.parse_args(argv)
 
-    layout_text = layout.glsl_header()
-    layout_file = INCLUDE / "layout.glsl"
-    layout_stale = not layout_file.exists() or layout_file.read_text() != layout_text
+    texts = {name: make() for name, make in GENERATED.items()}
+    layout_text = "".join(texts[name] for name in sorted(texts))  # every generated header, hashed as one
+    stale_headers = [name for name, text in texts.items()
+                     if not (INCLUDE / name).exists() or (INCLUDE / name).read_text() != text]
     if args.check:
-        problems = (["glsl/include/layout.glsl is not what vkvol/layout.py generates"] if layout_stale else [])
+        problems = [f"glsl/include/{name} is not what vkvol/ generates" for name in stale_headers]
         problems += [f"spv/{name} is stale or missing" for name in stale_targets(layout_text)]
         for p in problems:
             print(f"compile_shaders --check: {p}", file=sys.stderr)
@@ -112,8 +118,8 @@ def main(argv=None) -> int:
         print(f"compile_shaders --check: {len(TARGETS)} shaders up to date")
         return 0
 
-    if layout_stale:
-        layout_file.write_text(layout_text)
+    for name in stale_headers:
+        (INCLUDE / name).write_text(texts[name])
     todo = list(TARGETS) if args.force else stale_targets(layout_text)
     manifest = load_manifest()
     SPV.mkdir(exist_ok=True)

@@ -17,7 +17,9 @@ sys.path.insert(0, str(ROOT))
 
 import vkvol  # noqa: E402
 from vkvol.envmap import load_environment  # noqa: E402
-from vkvol.renderer import GRADIENT_MODES, Environment, default_camera  # noqa: E402
+from vkvol.modes import GRADIENTS  # noqa: E402
+from vkvol.renderer import default_camera  # noqa: E402
+from vkvol.settings import Environment  # noqa: E402
 
 OUT = ROOT / "docs" / "images"
 SHARED = ROOT.parent / "shared" / "data"
@@ -32,19 +34,19 @@ def main() -> int:
     ml_cam = default_camera(ml, azimuth=60, elevation=35, zoom=1.25)
     with vkvol.Renderer() as r:
         jobs = {
-            "head.png": lambda: r.render(head, head_cam, "default", (384, 384), lights=lights),
-            "head-mip.png": lambda: r.render(head, head_cam, "grayscale", (256, 256), mode="mip", gradient="none"),
-            "head-sky.png": lambda: r.render(head, head_cam, "default", (256, 256), lights=[],
+            "head.png": lambda: r.render(head, head_cam, vkvol.TransferFunction.preset("default"), (384, 384), lights=lights),
+            "head-mip.png": lambda: r.render(head, head_cam, vkvol.TransferFunction.preset("grayscale"), (256, 256), mode="mip", gradient="none"),
+            "head-sky.png": lambda: r.render(head, head_cam, vkvol.TransferFunction.preset("default"), (256, 256), lights=[],
                                              env=Environment(load_environment("sky", 128))),
-            "ml-studio.png": lambda: r.render(ml, ml_cam, "iso-like", (256, 256), mode="iso", iso=[vkvol.Iso(0.5)],
+            "ml-studio.png": lambda: r.render(ml, ml_cam, vkvol.TransferFunction.preset("iso-like"), (256, 256), mode="iso", iso=[vkvol.Iso(0.5)],
                                               lights=[], env=Environment(load_environment("studio", 128))),
         }
         if (SHARED / "courtyard.exr").exists():
             court = Environment(load_environment(str(SHARED / "courtyard.exr"), 128))
-            jobs["ml-courtyard.png"] = lambda: r.render(ml, ml_cam, "iso-like", (256, 256), mode="iso",
+            jobs["ml-courtyard.png"] = lambda: r.render(ml, ml_cam, vkvol.TransferFunction.preset("iso-like"), (256, 256), mode="iso",
                                                         iso=[vkvol.Iso(0.5)], lights=[vkvol.Light.headlight(0.3)],
                                                         env=court, shading=vkvol.Shading(ks=0.5))
-        for mode in GRADIENT_MODES:
+        for mode in GRADIENTS:
             jobs[f"gradient-{mode}.png"] = (lambda m=mode: r.render(
                 ml, ml_cam, "iso-like", (160, 160), mode="iso", iso=[vkvol.Iso(0.5)], gradient=m, jitter=False))
         for name, job in jobs.items():

@@ -15,8 +15,10 @@ __version__ = "0.1.0"
 
 from .errors import DeviceError, VkvolError
 from .phantoms import phantom
-from .renderer import Environment, Renderer, RenderResult, default_camera
+from .classification import Classification
+from .renderer import Renderer, RenderResult, default_camera
 from .scene import Camera, Iso, Light, Shading
+from .settings import Environment, RenderSettings
 from .transfer import TransferFunction
 from .volume import Volume
 
@@ -51,6 +53,6 @@ def render(volume, **kwargs) -> RenderResult:
         return r.render(volume, **kwargs)
 
 
-__all__ = ["Camera", "DeviceError", "Environment", "Iso", "Light", "Renderer", "RenderResult", "Shading",
+__all__ = ["Camera", "Classification", "DeviceError", "Environment", "Iso", "Light", "Renderer", "RenderResult", "RenderSettings", "Shading",
            "TransferFunction", "Volume", "VkvolError", "default_camera", "load", "phantom", "render", "save",
            "__version__"]

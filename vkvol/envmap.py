@@ -541,6 +541,11 @@ def irradiance_cube(cube: CubeMap, size: int = 32) -> CubeMap:
     return CubeMap(np.maximum(e, 0.0))
 
 
+def reflection_mip_count(cube: CubeMap) -> int:
+    """Levels of the full reflection mip chain of ``cube``, down to 1x1: ``log2(n) + 1``."""
+    return int(cube.size).bit_length()
+
+
 def reflection_mips(cube: CubeMap, levels: int | None = None) -> list[CubeMap]:
     """Mip chain for glossy reflections: level 0 is ``cube``, each next level a 2x2 box average.
 
@@ -557,7 +562,7 @@ def reflection_mips(cube: CubeMap, levels: int | None = None) -> list[CubeMap]:
     n = cube.size
     if n & (n - 1):
         raise VkvolError(f"reflection mips need a power-of-two cube face size, got {n}; use e.g. 128")
-    full = n.bit_length()
+    full = reflection_mip_count(cube)
     if levels is None:
         levels = full
     if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or not 1 <= levels <= full:

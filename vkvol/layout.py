@@ -26,6 +26,8 @@ _SCALARS = {
     "vec2": (8, 8, ("<f4", (2,))),
     "vec3": (16, 12, ("<f4", (3,))),
     "vec4": (16, 16, ("<f4", (4,))),
+    "ivec2": (8, 8, ("<i4", (2,))),
+    "ivec3": (16, 12, ("<i4", (3,))),
     "ivec4": (16, 16, ("<i4", (4,))),
     "uvec4": (16, 16, ("<u4", (4,))),
     # mat4 is four vec4 columns; numpy index [col, row], so pack ``m.T`` of a row-major matrix.
@@ -96,46 +98,109 @@ class Struct:
 
 MAX_LIGHTS = 8
 MAX_ISO = 8
+# The u intervals of the TF that may be visible (RenderParams.march.event_lo/hi).
+MAX_EVENTS = 4
 
 LIGHT = Struct("Light", [
-    Field("position", "vec4", doc="w = 0: xyz is the unit vector toward the light; w = 1: world position "
-                                  "(the shader takes the kind from POINT_LIGHTS, which the host builds from w)"),
-    Field("color", "vec4", doc="rgb = colour * intensity"),
-    Field("attenuation", "vec4", doc="point lights: 1 / (x + y d + z d^2)"),
+    Field("position", "vec3", doc="directional: the unit vector toward the light; point: world position"),
+    Field("is_point", "int", doc="1 for a point light (the shader takes the kind from POINT_LIGHTS, "
+                                 "which the host builds from this)"),
+    Field("color", "vec3", doc="colour * intensity"),
+    Field("attenuation", "vec3", doc="point lights: 1 / (x + y d + z d^2)"),
 ], doc="One light in world space (the host resolves headlights and camera-space lights).")
 
-RENDER_PARAMS = Struct("RenderParams", [
-    Field("eye", "vec4", doc="world camera position; w = 1 for orthographic"),
-    Field("cam_right", "vec4", doc="world, scaled to the half-width of the view at distance 1 (ortho: half-width)"),
-    Field("cam_up", "vec4", doc="world, scaled to the half-height likewise"),
-    Field("cam_forward", "vec4", doc="world unit view direction"),
-    Field("origin", "vec4", doc="world position of the centre of voxel (0, 0, 0)"),
-    Field("spacing", "vec4", doc="xyz voxel spacing, w = min spacing"),
-    Field("dims", "ivec4", doc="voxel counts x, y, z"),
-    Field("frame", "ivec4", doc="image width, height, jitter seed, jitter on"),
-    Field("value_map", "vec4", doc="u = t * x + y (value texel t); u = s * z + w (stored alpha s)"),
-    Field("march", "vec4", doc="step (voxels), early-termination alpha, stored-gradient-to-u scale, -"),
-    Field("shading", "vec4", doc="ka, kd, ks, shininess"),
-    Field("gradient", "vec4", doc="difference step h (voxels), |grad| gate, directional scale, grad-opacity max"),
-    Field("ambient", "vec4", doc="ambient light colour Ia"),
-    Field("specular_color", "vec4", doc="Ms"),
-    Field("flags", "ivec4", doc="light count, two-sided, iso count, environment as background"),
-    Field("iso_value", "vec4", count=MAX_ISO // 4, doc="iso values in window units u, 4 per vec4"),
-    Field("iso_color", "vec4", count=MAX_ISO, doc="straight rgb + opacity of each iso value"),
-    Field("lights", LIGHT, count=MAX_LIGHTS),
-    Field("env", "vec4", doc="environment intensity, reflection mip level, mip count, emission mode"),
-    Field("world_to_env", "mat4", doc="rotation of world directions into environment space (+y up)"),
-    Field("event_lo", "vec4", doc="u intervals [lo, hi] outside which the TF opacity is below ALPHA_EPS"),
-    Field("event_hi", "vec4", doc="(up to 4; empty ones have lo > hi)"),
-    Field("bricks", "ivec4", doc="brick-grid counts x, y, z (empty-space skipping)"),
+CAMERA_PARAMS = Struct("CameraParams", [
+    Field("eye", "vec3", doc="world camera position (orthographic: the centre of the image plane)"),
+    Field("orthographic", "int", doc="1 for an orthographic camera"),
+    Field("right", "vec3", doc="world, scaled to the half-width of the view at distance 1 (ortho: half-width)"),
+    Field("up", "vec3", doc="world, scaled to the half-height likewise"),
+    Field("forward", "vec3", doc="world unit view direction"),
+], doc="The camera's rays in world space.")
+
+VOLUME_PARAMS = Struct("VolumeParams", [
+    Field("origin", "vec3", doc="world position of the centre of voxel (0, 0, 0)"),
+    Field("min_spacing", "float", doc="the smallest voxel spacing: the world length of one gradient unit"),
+    Field("spacing", "vec3", doc="voxel spacing per axis"),
+    Field("dims", "ivec3", doc="voxel counts x, y, z"),
+    Field("inv_dims", "vec3", doc="1 / dims: texture coordinate = (index + 0.5) * inv_dims, a multiply per "
+                                  "fetch where a division costs more on CPU devices"),
+    Field("value_scale", "float", doc="u = t * value_scale + value_offset for a value texel t"),
+    Field("value_offset", "float"),
+    Field("stored_scale", "float", doc="u = s * stored_scale + stored_offset for a stored alpha s "
+                                       "(the precomputed gradient images' value)"),
+    Field("stored_offset", "float"),
+], doc="The volume's geometry and the texel -> u maps (u: the windowed value, 0..1 over the window).")
+
+IMAGE_PARAMS = Struct("ImageParams", [
+    Field("size", "ivec2", doc="image width, height"),
+    Field("seed", "int", doc="jitter seed"),
+    Field("jitter", "int", doc="1: per-pixel jitter of the ray start; 0: samples at segment middles"),
     Field("rect", "ivec4", doc="pixels [x0, x1) x [y0, y1) the dispatch covers: x0, y0, x1, y1"),
-    Field("tiles", "ivec4", doc="workgroup rows, row stride: dispatch row r renders row r * stride % rows"),
-    Field("tf2d", "vec4", doc="2D TF: |grad u| of its top row (m_max), -, -, -"),
-    Field("inv_dims", "vec4", doc="1 / dims (x, y, z): texture coordinate = (index + 0.5) * inv_dims, "
-                                  "a multiply per fetch where a division costs more on CPU devices"),
-], doc="Everything one frame of raycast.comp needs; one readonly storage buffer.")
+    Field("tile_rows", "int", doc="workgroup rows of the dispatch"),
+    Field("tile_stride", "int", doc="dispatch row r renders row r * tile_stride % tile_rows"),
+], doc="The image and the dispatch that covers it.")
+
+MARCH_PARAMS = Struct("MarchParams", [
+    Field("event_lo", "vec4", doc="u intervals [lo, hi] outside which the TF opacity is below ALPHA_EPS"),
+    Field("event_hi", "vec4", doc="(up to MAX_EVENTS; empty ones have lo > hi)"),
+    Field("bricks", "ivec3", doc="brick-grid counts x, y, z (empty-space skipping)"),
+    Field("step", "float", doc="ray step in voxels"),
+    Field("ert", "float", doc="early ray termination at this accumulated alpha"),
+], doc="How rays are sampled and what they may skip.")
 
 GRADIENT_PARAMS = Struct("GradientParams", [
+    Field("h", "float", doc="difference step in voxels"),
+    Field("gate", "float", doc="|grad u| below which a sample is left unlit"),
+    Field("directional_scale", "float", doc="divisor of the directional modes' derivatives"),
+    Field("opacity_max", "float", doc="|grad u| at the end of the gradient-opacity row"),
+    Field("stored_to_u", "float", doc="RGBA16F stored gradient -> u gradient"),
+    Field("tf2d_max", "float", doc="|grad u| of the 2D TF's top row"),
+], doc="Gradient estimation and what reads the gradient's magnitude.")
+
+LIGHTING_PARAMS = Struct("LightingParams", [
+    Field("ka", "float"),
+    Field("kd", "float"),
+    Field("ks", "float"),
+    Field("shininess", "float"),
+    Field("ambient", "vec3", doc="ambient light colour Ia"),
+    Field("two_sided", "int", doc="1: normals turned toward the viewer"),
+    Field("specular_color", "vec3", doc="Ms"),
+    Field("lights", LIGHT, count=MAX_LIGHTS, doc="the first LIGHT_COUNT are set"),
+], doc="Blinn/Phong material and lights.")
+
+ISO_PARAMS = Struct("IsoParams", [
+    Field("value", "vec4", count=MAX_ISO // 4, doc="iso values in window units u, 4 per vec4 (std140 "
+                                                   "strides a float array to 16 bytes)"),
+    Field("color", "vec4", count=MAX_ISO, doc="straight rgb + opacity of each iso value"),
+], doc="Isosurfaces.")
+
+ENV_PARAMS = Struct("EnvParams", [
+    Field("world_to_env", "mat4", doc="rotation of world directions into environment space (+y up)"),
+    Field("intensity", "float"),
+    Field("mip_level", "float", doc="the reflection map's mip level (blur)"),
+    Field("mip_count", "float"),
+    Field("emission", "int", doc="1: the terms are added as emission (the classic form)"),
+    Field("background", "int", doc="1: the environment is shown behind the volume"),
+], doc="Environment lighting.")
+
+RENDER_PARAMS = Struct("RenderParams", [
+    Field("camera", CAMERA_PARAMS),
+    Field("volume", VOLUME_PARAMS),
+    Field("image", IMAGE_PARAMS),
+    Field("march", MARCH_PARAMS),
+    Field("gradient", GRADIENT_PARAMS),
+    Field("lighting", LIGHTING_PARAMS),
+    Field("iso", ISO_PARAMS),
+    Field("env", ENV_PARAMS),
+], doc="Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.")
+
+ORACLE_PARAMS = Struct("OracleParams", [
+    Field("volume", VOLUME_PARAMS),
+    Field("gradient", GRADIENT_PARAMS),
+    Field("count", "int", doc="number of points"),
+], doc="gradient_probe.comp: the gradient estimators at given points.")
+
+PRECOMPUTE_PARAMS = Struct("PrecomputeParams", [
     Field("dims", "ivec4", doc="voxel counts x, y, z"),
     Field("scale", "vec4", doc="xyz: min spacing / spacing per axis; w: t -> stored alpha scale"),
     Field("offset", "vec4", doc="x: t -> stored alpha offset"),
@@ -151,7 +216,8 @@ PROBE_PARAMS = Struct("ProbeParams", [
     Field("frame", "ivec4", doc="invocation grid width, height"),
 ], doc="fetch_probe.comp: raw trilinear fetch throughput.")
 
-STRUCTS = [LIGHT, RENDER_PARAMS, GRADIENT_PARAMS, BRICK_PARAMS, PROBE_PARAMS]
+STRUCTS = [LIGHT, CAMERA_PARAMS, VOLUME_PARAMS, IMAGE_PARAMS, MARCH_PARAMS, GRADIENT_PARAMS, LIGHTING_PARAMS,
+           ISO_PARAMS, ENV_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS, PROBE_PARAMS]
 
 # --------------------------------------------------------------------------------------------
 # Enums shared with the shaders
@@ -297,17 +363,17 @@ SPEC = {
     "RENDER_MODE": (2, int(RenderMode.DVR)),
     "GRADIENT_MODE": (3, int(GradientMode.NONE)),
     "SPECULAR_MODEL": (4, int(SpecularModel.BLINN)),
-    "LIGHT_COUNT": (5, 1),       # Blinn/Phong lights, 0..MAX_LIGHTS (0: --lights none; also RenderParams.flags.x)
+    "LIGHT_COUNT": (5, 1),       # Blinn/Phong lights, 0..MAX_LIGHTS (0: no lights)
     "AOV": (6, 0),               # write the normal/position/depth images
     "COUNT": (7, 0),             # count rays, samples and fetches into the counters buffer
     "GRADIENT_OF": (8, int(GradientOf.VALUE)),
     "GRADIENT_OPACITY": (9, 0),  # modulate opacity by g(|grad f|) (TF image row 1)
     "ENV_LIGHTING": (10, 0),     # irradiance + reflection cube maps
-    "ISO_COUNT": (11, 0),        # the number of iso values, 0..MAX_ISO (also RenderParams.flags.z)
+    "ISO_COUNT": (11, 0),        # the number of iso values, 0..MAX_ISO
     "SKIP": (12, 0),             # empty-space skipping through the BRICKS grid (DVR and iso)
     "SPECULAR_POWER": (13, 0),   # integer shininess 1..MAX_INT_SHININESS, raised by squaring; 0: pow()
     "TF2D": (14, 0),             # DVR samples classified by (u, |grad u|) through the TF2D image
-    "EVENT_COUNT": (15, 4),      # used RenderParams.event_lo/hi intervals, 0..4 (the fetch loop tests only those)
+    "EVENT_COUNT": (15, 4),      # used march.event_lo/hi intervals, 0..MAX_EVENTS (the fetch loop tests only those)
     "OPACITY_ROOTS": (16, -1),   # step = 2^-k voxels, k = 0..3: opacity correction by k square roots; -1: pow()
     "POINT_LIGHTS": (17, 0),     # bit i set: light i is a point light (else directional)
 }
@@ -318,7 +384,7 @@ MAX_INT_SHININESS = 256
 TF_WIDTH = 256
 TF_ROWS = 2
 # The 2D TF texture: TF2D_WIDTH columns over u in [0, 1], TF2D_ROWS rows over |grad u| in
-# [0, RenderParams.tf2d.x], row 0 at |grad u| = 0.
+# [0, GradientParams.tf2d_max], row 0 at |grad u| = 0.
 TF2D_WIDTH = 256
 TF2D_ROWS = 64
 
@@ -356,7 +422,7 @@ def glsl_header() -> str:
     out = ["// GENERATED by tools/compile_shaders.py from vkvol/layout.py. Do not edit.",
            "#ifndef VKVOL_LAYOUT_GLSL", "#define VKVOL_LAYOUT_GLSL", "",
            f"#define SET_MAIN {SET_MAIN}", f"#define MAX_LIGHTS {MAX_LIGHTS}",
-           f"#define MAX_ISO {MAX_ISO}", f"#define TF_WIDTH {TF_WIDTH}",
+           f"#define MAX_ISO {MAX_ISO}", f"#define MAX_EVENTS {MAX_EVENTS}", f"#define TF_WIDTH {TF_WIDTH}",
            f"#define TF_ROWS {TF_ROWS}", f"#define TF2D_WIDTH {TF2D_WIDTH}",
            f"#define TF2D_ROWS {TF2D_ROWS}", f"#define N_COUNTERS {N_COUNTERS}",
            f"#define ALPHA_EPS {ALPHA_EPS!r}", f"#define BRICK_SIZE {BRICK_SIZE}",

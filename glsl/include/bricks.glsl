@@ -1,7 +1,9 @@
 #ifndef VKVOL_BRICKS_GLSL
 #define VKVOL_BRICKS_GLSL
 
-// Expects vec2 bricks[] (one entry per BRICK_SIZE^3 brick, x fastest; see layout.py) and frame.glsl.
+// Expects vec2 bricks[] (one entry per BRICK_SIZE^3 brick, x fastest; see layout.py) and
+// load_march() called (M.bricks).
+#include "frame.glsl"
 //
 // Empty-space skipping walks the brick grid like a 3D DDA that may take several bricks at once:
 // at a sample in an empty brick whose surrounding cube of bricks (radius bricks[i].y) is empty
@@ -19,7 +21,7 @@ BrickWalk brick_walk(vec3 d)
     BrickWalk w;
     w.inv_d = mix(1.0 / d, vec3(1.0e30), equal(d, vec3(0.0)));
     w.side = vec3(greaterThanEqual(d, vec3(0.0)));
-    w.last = F.bricks - 1;
+    w.last = M.bricks - 1;
     return w;
 }
 
@@ -33,7 +35,7 @@ ivec3 brick_of(BrickWalk w, vec3 p)
 // x: BRICK_OCCUPIED_VALUE, or (empty) a stand-in u; y: the radius of the empty cube around it.
 vec2 brick_entry(ivec3 b)
 {
-    return bricks[(b.z * F.bricks.y + b.y) * F.bricks.x + b.x];
+    return bricks[(b.z * M.bricks.y + b.y) * M.bricks.x + b.x];
 }
 
 // The index of the last sample t0 + k * step (k >= k_now) before the ray o + t d leaves the cube

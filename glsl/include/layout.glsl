@@ -5,6 +5,7 @@
 #define SET_MAIN 0
 #define MAX_LIGHTS 8
 #define MAX_ISO 8
+#define MAX_EVENTS 4
 #define TF_WIDTH 256
 #define TF_ROWS 2
 #define TF2D_WIDTH 256
@@ -101,44 +102,112 @@
 
 // One light in world space (the host resolves headlights and camera-space lights).
 struct Light {
-    vec4 position;  // offset 0  // w = 0: xyz is the unit vector toward the light; w = 1: world position (the shader takes the kind from POINT_LIGHTS, which the host builds from w)
-    vec4 color;  // offset 16  // rgb = colour * intensity
-    vec4 attenuation;  // offset 32  // point lights: 1 / (x + y d + z d^2)
+    vec3 position;  // offset 0  // directional: the unit vector toward the light; point: world position
+    int is_point;  // offset 12  // 1 for a point light (the shader takes the kind from POINT_LIGHTS, which the host builds from this)
+    vec3 color;  // offset 16  // colour * intensity
+    vec3 attenuation;  // offset 32  // point lights: 1 / (x + y d + z d^2)
 };
 
-// Everything one frame of raycast.comp needs; one readonly storage buffer.
+// The camera's rays in world space.
+struct CameraParams {
+    vec3 eye;  // offset 0  // world camera position (orthographic: the centre of the image plane)
+    int orthographic;  // offset 12  // 1 for an orthographic camera
+    vec3 right;  // offset 16  // world, scaled to the half-width of the view at distance 1 (ortho: half-width)
+    vec3 up;  // offset 32  // world, scaled to the half-height likewise
+    vec3 forward;  // offset 48  // world unit view direction
+};
+
+// The volume's geometry and the texel -> u maps (u: the windowed value, 0..1 over the window).
+struct VolumeParams {
+    vec3 origin;  // offset 0  // world position of the centre of voxel (0, 0, 0)
+    float min_spacing;  // offset 12  // the smallest voxel spacing: the world length of one gradient unit
+    vec3 spacing;  // offset 16  // voxel spacing per axis
+    ivec3 dims;  // offset 32  // voxel counts x, y, z
+    vec3 inv_dims;  // offset 48  // 1 / dims: texture coordinate = (index + 0.5) * inv_dims, a multiply per fetch where a division costs more on CPU devices
+    float value_scale;  // offset 60  // u = t * value_scale + value_offset for a value texel t
+    float value_offset;  // offset 64
+    float stored_scale;  // offset 68  // u = s * stored_scale + stored_offset for a stored alpha s (the precomputed gradient images' value)
+    float stored_offset;  // offset 72
+};
+
+// The image and the dispatch that covers it.
+struct ImageParams {
+    ivec2 size;  // offset 0  // image width, height
+    int seed;  // offset 8  // jitter seed
+    int jitter;  // offset 12  // 1: per-pixel jitter of the ray start; 0: samples at segment middles
+    ivec4 rect;  // offset 16  // pixels [x0, x1) x [y0, y1) the dispatch covers: x0, y0, x1, y1
+    int tile_rows;  // offset 32  // workgroup rows of the dispatch
+    int tile_stride;  // offset 36  // dispatch row r renders row r * tile_stride % tile_rows
+};
+
+// How rays are sampled and what they may skip.
+struct MarchParams {
+    vec4 event_lo;  // offset 0  // u intervals [lo, hi] outside which the TF opacity is below ALPHA_EPS
+    vec4 event_hi;  // offset 16  // (up to MAX_EVENTS; empty ones have lo > hi)
+    ivec3 bricks;  // offset 32  // brick-grid counts x, y, z (empty-space skipping)
+    float step;  // offset 44  // ray step in voxels
+    float ert;  // offset 48  // early ray termination at this accumulated alpha
+};
+
+// Gradient estimation and what reads the gradient's magnitude.
+struct GradientParams {
+    float h;  // offset 0  // difference step in voxels
+    float gate;  // offset 4  // |grad u| below which a sample is left unlit
+    float directional_scale;  // offset 8  // divisor of the directional modes' derivatives
+    float opacity_max;  // offset 12  // |grad u| at the end of the gradient-opacity row
+    float stored_to_u;  // offset 16  // RGBA16F stored gradient -> u gradient
+    float tf2d_max;  // offset 20  // |grad u| of the 2D TF's top row
+};
+
+// Blinn/Phong material and lights.
+struct LightingParams {
+    float ka;  // offset 0
+    float kd;  // offset 4
+    float ks;  // offset 8
+    float shininess;  // offset 12
+    vec3 ambient;  // offset 16  // ambient light colour Ia
+    int two_sided;  // offset 28  // 1: normals turned toward the viewer
+    vec3 specular_color;  // offset 32  // Ms
+    Light lights[8];  // offset 48  // the first LIGHT_COUNT are set
+};
+
+// Isosurfaces.
+struct IsoParams {
+    vec4 value[2];  // offset 0  // iso values in window units u, 4 per vec4 (std140 strides a float array to 16 bytes)
+    vec4 color[8];  // offset 32  // straight rgb + opacity of each iso value
+};
+
+// Environment lighting.
+struct EnvParams {
+    mat4 world_to_env;  // offset 0  // rotation of world directions into environment space (+y up)
+    float intensity;  // offset 64
+    float mip_level;  // offset 68  // the reflection map's mip level (blur)
+    float mip_count;  // offset 72
+    int emission;  // offset 76  // 1: the terms are added as emission (the classic form)
+    int background;  // offset 80  // 1: the environment is shown behind the volume
+};
+
+// Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
 struct RenderParams {
-    vec4 eye;  // offset 0  // world camera position; w = 1 for orthographic
-    vec4 cam_right;  // offset 16  // world, scaled to the half-width of the view at distance 1 (ortho: half-width)
-    vec4 cam_up;  // offset 32  // world, scaled to the half-height likewise
-    vec4 cam_forward;  // offset 48  // world unit view direction
-    vec4 origin;  // offset 64  // world position of the centre of voxel (0, 0, 0)
-    vec4 spacing;  // offset 80  // xyz voxel spacing, w = min spacing
-    ivec4 dims;  // offset 96  // voxel counts x, y, z
-    ivec4 frame;  // offset 112  // image width, height, jitter seed, jitter on
-    vec4 value_map;  // offset 128  // u = t * x + y (value texel t); u = s * z + w (stored alpha s)
-    vec4 march;  // offset 144  // step (voxels), early-termination alpha, stored-gradient-to-u scale, -
-    vec4 shading;  // offset 160  // ka, kd, ks, shininess
-    vec4 gradient;  // offset 176  // difference step h (voxels), |grad| gate, directional scale, grad-opacity max
-    vec4 ambient;  // offset 192  // ambient light colour Ia
-    vec4 specular_color;  // offset 208  // Ms
-    ivec4 flags;  // offset 224  // light count, two-sided, iso count, environment as background
-    vec4 iso_value[2];  // offset 240  // iso values in window units u, 4 per vec4
-    vec4 iso_color[8];  // offset 272  // straight rgb + opacity of each iso value
-    Light lights[8];  // offset 400
-    vec4 env;  // offset 784  // environment intensity, reflection mip level, mip count, emission mode
-    mat4 world_to_env;  // offset 800  // rotation of world directions into environment space (+y up)
-    vec4 event_lo;  // offset 864  // u intervals [lo, hi] outside which the TF opacity is below ALPHA_EPS
-    vec4 event_hi;  // offset 880  // (up to 4; empty ones have lo > hi)
-    ivec4 bricks;  // offset 896  // brick-grid counts x, y, z (empty-space skipping)
-    ivec4 rect;  // offset 912  // pixels [x0, x1) x [y0, y1) the dispatch covers: x0, y0, x1, y1
-    ivec4 tiles;  // offset 928  // workgroup rows, row stride: dispatch row r renders row r * stride % rows
-    vec4 tf2d;  // offset 944  // 2D TF: |grad u| of its top row (m_max), -, -, -
-    vec4 inv_dims;  // offset 960  // 1 / dims (x, y, z): texture coordinate = (index + 0.5) * inv_dims, a multiply per fetch where a division costs more on CPU devices
+    CameraParams camera;  // offset 0
+    VolumeParams volume;  // offset 64
+    ImageParams image;  // offset 144
+    MarchParams march;  // offset 192
+    GradientParams gradient;  // offset 256
+    LightingParams lighting;  // offset 288
+    IsoParams iso;  // offset 720
+    EnvParams env;  // offset 880
+};
+
+// gradient_probe.comp: the gradient estimators at given points.
+struct OracleParams {
+    VolumeParams volume;  // offset 0
+    GradientParams gradient;  // offset 80
+    int count;  // offset 112  // number of points
 };
 
 // precompute_gradients.comp: central differences of the value image.
-struct GradientParams {
+struct PrecomputeParams {
     ivec4 dims;  // offset 0  // voxel counts x, y, z
     vec4 scale;  // offset 16  // xyz: min spacing / spacing per axis; w: t -> stored alpha scale
     vec4 offset;  // offset 32  // x: t -> stored alpha offset

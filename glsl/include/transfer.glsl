@@ -1,7 +1,9 @@
 #ifndef VKVOL_TRANSFER_GLSL
 #define VKVOL_TRANSFER_GLSL
 
-// Expects sampler2D tf_tex: TF_WIDTH x TF_ROWS, row 0 the RGBA transfer function sampled at
+#include "frame.glsl"
+
+// Expects sampler2D tf_tex and load_frame() called (G.opacity_max). tf_tex is TF_WIDTH x TF_ROWS, row 0 the RGBA transfer function sampled at
 // u = i / (TF_WIDTH - 1), row 1 the gradient-opacity curve in r.
 
 // The piecewise-linear table at u: two texel fetches and a mix. (A bilinear texture() lookup
@@ -13,10 +15,10 @@ vec4 classify(float u)
     return mix(texelFetch(tf_tex, ivec2(i, 0), 0), texelFetch(tf_tex, ivec2(i + 1, 0), 0), x - float(i));
 }
 
-// g(|grad|) with |grad| in [0, F.go_max] (P.gradient.w) mapped across the row.
+// g(|grad|) with |grad| in [0, G.opacity_max] mapped across the row.
 float gradient_opacity(float magnitude)
 {
-    float x = (clamp(magnitude / F.go_max, 0.0, 1.0) * float(TF_WIDTH - 1) + 0.5) / float(TF_WIDTH);
+    float x = (clamp(magnitude / G.opacity_max, 0.0, 1.0) * float(TF_WIDTH - 1) + 0.5) / float(TF_WIDTH);
     return texture(tf_tex, vec2(x, 1.5 / float(TF_ROWS))).r;
 }
 

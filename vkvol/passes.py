@@ -1,0 +1,294 @@
+"""A frame as data: settings + volume facts + camera -> parameters, constants and passes.
+
+:func:`pack_frame` is pure numpy (tested without a device). It returns a :class:`Frame`: the
+``RenderParams`` record for raycast.comp, its specialization constants, and an ordered list of
+:class:`Pass` entries, each naming what it reads and writes. The renderer runs the passes in
+order, one executor per pass name; a new pass (a light volume, an accumulation, a compositing
+step) is a new entry here and a new executor there, not a branch inside ``render()``.
+
+Resources named in ``reads``/``writes``: ``volume`` (the value image), ``gradient_rgba8`` /
+``gradient_rgba16f`` (precomputed gradients), ``brick_ranges`` (per-brick texel range, kept on
+the host), ``bricks`` (the BRICKS buffer), ``tf`` / ``tf2d`` (the classification textures),
+``env`` (the environment cube maps), ``rgba`` / ``aov`` / ``counters`` (the outputs).
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import layout, modes
+from .layout import SpecularModel
+from .scene import Camera
+from .settings import RenderSettings
+from .skipping import event_intervals, screen_rect
+from .upload import Upload, gradient_scale
+from .volume import Volume
+
+
+@dataclass
+class VolumeFacts:
+    """The numbers of a resident volume that packing a frame needs (no GPU objects).
+
+    ``s_scale``/``s_offset`` map a value texel t to the stored alpha s = t * s_scale + s_offset of
+    the precomputed-gradient images, spanning [0, 1] over the data range.
+    """
+
+    dims: tuple
+    spacing: tuple
+    origin: tuple
+    value_range: tuple
+    upload: Upload
+    s_scale: float
+    s_offset: float
+    _volume: object = None           # weak reference: the gradient scale is computed on demand
+    _gradient_scale: float | None = None
+
+    @classmethod
+    def of(cls, volume: Volume, upload: Upload) -> "VolumeFacts":
+        lo, hi = volume.value_range
+        t_lo, t_hi = upload.texel_of(lo), upload.texel_of(hi)
+        s_scale = 1.0 / (t_hi - t_lo) if t_hi > t_lo else 1.0
+        return cls(volume.dims, volume.spacing, volume.origin, volume.value_range, upload, s_scale,
+                   -t_lo * s_scale, weakref.ref(volume))
+
+    def gradient_scale(self) -> float:
+        """The 99th-percentile |grad v| (see :func:`vkvol.upload.gradient_scale`), computed once."""
+        if self._gradient_scale is None:
+            vol = self._volume() if self._volume is not None else None
+            self._gradient_scale = gradient_scale(vol) if vol is not None else 1.0
+        return self._gradient_scale
+
+    @property
+    def brick_grid(self) -> tuple[int, int, int]:
+        return tuple(-(-int(d) // layout.BRICK_SIZE) for d in self.dims)
+
+
+@dataclass(frozen=True)
+class Pass:
+    """One step of a frame: an executor name, the resources it reads and writes, its inputs."""
+
+    name: str
+    reads: tuple = ()
+    writes: tuple = ()
+    args: dict = field(default_factory=dict)
+
+
+@dataclass
+class Frame:
+    """Everything the renderer needs to run one frame, made without a device."""
+
+    params: np.ndarray           # a layout.RENDER_PARAMS record
+    constants: dict              # specialization-constant id -> value
+    passes: list                 # Pass, in order
+    window: tuple                # (lo, hi) in data units
+    metadata: dict
+
+
+def opacity_roots(step: float) -> int:
+    """k when the step is exactly 2^-k voxels (k = 0..3), else -1 (see raycast.comp's correct_opacity)."""
+    for k in range(4):
+        if step == 2.0 ** -k:
+            return k
+    return -1
+
+
+def integer_power(shininess: float) -> int:
+    """The SPECULAR_POWER constant: the shininess when it is a whole number the shader can raise
+    by squaring, else 0 (pow())."""
+    s = float(shininess)
+    return int(s) if s.is_integer() and 1 <= s <= layout.MAX_INT_SHININESS else 0
+
+
+def row_stride(rows: int, cpu_device: bool) -> int:
+    """The workgroup-row permutation stride (see raycast.comp). A CPU driver splits a dispatch
+    into one contiguous run of workgroups per thread; a stride near 0.618 rows, coprime with
+    the row count, gives every run rows from all over the image. GPUs keep neighbours."""
+    if not cpu_device or rows < 3:
+        return 1
+    stride = max(int(round(rows * 0.618)), 1)
+    while np.gcd(stride, rows) != 1:
+        stride += 1
+    return stride
+
+
+def fill_volume(v, facts: VolumeFacts, lo: float, a: float) -> None:
+    """A VolumeParams record: geometry and the texel -> u maps, u = (value - lo) * a."""
+    v["origin"] = facts.origin
+    v["spacing"] = facts.spacing
+    v["min_spacing"] = min(facts.spacing)
+    v["dims"] = facts.dims
+    v["inv_dims"] = 1.0 / np.asarray(facts.dims, dtype=np.float64)
+    up = facts.upload
+    # u = (t * scale + offset - lo) * a;  for stored alpha s: t = (s - s_offset) / s_scale
+    v["value_scale"] = up.scale * a
+    v["value_offset"] = (up.offset - lo) * a
+    v["stored_scale"] = up.scale * a / facts.s_scale
+    v["stored_offset"] = (up.offset - lo) * a - up.scale * a * facts.s_offset / facts.s_scale
+
+
+def _fill_camera(c, camera: Camera, aspect: float) -> None:
+    eye, right, up, forward = camera.rays_basis(aspect)
+    c["eye"], c["right"], c["up"], c["forward"] = eye, right, up, forward
+    c["orthographic"] = 1 if camera.orthographic else 0
+
+
+def _fill_lighting(li, s: RenderSettings, camera: Camera) -> int:
+    """Material and lights; returns the POINT_LIGHTS mask."""
+    sh = s.shading
+    li["ka"], li["kd"], li["ks"], li["shininess"] = sh.ka, sh.kd, sh.ks, sh.shininess
+    li["ambient"] = sh.ambient_color
+    li["specular_color"] = sh.specular_color
+    li["two_sided"] = 1 if sh.two_sided else 0
+    mask = 0
+    for k, light in enumerate(s.lights):
+        vec, is_point = light.world_vector(camera)
+        rec = li["lights"][k]
+        rec["position"] = vec
+        rec["is_point"] = 1 if is_point else 0
+        rec["color"] = np.asarray(light.color) * light.intensity
+        rec["attenuation"] = light.attenuation
+        mask |= (1 << k) if is_point else 0
+    return mask
+
+
+def _fill_iso(iso_rec, s: RenderSettings, table: np.ndarray, lo: float, a: float) -> np.ndarray:
+    """Iso values in u (float32, as the shader compares them) and their colours."""
+    iso_u = np.zeros(layout.MAX_ISO, np.float32)
+    for k, surface in enumerate(s.iso):
+        iso_u[k] = (surface.value - lo) * a
+        u = float(np.clip(iso_u[k], 0, 1))
+        rgb = surface.color if surface.color is not None else [
+            np.interp(u, np.linspace(0, 1, len(table)), table[:, c]) for c in range(3)]
+        iso_rec["color"][k][:3] = rgb
+        iso_rec["color"][k][3] = surface.opacity
+    iso_rec["value"] = iso_u.reshape(-1, 4)
+    return iso_u[:len(s.iso)]
+
+
+def _fill_env(e, env) -> None:
+    from .envmap import reflection_mip_count
+    from .math3d import world_to_env
+    n_mips = reflection_mip_count(env.cube)
+    m = np.eye(4)
+    m[:3, :3] = world_to_env(env.up, env.rotate)
+    e["world_to_env"] = m.T  # GLSL mat4 is column-major
+    e["intensity"] = env.intensity
+    e["mip_level"] = float(np.clip(env.blur, 0, 1)) * (n_mips - 1)
+    e["mip_count"] = n_mips
+    e["emission"] = 1 if env.emission else 0
+    e["background"] = 1 if env.background else 0
+
+
+def _classify(s: RenderSettings, facts: VolumeFacts, a: float):
+    """The TF texture rows, the 2D TF table (or None), the opacity bound over u that decides
+    events and empty bricks, the gradient-opacity row's end and the 2D TF's top magnitude."""
+    c = s.classification
+    table = c.tf_table(layout.TF_WIDTH)
+    grad_table, grad_max = c.gradient_opacity_table(layout.TF_WIDTH)
+    tf_rows = np.zeros((layout.TF_ROWS, layout.TF_WIDTH, 4), np.float32)
+    tf_rows[0] = table
+    tf_rows[1, :, 0] = 1.0 if grad_table is None else grad_table
+    alpha, table2d, m_max = table[:, 3], None, 1.0
+    if c.tf2d is not None:
+        m_max = c.tf2d.m_max if c.tf2d.m_max is not None else facts.gradient_scale() * a
+        table2d = c.tf2d.table(layout.TF2D_WIDTH, layout.TF2D_ROWS, m_max=m_max)
+        # a bilinear lookup never exceeds its four texels: the largest opacity in any row
+        alpha = table2d[..., 3].max(axis=0)
+    return table, tf_rows, table2d, alpha, grad_max, m_max
+
+
+def _dispatch(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, workgroup, cpu_device: bool):
+    """The pixel rectangle and workgroup counts of the ray-casting dispatch."""
+    w, h = s.size
+    rect = (0, 0, w, h)
+    # AOVs (NaN where nothing is hit) and an environment background need every pixel.
+    if not s.aov and not (s.env is not None and s.env.background):
+        box_min = np.asarray(facts.origin, float)
+        box_max = box_min + np.asarray(facts.spacing) * (np.asarray(facts.dims) - 1)
+        rect = screen_rect(camera, box_min, box_max, (w, h))
+    groups = (max(-(-(rect[2] - rect[0]) // workgroup[0]), 1), max(-(-(rect[3] - rect[1]) // workgroup[1]), 1), 1)
+    im = p["image"]
+    im["size"] = (w, h)
+    im["seed"] = int(s.seed) & 0x7FFFFFFF
+    im["jitter"] = 1 if s.jitter else 0
+    im["rect"] = rect
+    im["tile_rows"], im["tile_stride"] = groups[1], row_stride(groups[1], cpu_device)
+    return rect, groups
+
+
+def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, workgroup=(8, 8),
+               cpu_device: bool = True) -> Frame:
+    """The parameters, specialization constants and passes of one frame (pure numpy)."""
+    s = settings
+    rmode, g = modes.render_mode(s.mode), modes.gradient(s.gradient)
+    lo, hi = s.classification.window(facts.value_range)
+    a = 1.0 / (hi - lo)  # u = (v - lo) * a
+    table, tf_rows, table2d, alpha, grad_max, m_max = _classify(s, facts, a)
+    p = layout.render_params()
+    _fill_camera(p["camera"], camera, s.size[0] / s.size[1])
+    fill_volume(p["volume"], facts, lo, a)
+    gr = p["gradient"]
+    gr["h"], gr["gate"] = s.shading.gradient_step, s.shading.gradient_threshold
+    gr["directional_scale"] = facts.gradient_scale() * a if g.directional else 1.0
+    gr["opacity_max"], gr["stored_to_u"], gr["tf2d_max"] = grad_max, p["volume"]["stored_scale"], m_max
+    point_mask = _fill_lighting(p["lighting"], s, camera)
+    iso_u = _fill_iso(p["iso"], s, table, lo, a)
+    march = p["march"]
+    march["step"], march["ert"] = s.step, s.ert
+    march["event_lo"], march["event_hi"] = event_intervals(alpha, layout.MAX_EVENTS)
+    if s.env is not None:
+        _fill_env(p["env"], s.env)
+    skip = bool(s.skip_empty) and rmode.skips
+    passes = [Pass("tf", writes=("tf",), args={"rows": tf_rows})]
+    if table2d is not None:
+        passes.append(Pass("tf2d", writes=("tf2d",), args={"table": table2d}))
+    if g.precomputed_format:
+        passes.append(Pass("gradients", reads=("volume",), writes=(f"gradient_{g.precomputed_format}",),
+                           args={"format": g.precomputed_format}))
+    if skip:
+        march["bricks"] = facts.brick_grid
+        vol = p["volume"]
+        # precomputed modes sample the stored value, quantized: widen each brick's u range by it
+        passes.append(Pass("brick_ranges", reads=("volume",), writes=("brick_ranges",)))
+        passes.append(Pass("bricks", reads=("brick_ranges", "tf"), writes=("bricks",), args={
+            "u_scale": float(vol["value_scale"]), "u_offset": float(vol["value_offset"]),
+            "margin": g.stored_quantum * abs(float(vol["stored_scale"])),
+            "alpha": alpha if rmode.name == "dvr" else None, "iso_u": iso_u}))
+    if s.env is not None:
+        passes.append(Pass("env", writes=("env",), args={"env": s.env}))
+    rect, groups = _dispatch(p, s, facts, camera, workgroup, cpu_device)
+    constants = _constants(s, rmode, g, workgroup, point_mask, skip, int(np.count_nonzero(march["event_lo"] <= march["event_hi"])),
+                           opacity_roots(float(march["step"])))
+    outputs = ("rgba",) + (("aov",) if s.aov else ()) + (("counters",) if s.count else ())
+    passes.append(Pass("raycast", reads=tuple(sorted({r for q in passes for r in q.writes})), writes=outputs,
+                       args={"groups": groups, "rect": rect}))
+    metadata = {"vkvol:mode": rmode.name, "vkvol:gradient": g.name, "vkvol:step": repr(float(s.step)),
+                "vkvol:window": f"{lo!r},{hi!r}"}
+    return Frame(p, constants, passes, (lo, hi), metadata)
+
+
+def _constants(s: RenderSettings, rmode, g, workgroup, point_mask: int, skip: bool, events: int, roots: int) -> dict:
+    names = {
+        "LOCAL_SIZE_X": workgroup[0],
+        "LOCAL_SIZE_Y": workgroup[1],
+        "RENDER_MODE": int(rmode.enum),
+        "GRADIENT_MODE": int(g.enum),
+        "SPECULAR_MODEL": int(SpecularModel[s.shading.specular.upper()]),
+        "LIGHT_COUNT": len(s.lights),
+        "POINT_LIGHTS": point_mask,
+        "AOV": 1 if s.aov else 0,
+        "COUNT": 1 if s.count else 0,
+        "GRADIENT_OF": int(modes.GRADIENT_OF[s.gradient_of]),
+        "GRADIENT_OPACITY": 1 if s.classification.gradient_opacity is not None else 0,
+        "ENV_LIGHTING": 1 if s.env is not None else 0,
+        "ISO_COUNT": len(s.iso),
+        "SKIP": 1 if skip else 0,
+        "SPECULAR_POWER": integer_power(s.shading.shininess),
+        "TF2D": 1 if s.classification.tf2d is not None else 0,
+        "EVENT_COUNT": events,
+        "OPACITY_ROOTS": roots,
+    }
+    return {layout.spec_id(k): int(v) for k, v in names.items()}

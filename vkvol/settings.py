@@ -1,0 +1,206 @@
+"""Every render option in one frozen object, validated once, in the library's words.
+
+The CLI, scene files, the bench and the viewer all build a :class:`RenderSettings`;
+``Renderer.render(volume, camera, settings)`` only binds, dispatches and reads back. Keyword
+arguments to ``render`` are a convenience that builds one (:meth:`RenderSettings.build`).
+Strings that name files or presets are resolved at the edge (CLI, scene file); here a
+transfer function is a :class:`~vkvol.transfer.TransferFunction` object.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import layout, modes
+from .classification import Classification
+from .errors import VkvolError
+from .scene import Iso, Light, Shading
+
+MAX_IMAGE_SIDE = 16384
+STEP_RANGE = (0.01, 64.0)  # voxels
+
+
+def parse_size(size) -> tuple[int, int]:
+    """``(width, height)`` as positive integers up to MAX_IMAGE_SIDE."""
+    try:
+        w, h = (int(v) for v in size)
+    except (TypeError, ValueError):
+        raise VkvolError(f"image size must be two integers (width, height), got {size!r}") from None
+    if not (0 < w <= MAX_IMAGE_SIDE and 0 < h <= MAX_IMAGE_SIDE):
+        raise VkvolError(f"image size must be between 1 and {MAX_IMAGE_SIDE} pixels per side, got {w}x{h}")
+    return w, h
+
+
+def _finite(value, what: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise VkvolError(f"{what} must be a number, got {value!r}") from None
+    if not np.isfinite(v):
+        raise VkvolError(f"{what} must be finite, got {v}")
+    return v
+
+
+@dataclass(frozen=True)
+class Environment:
+    """Environment lighting for a render: a cube map plus how to apply it.
+
+    ``cube`` is a :class:`vkvol.envmap.CubeMap` (environment space, +y up); ``up`` is the world
+    direction that environment +y maps to (fixed in the world: turning the camera does not turn
+    the sky); ``rotate`` turns the environment about it (degrees); ``blur`` in [0, 1] picks a
+    reflection mip level; ``emission=True`` adds the terms onto the TF colour (the classic
+    fragment program) instead of multiplying the diffuse term by it.
+    """
+
+    cube: object
+    intensity: float = 1.0
+    rotate: float = 0.0
+    up: tuple = (0.0, 0.0, 1.0)
+    blur: float = 0.0
+    background: bool = False
+    emission: bool = False
+
+    def __post_init__(self):
+        if _finite(self.intensity, "environment intensity") < 0:
+            raise VkvolError(f"environment intensity must be >= 0, got {self.intensity}")
+        if not 0.0 <= _finite(self.blur, "environment blur") <= 1.0:
+            raise VkvolError(f"environment blur must be between 0 and 1, got {self.blur}")
+        _finite(self.rotate, "environment rotation")
+        up = np.asarray(self.up, dtype=np.float64)
+        if up.shape != (3,) or not np.all(np.isfinite(up)) or not np.any(up):
+            raise VkvolError(f"environment up must be a non-zero 3-vector, got {self.up!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class RenderSettings:
+    """Every option of one render, validated when made.
+
+    Parameters
+    ----------
+    size : (width, height)
+    mode : ``dvr``, ``mip``, ``minip``, ``average`` or ``iso`` (see :data:`vkvol.modes.RENDER_MODES`)
+    step : float
+        Ray step in voxels (index-space length; opacity is corrected for it).
+    gradient : str
+        A gradient mode of :data:`vkvol.modes.GRADIENTS`.
+    gradient_of : ``value`` or ``opacity``
+        The differentiated field (``opacity``: VTK's normals from the classified opacity).
+    classification : Classification
+        TF, 2D TF, gradient-opacity curve and window.
+    shading : Shading
+    lights : sequence of Light
+        An empty sequence turns Blinn/Phong lights off.
+    iso : sequence of Iso
+        Iso surfaces (required for ``mode="iso"``; composited into DVR otherwise).
+    jitter, seed : ray-start jitter from a per-pixel hash (deterministic for a seed).
+    ert : float
+        Early ray termination at this accumulated alpha, in (0, 1].
+    aov : bool
+        Also return normal, position, depth and alpha channels.
+    env : Environment, optional
+    count : bool
+        Count rays, samples and fetches (slower; for the benchmark).
+    background : 3 floats
+        Linear RGB under the image when it is flattened (PNG, notebooks).
+    skip_empty : bool
+        Empty-space skipping (DVR and iso); the image is the same either way.
+    """
+
+    size: tuple = (256, 256)
+    mode: str = "dvr"
+    step: float = 0.5
+    gradient: str = "central"
+    gradient_of: str = "value"
+    classification: Classification = field(default_factory=Classification)
+    shading: Shading = field(default_factory=Shading)
+    lights: tuple = (Light("headlight"),)
+    iso: tuple = ()
+    jitter: bool = True
+    seed: int = 0
+    ert: float = 0.99
+    aov: bool = False
+    env: Environment | None = None
+    count: bool = False
+    background: tuple = (0.0, 0.0, 0.0)
+    skip_empty: bool = True
+
+    def __post_init__(self):
+        set_ = object.__setattr__.__get__(self)  # frozen: normalize through the base setter
+        set_("size", parse_size(self.size))
+        set_("mode", modes.render_mode(self.mode).name)
+        set_("gradient", modes.gradient(self.gradient).name)
+        if str(self.gradient_of) not in modes.GRADIENT_OF:
+            raise VkvolError(f"gradient-of must be value or opacity, got {self.gradient_of!r}")
+        set_("gradient_of", str(self.gradient_of))
+        set_("lights", tuple(self.lights))
+        set_("iso", tuple(self.iso))
+        step = _finite(self.step, "step")
+        if not STEP_RANGE[0] <= step <= STEP_RANGE[1]:
+            raise VkvolError(f"step must be between {STEP_RANGE[0]} and {STEP_RANGE[1]:g} voxels, got {self.step}")
+        set_("step", step)
+        if not 0 < _finite(self.ert, "early ray termination alpha") <= 1:
+            raise VkvolError(f"early ray termination alpha must be in (0, 1], got {self.ert}")
+        set_("background", tuple(float(v) for v in self.background))
+        self._check_types()
+        self._check_combinations()
+
+    def _check_types(self) -> None:
+        checks = (("classification", Classification), ("shading", Shading))
+        for name, cls in checks:
+            if not isinstance(getattr(self, name), cls):
+                raise VkvolError(f"{name} must be a vkvol {cls.__name__}, got {type(getattr(self, name)).__name__}")
+        if any(not isinstance(x, Light) for x in self.lights):
+            raise VkvolError("lights must be vkvol.Light objects")
+        if any(not isinstance(x, Iso) for x in self.iso):
+            raise VkvolError("iso values must be vkvol.Iso objects")
+        if self.env is not None and not isinstance(self.env, Environment):
+            raise VkvolError(f"env must be a vkvol Environment, got {type(self.env).__name__}")
+        if len(self.lights) > layout.MAX_LIGHTS:
+            raise VkvolError(f"at most {layout.MAX_LIGHTS} lights, got {len(self.lights)}")
+        if len(self.iso) > layout.MAX_ISO:
+            raise VkvolError(f"at most {layout.MAX_ISO} iso values, got {len(self.iso)}")
+
+    def _check_combinations(self) -> None:
+        rmode, g = modes.render_mode(self.mode), modes.gradient(self.gradient)
+        if rmode.needs_iso and not self.iso:
+            raise VkvolError(f"render mode {rmode.name} needs at least one iso value")
+        if self.iso and not rmode.takes_iso:
+            raise VkvolError(f"iso values work with render mode dvr or iso, not {rmode.name}")
+        if self.gradient_of == "opacity" and g.precomputed_format:
+            raise VkvolError("gradients of opacity cannot be precomputed (the stored gradients are the "
+                             "value's); use gradient mode central, forward, backward or central4")
+        if self.env is not None and not g.estimates_gradient and g.directional:
+            raise VkvolError(f"environment lighting needs a normal, and gradient mode {g.name} estimates "
+                             "none; use central, forward, backward, central4 or precomputed")
+        c = self.classification
+        if c.gradient_opacity is not None and not g.estimates_gradient:
+            raise VkvolError("gradient-magnitude opacity needs a gradient mode that estimates a gradient")
+        if c.tf2d is not None:
+            c.check_tf2d(rmode, g, self.gradient_of)
+
+    @classmethod
+    def build(cls, base: "RenderSettings | None" = None, **options) -> "RenderSettings":
+        """Settings from keyword options, over ``base`` (default: the defaults).
+
+        Besides the fields, the classification's parts may be given flat: ``tf``, ``tf2d``,
+        ``gradient_opacity`` and ``value_range`` (the window), as ``Renderer.render`` takes them.
+        ``lights=None`` and ``iso=None`` mean the defaults.
+        """
+        base = base if base is not None else cls()
+        parts = {k: options.pop(k) for k in Classification.PARTS if k in options}
+        if parts:
+            options["classification"] = base.classification.replace(**parts)
+        for key in ("lights", "iso", "shading"):
+            if key in options and options[key] is None:
+                options.pop(key)
+        unknown = set(options) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise VkvolError(f"unknown render option(s): {', '.join(sorted(unknown))}")
+        return dataclasses.replace(base, **options)
+
+    def replace(self, **options) -> "RenderSettings":
+        """A copy with some options changed (the same keywords as :meth:`build`)."""
+        return RenderSettings.build(self, **options)
