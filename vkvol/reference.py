@@ -117,19 +117,10 @@ def resolve_lights(lights: list[Light], camera: Camera):
     return out
 
 
-def render(volume: Volume, camera: Camera, table: np.ndarray, size, window, *, mode: str = "dvr",
-           step: float = 0.5, gradient: str = "none", shading: Shading | None = None,
-           lights: list[Light] | None = None, jitter: bool = False, seed: int = 0,
-           ert: float = 0.99) -> np.ndarray:
-    """Reference image: linear premultiplied RGBA float64 (h, w, 4).
-
-    ``gradient`` is ``none`` or ``central``; ``window`` is the (lo, hi) data range the TF spans.
-    """
-    shading = shading or Shading()
-    lights = [Light.headlight()] if lights is None else lights
+def _rays(volume: Volume, camera: Camera, size):
+    """Per pixel: the ray in index space (unit direction there), the world direction toward the
+    eye, and the entry/exit of the box of voxel centres (``hit`` where entry <= exit)."""
     w, h = size
-    lo, hi = window
-    data = (volume.data.astype(np.float64) - lo) / (hi - lo)  # u is affine in v: interpolate u
     spacing = np.asarray(volume.spacing, dtype=np.float64)
     origin = np.asarray(volume.origin, dtype=np.float64)
     dims = np.asarray(volume.dims, dtype=np.float64)
@@ -162,7 +153,25 @@ def render(volume: Volume, camera: Camera, table: np.ndarray, size, window, *, m
     tnear = np.max(lo_t, axis=-1)
     tfar = np.min(hi_t, axis=-1)
     tnear = np.maximum(tnear, 0.0)
-    hit = tnear <= tfar
+    return ro, rd, v, tnear, tfar, tnear <= tfar
+
+
+def render(volume: Volume, camera: Camera, table: np.ndarray, size, window, *, mode: str = "dvr",
+           step: float = 0.5, gradient: str = "none", shading: Shading | None = None,
+           lights: list[Light] | None = None, jitter: bool = False, seed: int = 0,
+           ert: float = 0.99) -> np.ndarray:
+    """Reference image: linear premultiplied RGBA float64 (h, w, 4).
+
+    ``gradient`` is ``none`` or ``central``; ``window`` is the (lo, hi) data range the TF spans.
+    """
+    shading = shading or Shading()
+    lights = [Light.headlight()] if lights is None else lights
+    w, h = size
+    lo, hi = window
+    data = (volume.data.astype(np.float64) - lo) / (hi - lo)  # u is affine in v: interpolate u
+    spacing = np.asarray(volume.spacing, dtype=np.float64)
+    origin = np.asarray(volume.origin, dtype=np.float64)
+    ro, rd, v, tnear, tfar, hit = _rays(volume, camera, size)
     start = tnear + (jitter01(w, h, seed) if jitter else 0.5) * step
 
     acc = np.zeros((h, w, 4))
