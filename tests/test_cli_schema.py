@@ -147,7 +147,7 @@ def test_negative_camera_position_renders(tmp_path):
 
 @pytest.mark.parametrize("args, words", [
     (["--fov", "0"], ["--fov", "> 0", "< 180"]),
-    (["--size", "-5x10"], ["--size", ">= 1", "-5x10"]),
+    (["--size", "-5x10"], ["--size", "from 1 to 16384", "-5x10"]),
     (["--env-intensity", "-1"], ["--env-intensity", ">= 0"]),
     (["--env-blur", "5"], ["--env-blur", "from 0 to 1"]),
 ])
@@ -237,7 +237,7 @@ def test_scene_values_are_checked_against_the_schema_ranges(tmp_path):
     """A scene file's value outside a field's range is one error naming the file, the key and the
     range; a JSON integer too large for a float, too."""
     fields = schema.scene_fields()
-    for text, words in [('fov = 0\n', ["fov", "> 0"]), ('size = [8, -1]\n', ["size", ">= 1"]),
+    for text, words in [('fov = 0\n', ["fov", "> 0"]), ('size = [8, -1]\n', ["size", "from 1 to 16384"]),
                         ('env_blur = 5.0\n', ["env_blur", "from 0 to 1"]),
                         ('step = nan\n', ["step", "finite"])]:
         (tmp_path / "s.toml").write_text(text)

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .modes import GRADIENT_OF, GRADIENTS, RENDER_MODES, SPECULAR_MODELS
+from .settings import MAX_IMAGE_SIDE, STEP_RANGE  # the library's limits, written once
 
 #: A field's kinds: a switch, one number or string, a fixed-length tuple of numbers
 #: (``count`` of ``element``, written with ``sep``), or a repeatable list of strings.
@@ -249,8 +250,8 @@ RENDER_FIELDS: tuple[Field, ...] = (
     Field("output", "str", "output .png/.exr/.tif (default vkvol.png); with --turntable a pattern such as "
           "frames/f_%03d.png, or .mp4/.gif", default="vkvol.png", flags=("-o", "--output"),
           scene=False, group="output"),
-    Field("size", "numbers", "WxH (default 512x512)", default=(512, 512), element=int, count=2, sep="x",
-          range=Range(1, None), metavar="WxH", group="output"),
+    Field("size", "numbers", f"WxH, 1 to {MAX_IMAGE_SIDE} per side (default 512x512)", default=(512, 512),
+          element=int, count=2, sep="x", range=Range(1, MAX_IMAGE_SIDE), metavar="WxH", group="output"),
     _vec3("background", "linear background colour for PNG/TIFF/video (default black)",
           metavar="R,G,B", default=(0.0, 0.0, 0.0), range=NON_NEGATIVE, group="output"),
     Field("aov", "str", "extra EXR channels: any of normal,position,depth,alpha", scene=False, group="output"),
@@ -300,7 +301,8 @@ RENDER_FIELDS: tuple[Field, ...] = (
     Field("auto", "bool", "window from the histogram: from the Otsu threshold between background and "
           "material to the data maximum, so the background is clear and the TF spans the material; "
           "--range wins over it", group="classification"),
-    Field("step", "float", "ray step in voxels, 0.01 to 64 (default 0.5)", default=0.5, range=Range(0.01, 64),
+    Field("step", "float", f"ray step in voxels, {STEP_RANGE[0]} to {STEP_RANGE[1]:g} (default 0.5)", default=0.5,
+          range=Range(*STEP_RANGE),
           group="classification"),
     Field("iso", "strings", "iso value(s) in data units; repeatable; V1,V2 or V:r,g,b,a",
           metavar="V[:r,g,b[,a]]", signed=True, group="classification"),
