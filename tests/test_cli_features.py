@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import vkvol
-from vkvol import cli, commands, scenefile
-from vkvol.imageio import read_image, read_metadata
+from vkvol import cli, commands, scenefile, video
 from vkvol.classification import auto_window
+from vkvol.imageio import read_image, read_metadata
 from vkvol.transfer import TransferFunction
 
 SPHERE = ["phantom:sphere:16", "--size", "16x16", "--no-jitter"]
@@ -224,7 +224,7 @@ def test_video_without_imageio_says_how_to_install_it(monkeypatch, capsys, tmp_p
     output fails before rendering with one line naming ``pip install 'vkvol[video]'``."""
     for name in ("imageio", "imageio.v2", "imageio_ffmpeg"):
         monkeypatch.setitem(sys.modules, name, None)
-    monkeypatch.setattr(commands, "_oiio_writes_gif", lambda: False)
+    monkeypatch.setattr(video, "oiio_writes_gif", lambda: False)
     code, err = _main_error(capsys, tmp_path, ["render", *SPHERE, "--turntable", "2", "-o", str(tmp_path / f"v{ext}")])
     assert_one_line_error(code, err, "pip install 'vkvol[video]'", ext)
 
@@ -294,7 +294,7 @@ def test_interrupted_turntable_leaves_only_complete_frames(monkeypatch, capsys, 
 
 
 def _gif_frames(path) -> list[np.ndarray]:
-    if not commands._oiio_writes_gif():  # then imageio wrote it, and reads it
+    if not video.oiio_writes_gif():  # then imageio wrote it, and reads it
         import imageio.v2 as iio
         return [f[..., :3] for f in iio.mimread(path)]
     import OpenImageIO as oiio
@@ -306,7 +306,7 @@ def _gif_frames(path) -> list[np.ndarray]:
     return out
 
 
-@pytest.mark.skipif(not (commands._oiio_writes_gif() or has_module("imageio")),
+@pytest.mark.skipif(not (video.oiio_writes_gif() or has_module("imageio")),
                     reason="GIF needs an OpenImageIO with GIF output or imageio")
 def test_turntable_gif_has_one_frame_per_step(tmp_path):
     """``--turntable 3 -o t.gif``: one GIF of three 16x16 frames, not all alike, the first

@@ -11,15 +11,14 @@ from importlib import metadata
 from pathlib import Path
 
 from . import __version__, video
+from .classification import Classification
 from .cli_parsers import parse_pairs
 from .errors import VkvolError
 from .phantoms import NAMES as PHANTOM_NAMES
 from .phantoms import phantom
-from .classification import Classification
 from .renderer import Renderer, default_camera
-from .settings import Environment, RenderSettings
 from .scene import Camera, Iso, Light, Shading
-from .video import oiio_writes_gif as _oiio_writes_gif
+from .settings import Environment, RenderSettings
 from .volume import Volume
 
 AOV_NAMES = {"normal": "N", "position": "P", "depth": "Z", "alpha": "A"}
@@ -206,10 +205,7 @@ def effective_scene(args, fields: dict) -> dict:
 
 def open_output(args, frames: int, aov_keys: list[str]):
     """The frames' destination for -o, checked before anything is rendered."""
-    # The GIF writer is probed here, through this module's name, so tests can pick it.
-    gif_via_oiio = _oiio_writes_gif() if Path(args.output).suffix.lower() == ".gif" else None
-    return video.open_output(args.output, frames, aov_keys, fps=args.fps, size=args.size,
-                             gif_via_oiio=gif_via_oiio)
+    return video.open_output(args.output, frames, aov_keys, fps=args.fps, size=args.size)
 
 
 def _progress(frames: int, setting: bool | None):
