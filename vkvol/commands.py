@@ -8,7 +8,6 @@ import platform
 import sys
 import time
 from importlib import metadata
-from pathlib import Path
 
 from . import __version__, video
 from .classification import Classification

@@ -19,7 +19,7 @@ import numpy as np
 
 from . import layout, modes
 from .errors import VkvolError
-from .passes import Frame, Pass, VolumeFacts, fill_volume, pack_frame
+from .passes import Pass, VolumeFacts, fill_volume, pack_frame
 from .scene import Camera
 from .settings import Environment, RenderSettings
 from .skipping import brick_values
@@ -184,7 +184,8 @@ class Renderer:
         self._outputs: dict[str, tuple] = {}  # name -> (image, readback buffer)
         self._envs: dict[int, tuple] = {}      # id(cube) -> (cube ref, irradiance img, reflection img)
         self._programs: dict[str, object] = {}
-        # One executor per pass name of vkvol.passes; the raycast pass is render()'s own.
+        # One executor per pass name of vkvol.passes; each returns what it wrote, by the names in
+        # the pass's ``writes``, and the raycast pass (render()'s own) binds those.
         self._executors = {"tf": self._run_tf, "tf2d": self._run_tf2d, "gradients": self._run_gradients,
                            "brick_ranges": self._run_brick_ranges, "bricks": self._run_bricks,
                            "env": self._run_env}
@@ -244,13 +245,14 @@ class Renderer:
 
     # -- the passes of a frame (vkvol.passes), one executor each ------------------------------
 
-    def _run_tf(self, p: Pass, gv: _GpuVolume) -> None:
+    def _run_tf(self, p: Pass, gv: _GpuVolume) -> dict:
         raw = p.args["rows"].tobytes()
         if raw != self._tf_bytes:  # re-upload only when the TF changed
             self.tf_image.upload(self.submitter, [p.args["rows"]])
             self._tf_bytes = raw
+        return {"tf": self.tf_image}
 
-    def _run_tf2d(self, p: Pass, gv: _GpuVolume) -> None:
+    def _run_tf2d(self, p: Pass, gv: _GpuVolume) -> dict:
         if self.tf2d_image is None:
             self.tf2d_image = self._gpu.Image(self.ctx, (layout.TF2D_WIDTH, layout.TF2D_ROWS, 1), "rgba32f",
                                               self._gpu.SAMPLED)
@@ -258,9 +260,11 @@ class Renderer:
         if raw != self._tf2d_bytes:  # re-upload only when the table changed
             self.tf2d_image.upload(self.submitter, [p.args["table"]])
             self._tf2d_bytes = raw
+        return {"tf2d": self.tf2d_image}
 
-    def _run_gradients(self, p: Pass, gv: _GpuVolume) -> None:
-        self._gradient_image(gv, p.args["format"])
+    def _run_gradients(self, p: Pass, gv: _GpuVolume) -> dict:
+        fmt = p.args["format"]
+        return {f"gradient_{fmt}": self._gradient_image(gv, fmt)}
 
     def _gradient_image(self, gv: _GpuVolume, fmt: str):
         """The precomputed-gradient image of ``gv`` in ``fmt`` (made once per volume)."""
@@ -286,10 +290,10 @@ class Renderer:
         gv.gradients[fmt] = img
         return img
 
-    def _run_brick_ranges(self, p: Pass, gv: _GpuVolume) -> None:
+    def _run_brick_ranges(self, p: Pass, gv: _GpuVolume) -> dict:
         """The texel range of every brick of ``gv`` (computed on the GPU once, kept on the host)."""
         if gv.brick_ranges is not None:
-            return
+            return {"brick_ranges": gv.brick_ranges}
         program = self._helper_program("bricks", layout.BRICK_MINMAX, "brick_minmax.spv")
         grid = gv.facts.brick_grid
         params = layout.BRICK_PARAMS.zeros()
@@ -302,14 +306,15 @@ class Renderer:
         t = self.timestamps.read_ns()
         gv.precompute_ms["bricks"] = (t[1] - t[0]) / 1e6
         gv.brick_ranges = got["BM_OUT"]
+        return {"brick_ranges": gv.brick_ranges}
 
-    def _run_bricks(self, p: Pass, gv: _GpuVolume) -> None:
+    def _run_bricks(self, p: Pass, gv: _GpuVolume) -> dict:
         """Fill the BRICKS buffer for this volume, mode, TF, window and iso set."""
         a = p.args
         key = (gv.image.uid, a["u_scale"], a["u_offset"], a["margin"],
                None if a["alpha"] is None else a["alpha"].tobytes(), tuple(float(v) for v in a["iso_u"]))
         if key == self._bricks_key:
-            return
+            return {"bricks": self.bricks}
         values = brick_values(gv.brick_ranges, a["u_scale"], a["u_offset"], a["margin"], a["alpha"], a["iso_u"])
         if self.bricks.size < values.nbytes:
             self.bricks.destroy()
@@ -317,9 +322,10 @@ class Renderer:
                                            location="device")
         self.bricks.upload(self.submitter, values.tobytes())
         self._bricks_key = key
+        return {"bricks": self.bricks}
 
-    def _run_env(self, p: Pass, gv: _GpuVolume) -> None:
-        self._env_images(p.args["env"])
+    def _run_env(self, p: Pass, gv: _GpuVolume) -> dict:
+        return {"env": self._env_images(p.args["env"])}
 
     def _env_images(self, env: Environment):
         key = id(env.cube)
@@ -346,19 +352,20 @@ class Renderer:
         self._envs[key] = (weakref.ref(env.cube), irr_img, refl_img)
         return irr_img, refl_img
 
-    def _raycast_bindings(self, frame: Frame, gv: _GpuVolume, settings: RenderSettings) -> tuple[dict, list]:
-        """Descriptor bindings of the raycast pass and its (image, readback) outputs."""
-        g = modes.gradient(settings.gradient)
+    def _raycast_bindings(self, written: dict, gv: _GpuVolume, settings: RenderSettings) -> tuple[dict, list]:
+        """Descriptor bindings of the raycast pass, from what the passes before it ``written``
+        (a binding no pass wrote gets its dummy), and its (image, readback) outputs."""
+        fmt = modes.gradient(settings.gradient).precomputed_format
         w, h = settings.size
         out = self._output("rgba", (w, h))
         images = [out] + ([self._output("nz", (w, h)), self._output("p", (w, h))] if settings.aov else [])
         storage = (self.dummy_storage,)
-        env = self._env_images(settings.env) if settings.env is not None else (self.dummy_cube, self.dummy_cube)
-        grad = self._gradient_image(gv, g.precomputed_format) if g.precomputed_format else self.dummy3d
-        tf2d = self.tf2d_image if settings.classification.tf2d is not None else self.dummy2d
+        env = written.get("env", (self.dummy_cube, self.dummy_cube))
+        grad = written.get(f"gradient_{fmt}", self.dummy3d)
+        tf2d = written.get("tf2d", self.dummy2d)
         return {"PARAMS": (self.params,), "VOLUME": (gv.image, self.sampler), "COUNTERS": (self.counters,),
-                "GRADIENT": (grad, self.sampler), "TF": (self.tf_image, self.sampler), "TF2D": (tf2d, self.sampler),
-                "BRICKS": (self.bricks,), "OUTPUT": (out[0],),
+                "GRADIENT": (grad, self.sampler), "TF": (written["tf"], self.sampler), "TF2D": (tf2d, self.sampler),
+                "BRICKS": (written.get("bricks", self.bricks),), "OUTPUT": (out[0],),
                 "AOV_NZ": (images[1][0],) if settings.aov else storage, "AOV_P": (images[2][0],) if settings.aov else storage,
                 "ENV_IRRADIANCE": (env[0], self.sampler), "ENV_REFLECTION": (env[1], self.sampler)}, images
 
@@ -387,9 +394,10 @@ class Renderer:
         frame = pack_frame(settings, gv.facts, camera, workgroup=self.workgroup,
                            cpu_device=self.ctx.device_type == "cpu")
         *prepare, raycast = frame.passes
+        written = {}
         for p in prepare:
-            self._executors[p.name](p, gv)
-        resources, images = self._raycast_bindings(frame, gv, settings)
+            written.update(self._executors[p.name](p, gv))
+        resources, images = self._raycast_bindings(written, gv, settings)
         pipeline = self.program.pipeline(frame.constants)
         if settings.count:
             self.counters.fill_zero()
