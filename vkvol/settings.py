@@ -172,7 +172,7 @@ class RenderSettings:
         if self.gradient_of == "opacity" and g.precomputed_format:
             raise VkvolError("gradients of opacity cannot be precomputed (the stored gradients are the "
                              "value's); use gradient mode central, forward, backward or central4")
-        if self.env is not None and not g.estimates_gradient and g.directional:
+        if self.env is not None and g.directional:
             raise VkvolError(f"environment lighting needs a normal, and gradient mode {g.name} estimates "
                              "none; use central, forward, backward, central4 or precomputed")
         c = self.classification
