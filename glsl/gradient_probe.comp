@@ -8,8 +8,7 @@
 
 layout(local_size_x = 64) in;
 
-layout(constant_id = SPEC_GRADIENT_MODE) const int GRADIENT_MODE = GRADIENT_CENTRAL;
-layout(constant_id = SPEC_GRADIENT_OF) const int GRADIENT_OF = GRADIENT_OF_VALUE;
+// GRADIENT_MODE and GRADIENT_OF are declared by the includes (sampling, gradients).
 
 layout(std140, set = SET_MAIN, binding = BINDING_GO_PARAMS) readonly buffer ParamsBlock { OracleParams P; };
 layout(set = SET_MAIN, binding = BINDING_GO_VOLUME) uniform sampler3D volume_tex;
@@ -18,23 +17,25 @@ layout(set = SET_MAIN, binding = BINDING_GO_TF) uniform sampler2D tf_tex;
 layout(std430, set = SET_MAIN, binding = BINDING_GO_POINTS) readonly buffer PointBlock { vec4 points[]; };
 layout(std430, set = SET_MAIN, binding = BINDING_GO_RESULTS) writeonly buffer ResultBlock { vec4 results[]; };
 
-uint n_fetch = 0u;
-
 #include "gradients.glsl"
 
 void main()
 {
     uint i = gl_GlobalInvocationID.x;
     if (i >= uint(P.count)) return;
-    load_frame(P.volume, P.gradient);
+    VolumeParams vol = P.volume;
+    GradientParams grad = P.gradient;
     vec3 p = points[i].xyz;
-    vec4 s = fetch_sample(p);
+    vec4 s = fetch_sample(volume_tex, gradient_tex, vol, p);
     vec3 g;
     if (directional_mode()) {
-        g = vec3(gradient_directional(p, s, vec3(1, 0, 0)), gradient_directional(p, s, vec3(0, 1, 0)),
-                 gradient_directional(p, s, vec3(0, 0, 1)));
+        for (int k = 0; k < 3; ++k) {
+            vec3 axis = vec3(0.0);
+            axis[k] = 1.0;
+            g[k] = gradient_directional(volume_tex, gradient_tex, tf_tex, vol, grad, p, s, axis);
+        }
     } else {
-        g = estimate_gradient(p, s);
+        g = estimate_gradient(volume_tex, gradient_tex, tf_tex, vol, grad, p, s);
     }
     results[i] = vec4(g, s.w);
 }

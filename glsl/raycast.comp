@@ -7,24 +7,18 @@
 layout(local_size_x_id = SPEC_LOCAL_SIZE_X, local_size_y_id = SPEC_LOCAL_SIZE_Y) in;
 
 layout(constant_id = SPEC_RENDER_MODE) const int RENDER_MODE = RENDER_DVR;
-layout(constant_id = SPEC_GRADIENT_MODE) const int GRADIENT_MODE = GRADIENT_NONE;
-layout(constant_id = SPEC_SPECULAR_MODEL) const int SPECULAR_MODEL = SPECULAR_BLINN;
-// The number of Blinn/Phong lights (0: none) and which of them are point lights (bit i).
-layout(constant_id = SPEC_LIGHT_COUNT) const int LIGHT_COUNT = 1;
-layout(constant_id = SPEC_POINT_LIGHTS) const int POINT_LIGHTS = 0;
-const bool LIGHTING = LIGHT_COUNT > 0;
+// GRADIENT_MODE, GRADIENT_OF, SPECULAR_MODEL, SPECULAR_POWER, LIGHT_COUNT and POINT_LIGHTS are
+// declared by the includes that read them (sampling, gradients, shading).
 layout(constant_id = SPEC_AOV) const bool AOV = false;
 layout(constant_id = SPEC_COUNT) const bool COUNT = false;
-layout(constant_id = SPEC_GRADIENT_OF) const int GRADIENT_OF = GRADIENT_OF_VALUE;
 layout(constant_id = SPEC_GRADIENT_OPACITY) const bool GRADIENT_OPACITY = false;
 layout(constant_id = SPEC_ENV_LIGHTING) const bool ENV_LIGHTING = false;
 // The number of iso values (0: none): the crossing test in the fetch loop compares only those.
 layout(constant_id = SPEC_ISO_COUNT) const int ISO_COUNT = 0;
 const bool ISO = ISO_COUNT > 0;
 layout(constant_id = SPEC_SKIP) const bool SKIP = false;
-layout(constant_id = SPEC_SPECULAR_POWER) const int SPECULAR_POWER = 0;
 layout(constant_id = SPEC_TF2D) const bool TF2D = false;
-// The number of u intervals in P.event_lo/hi that may be visible (used from slot 0 on).
+// The number of u intervals in P.march.event_lo/hi that may be visible (used from slot 0 on).
 layout(constant_id = SPEC_EVENT_COUNT) const int EVENT_COUNT = 4;
 // The step is 2^-OPACITY_ROOTS voxels (0..3), or any other length (-1); see correct_opacity.
 layout(constant_id = SPEC_OPACITY_ROOTS) const int OPACITY_ROOTS = -1;
@@ -39,14 +33,13 @@ layout(set = SET_MAIN, binding = BINDING_AOV_P, rgba32f) uniform writeonly image
 layout(std430, set = SET_MAIN, binding = BINDING_COUNTERS) buffer CounterBlock { uint counters[N_COUNTERS]; };
 layout(set = SET_MAIN, binding = BINDING_ENV_IRRADIANCE) uniform samplerCube env_irradiance;
 layout(set = SET_MAIN, binding = BINDING_ENV_REFLECTION) uniform samplerCube env_reflection;
-layout(std430, set = SET_MAIN, binding = BINDING_BRICKS) readonly buffer BrickBlock { vec2 bricks[]; };
 layout(set = SET_MAIN, binding = BINDING_TF2D) uniform sampler2D tf2d_tex;
 
 // Halvings of an iso crossing's bracket before its final linear interpolation (refine_crossing).
 const int ISO_BISECTIONS = 5;
 
-// Per-invocation counts, summed into the counters buffer once per ray (COUNT only).
-uint n_fetch = 0u;
+// Per-invocation counts, summed into the counters buffer once per ray (COUNT only); the
+// fetches are counted by sampling.glsl (n_fetch).
 uint n_samples = 0u;
 uint n_shaded = 0u;
 uint n_shaded_fetch = 0u;
@@ -61,6 +54,48 @@ uint n_shaded_fetch = 0u;
 #include "envmap.glsl"
 #include "bricks.glsl"
 
+// Private copies of the parameter groups the loops read, made once per invocation by
+// load_params() at the top of main(): reading a storage buffer inside the loops costs lavapipe
+// more than the arithmetic around it (docs/performance.md, changes 11 and 15). They keep the
+// names layout.py gives the groups, and the includes take them as arguments.
+VolumeParams V;    // P.volume
+GradientParams G;  // P.gradient
+MarchParams M;     // P.march
+LightingParams S;  // P.lighting, the first LIGHT_COUNT lights
+EnvParams E;       // P.env (ENV_LIGHTING only)
+mat3 env_to_env;   // its rotation, world -> environment
+
+void load_params()
+{
+    V = P.volume;
+    G = P.gradient;
+    M = P.march;
+    for (int i = 0; i < LIGHT_COUNT; ++i)
+        S.lights[i] = P.lighting.lights[i];
+    S.ka = P.lighting.ka;
+    S.kd = P.lighting.kd;
+    S.ks = P.lighting.ks;
+    S.shininess = P.lighting.shininess;
+    S.ambient = P.lighting.ambient;
+    S.two_sided = P.lighting.two_sided;
+    S.specular_color = P.lighting.specular_color;
+    if (ENV_LIGHTING) {
+        E = P.env;
+        env_to_env = mat3(E.world_to_env);
+    }
+}
+
+// This shader's images bound to the includes' arguments.
+vec4 sample_at(vec3 p)
+{
+    return fetch_sample(volume_tex, gradient_tex, V, p);
+}
+
+vec3 gradient_at(vec3 p, vec4 s)
+{
+    return estimate_gradient(volume_tex, gradient_tex, tf_tex, V, G, p, s);
+}
+
 // The first sample that makes a surface (iso hit, or DVR alpha passing 0.5) fills the AOVs.
 bool aov_done = false;
 vec3 aov_normal;
@@ -74,7 +109,7 @@ vec3 index_to_world(vec3 p)
 
 vec3 normal_for_aov(vec3 p, vec4 s, vec3 g, bool have_g)
 {
-    if (!have_g) g = gradient_central(p, s);
+    if (!have_g) g = gradient_central(volume_tex, gradient_tex, tf_tex, V, G, p, s);
     float m = length(g);
     return m > 0.0 ? -g / m : vec3(0.0);
 }
@@ -102,21 +137,21 @@ vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, i
     vec3 pw = index_to_world(p);
     vec3 color = base;
     if (directional_mode()) {
-        if (LIGHTING) color = shade_directional(base, p, s, pw, v);
+        if (LIGHTING) color = shade_directional(volume_tex, gradient_tex, tf_tex, V, G, S, base, p, s, pw, v);
     } else {
         if (!have_g) {
-            g = estimate_gradient(p, s);
+            g = gradient_at(p, s);
             have_g = true;
         }
         float m = length(g);
-        if (GRADIENT_OPACITY) alpha *= gradient_opacity(m);
+        if (GRADIENT_OPACITY) alpha *= gradient_opacity(tf_tex, G.opacity_max, m);
         // RGBA8 gradients keep no magnitude: only an all-zero gradient (stored as 0.5) is gated.
         float gate = GRADIENT_MODE == GRADIENT_PRECOMPUTED ? 0.5 : G.gate;
         if (lit && m > gate) {
             vec3 n = -g / m;
             if (S.two_sided != 0 && dot(n, v) < 0.0) n = -n;
-            color = LIGHTING ? shade_normal(base, n, pw, v) : vec3(0.0);
-            if (ENV_LIGHTING) color += env_light(base, n, v);
+            color = LIGHTING ? shade_normal(S, base, n, pw, v) : vec3(0.0);
+            if (ENV_LIGHTING) color += env_light(env_irradiance, env_reflection, E, env_to_env, S, base, n, v);
         }
     }
     n_shaded_fetch += n_fetch - fetch_before;
@@ -157,7 +192,7 @@ float refine_crossing(vec3 ro, vec3 rd, float t0, float u0, float t1, float u1, 
     float f1 = u1 - iso;
     for (int i = 0; i < ISO_BISECTIONS; ++i) {
         float tm = 0.5 * (t0 + t1);
-        float fm = value_at(ro + tm * rd) - iso;
+        float fm = sample_at(ro + tm * rd).w - iso;
         if ((fm < 0.0) == (f0 < 0.0)) {
             t0 = tm;
             f0 = fm;
@@ -190,7 +225,7 @@ void composite_iso(inout vec4 acc, inout uint hit_mask, vec3 ro, vec3 rd, float 
         pending &= ~(1u << best);
         hit_mask |= 1u << best;
         vec3 p = ro + t_hit[best] * rd;
-        vec4 s = fetch_sample(p);
+        vec4 s = sample_at(p);
         vec4 c = P.iso.color[best];
         vec3 g = vec3(0.0);
         bool have_g = false;
@@ -244,7 +279,7 @@ vec4 march_composite(vec3 ro, vec3 rd, float t0, float t_end, float step, vec3 v
 {
     vec4 acc = vec4(0.0);
     float ert = M.ert;
-    BrickWalk walk = brick_walk(rd);
+    BrickWalk walk = brick_walk(rd, M.bricks);
     uint iso_hits = 0u;
     vec4 live0, live1;
     if (ISO) live_iso(iso_hits, live0, live1);
@@ -261,7 +296,7 @@ vec4 march_composite(vec3 ro, vec3 rd, float t0, float t_end, float step, vec3 v
             p = ro + t * rd;
             if (SKIP) {
                 ivec3 b = brick_of(walk, p);
-                vec2 entry = brick_entry(b);
+                vec2 entry = brick_entry(walk, b);
                 if (entry.x < BRICK_OCCUPIED) {
                     // Samples up to the exit are invisible and cross no iso value; the last of them
                     // is on the same side of every iso value as entry.x, which stands in for it.
@@ -270,7 +305,7 @@ vec4 march_composite(vec3 ro, vec3 rd, float t0, float t_end, float step, vec3 v
                     continue;
                 }
             }
-            s = fetch_sample(p);
+            s = sample_at(p);
             n_samples += 1u;
             bool visible = RENDER_MODE == RENDER_DVR && may_be_visible(s.w);
             bool crossing = ISO && k > 0u && crosses_iso(u_prev, s.w, live0, live1);
@@ -296,12 +331,12 @@ vec4 march_composite(vec3 ro, vec3 rd, float t0, float t_end, float step, vec3 v
                 // and shading below reuses it. The event intervals and the bricks come from the
                 // largest opacity over all rows, so this stays outside the fetch loop.
                 uint fetch_before = n_fetch;
-                g = estimate_gradient(p, s);
+                g = gradient_at(p, s);
                 have_g = true;
                 n_shaded_fetch += n_fetch - fetch_before;
-                c = classify2d(s.w, length(g));
+                c = classify2d(tf2d_tex, G.tf2d_max, s.w, length(g));
             } else {
-                c = classify(s.w);
+                c = classify(tf_tex, s.w);
             }
             float a = c.a;
             if (a >= ALPHA_EPS) {
@@ -325,7 +360,7 @@ vec4 march_project(vec3 ro, vec3 rd, float t0, float t_end, float step)
     for (uint k = 0u; ; ++k) {
         float t = t0 + float(k) * step;
         if (t > t_end) break;
-        float u = fetch_sample(ro + t * rd).w;
+        float u = sample_at(ro + t * rd).w;
         n_samples += 1u;
         n_ray += 1u;
         if (RENDER_MODE == RENDER_MIP) u_acc = max(u_acc, u);
@@ -333,7 +368,7 @@ vec4 march_project(vec3 ro, vec3 rd, float t0, float t_end, float step)
         else u_acc += u;
     }
     if (n_ray == 0u) return vec4(0.0);
-    vec4 c = classify(RENDER_MODE == RENDER_AVERAGE ? u_acc / float(n_ray) : u_acc);
+    vec4 c = classify(tf_tex, RENDER_MODE == RENDER_AVERAGE ? u_acc / float(n_ray) : u_acc);
     return vec4(c.rgb * c.a, c.a);
 }
 
@@ -346,10 +381,7 @@ void main()
     uint row = gl_WorkGroupID.y * uint(P.image.tile_stride) % uint(P.image.tile_rows);
     ivec2 pix = ivec2(gl_GlobalInvocationID.x, row * gl_WorkGroupSize.y + gl_LocalInvocationID.y) + P.image.rect.xy;
     if (pix.x >= P.image.rect.z || pix.y >= P.image.rect.w) return;
-    load_frame(P.volume, P.gradient);
-    load_march(P.march);
-    load_lights();
-    if (ENV_LIGHTING) load_env();
+    load_params();
 
     // Pixel centre in [-1, 1]^2, row 0 at the top.
     vec2 ndc = vec2(2.0 * (float(pix.x) + 0.5) / float(P.image.size.x) - 1.0,

@@ -142,7 +142,7 @@ def test_spirv_struct_offsets_match_layout(struct):
     for path in sorted(SPV.glob("*.spv")):
         module = Module(path)
         if not module.has_block_struct(struct.name):
-            continue  # absent, or only a private copy (frame.glsl's) without offsets
+            continue  # absent, or only a private copy (raycast.comp's V, G, M) without offsets
         sid = module.struct_id(struct.name)
         offsets = module.struct_offsets(sid)
         assert offsets == struct.offsets, path.name
@@ -184,3 +184,20 @@ def test_render_params_dtype_packs_as_declared():
     off = layout.RENDER_PARAMS.offsets["march"] + layout.MARCH_PARAMS.offsets["ert"]
     assert np.frombuffer(raw[off:off + 4], "<f4")[0] == 0.75
     assert len(raw) == layout.RENDER_PARAMS.dtype.itemsize
+
+
+@pytest.mark.parametrize("include", sorted(p.name for p in (ROOT / "glsl" / "include").glob("*.glsl")))
+def test_each_include_compiles_on_its_own(include, tmp_path):
+    """Includes are self-contained: each compiles in an otherwise empty shader, so none reads a
+    global (parameters, images, counters, specialization constants) that its includer must
+    declare; what a function reads comes in as arguments or is declared by the include."""
+    import shutil
+    glslang = shutil.which("glslangValidator")
+    if glslang is None:
+        pytest.fail("glslangValidator is missing; tools/setup.sh installs Debian's glslang-tools")
+    src = tmp_path / "only.comp"
+    src.write_text("#version 450\n#extension GL_GOOGLE_include_directive : require\n"
+                   f"layout(local_size_x = 1) in;\n#include \"{include}\"\nvoid main() {{}}\n")
+    proc = subprocess.run([glslang, "-V", "--target-env", "vulkan1.0", f"-I{ROOT / 'glsl' / 'include'}",
+                           "-o", str(tmp_path / "only.spv"), str(src)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -1,27 +1,33 @@
 #ifndef VKVOL_BRICKS_GLSL
 #define VKVOL_BRICKS_GLSL
 
-// Expects vec2 bricks[] (one entry per BRICK_SIZE^3 brick, x fastest; see layout.py) and
-// load_march() called (M.bricks).
-#include "frame.glsl"
-//
 // Empty-space skipping walks the brick grid like a 3D DDA that may take several bricks at once:
 // at a sample in an empty brick whose surrounding cube of bricks (radius bricks[i].y) is empty
 // too, the ray jumps to the first sample past the cube's exit. Sample positions stay
 // t0 + k * step, so whatever is sampled is exactly what a march without skipping samples there.
+//
+// Self-contained: it declares the BRICKS buffer it reads (a buffer cannot be a GLSL function
+// argument); the grid counts come in through brick_walk().
+
+#include "layout.glsl"
+
+// One entry per BRICK_SIZE^3 brick, x fastest; see layout.py.
+layout(std430, set = SET_MAIN, binding = BINDING_BRICKS) readonly buffer BrickBlock { vec2 bricks[]; };
 
 struct BrickWalk {
     vec3 inv_d;  // 1 / d, with a huge positive value where d = 0 (that axis never limits)
     vec3 side;   // 1 where d >= 0: the exit face is the brick's upper one
     ivec3 last;  // highest brick index
+    ivec3 grid;  // brick counts x, y, z
 };
 
-BrickWalk brick_walk(vec3 d)
+BrickWalk brick_walk(vec3 d, ivec3 grid)
 {
     BrickWalk w;
     w.inv_d = mix(1.0 / d, vec3(1.0e30), equal(d, vec3(0.0)));
     w.side = vec3(greaterThanEqual(d, vec3(0.0)));
-    w.last = M.bricks - 1;
+    w.last = grid - 1;
+    w.grid = grid;
     return w;
 }
 
@@ -33,9 +39,9 @@ ivec3 brick_of(BrickWalk w, vec3 p)
 }
 
 // x: BRICK_OCCUPIED_VALUE, or (empty) a stand-in u; y: the radius of the empty cube around it.
-vec2 brick_entry(ivec3 b)
+vec2 brick_entry(BrickWalk w, ivec3 b)
 {
-    return bricks[(b.z * M.bricks.y + b.y) * M.bricks.x + b.x];
+    return bricks[(b.z * w.grid.y + b.y) * w.grid.x + b.x];
 }
 
 // The index of the last sample t0 + k * step (k >= k_now) before the ray o + t d leaves the cube

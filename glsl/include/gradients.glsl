@@ -1,93 +1,106 @@
 #ifndef VKVOL_GRADIENTS_GLSL
 #define VKVOL_GRADIENTS_GLSL
 
-// Expects GRADIENT_MODE, GRADIENT_OF and what sampling.glsl and transfer.glsl expect.
+// The gradient estimators. Self-contained, as Inviwo's gradients.glsl: every estimator has the
+// same signature and takes what it reads as arguments: the value image vol_tex, the precomputed
+// gradient image grad_tex (read by the precomputed modes only), the TF image tf (read when the
+// gradient is of the opacity), the volume's and the gradient's parameter groups, the sample p
+// in index space and the sample's own fetch s (s.w = u; s.xyz = stored gradient in the
+// precomputed modes). The result is the gradient of the field along the world axes, in field
+// units per min-spacing world length ("per voxel" for isotropic data), pointing toward larger
+// values. Differences are taken h voxels apart in index space and divided by the voxel
+// spacing, so anisotropic volumes get correct normals.
+
+#include "layout.glsl"
+#include "modes.glsl"
 #include "sampling.glsl"
 #include "transfer.glsl"
-//
-// Every estimator has the same signature: p is the sample in index space, s the sample's own
-// fetch (s.w = u; s.xyz = stored gradient in the precomputed modes). The result is the gradient
-// of the field along the world axes, in field units per min-spacing world length ("per voxel"
-// for isotropic data), pointing toward larger values. Differences are taken h voxels apart in
-// index space and divided by the voxel spacing, so anisotropic volumes get correct normals.
+
+layout(constant_id = SPEC_GRADIENT_OF) const int GRADIENT_OF = GRADIENT_OF_VALUE;
 
 // min spacing / spacing per axis: converts index-space differences to world-axis derivatives.
-vec3 axis_scale()
+vec3 axis_scale(VolumeParams vol)
 {
-    return frame_axis_scale;
+    return vec3(vol.min_spacing) / vol.spacing;
 }
 
 // The differentiated field: the windowed value, or (VTK's "normal from opacity") its opacity.
-float field_of(float u)
+float field_of(sampler2D tf, float u)
 {
-    return GRADIENT_OF == GRADIENT_OF_OPACITY ? classify(u).a : u;
+    return GRADIENT_OF == GRADIENT_OF_OPACITY ? classify(tf, u).a : u;
 }
 
-float field_at(vec3 p)
+float field_at(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, vec3 p)
 {
-    return field_of(value_at(p));
+    return field_of(tf, value_at(vol_tex, grad_tex, vol, p));
 }
 
 // g_i = (f(p + h e_i) - f(p - h e_i)) / 2h
-vec3 gradient_central(vec3 p, vec4 s)
+vec3 gradient_central(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
+                      vec3 p, vec4 s)
 {
-    float h = G.h;
-    vec3 g = vec3(field_at(p + vec3(h, 0, 0)) - field_at(p - vec3(h, 0, 0)),
-                  field_at(p + vec3(0, h, 0)) - field_at(p - vec3(0, h, 0)),
-                  field_at(p + vec3(0, 0, h)) - field_at(p - vec3(0, 0, h)));
-    return g / (2.0 * h) * axis_scale();
+    float h = grad.h;
+    vec3 g = vec3(field_at(vol_tex, grad_tex, tf, vol, p + vec3(h, 0, 0)) - field_at(vol_tex, grad_tex, tf, vol, p - vec3(h, 0, 0)),
+                  field_at(vol_tex, grad_tex, tf, vol, p + vec3(0, h, 0)) - field_at(vol_tex, grad_tex, tf, vol, p - vec3(0, h, 0)),
+                  field_at(vol_tex, grad_tex, tf, vol, p + vec3(0, 0, h)) - field_at(vol_tex, grad_tex, tf, vol, p - vec3(0, 0, h)));
+    return g / (2.0 * h) * axis_scale(vol);
 }
 
 // g_i = (f(p + h e_i) - f(p)) / h, reusing the sample's own f(p)
-vec3 gradient_forward(vec3 p, vec4 s)
+vec3 gradient_forward(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
+                      vec3 p, vec4 s)
 {
-    float h = G.h;
-    float f0 = field_of(s.w);
-    vec3 g = vec3(field_at(p + vec3(h, 0, 0)), field_at(p + vec3(0, h, 0)),
-                  field_at(p + vec3(0, 0, h))) - f0;
-    return g / h * axis_scale();
+    float h = grad.h;
+    float f0 = field_of(tf, s.w);
+    vec3 g = vec3(field_at(vol_tex, grad_tex, tf, vol, p + vec3(h, 0, 0)), field_at(vol_tex, grad_tex, tf, vol, p + vec3(0, h, 0)),
+                  field_at(vol_tex, grad_tex, tf, vol, p + vec3(0, 0, h))) - f0;
+    return g / h * axis_scale(vol);
 }
 
 // g_i = (f(p) - f(p - h e_i)) / h, reusing the sample's own f(p)
-vec3 gradient_backward(vec3 p, vec4 s)
+vec3 gradient_backward(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
+                       vec3 p, vec4 s)
 {
-    float h = G.h;
-    float f0 = field_of(s.w);
-    vec3 g = f0 - vec3(field_at(p - vec3(h, 0, 0)), field_at(p - vec3(0, h, 0)),
-                       field_at(p - vec3(0, 0, h)));
-    return g / h * axis_scale();
+    float h = grad.h;
+    float f0 = field_of(tf, s.w);
+    vec3 g = f0 - vec3(field_at(vol_tex, grad_tex, tf, vol, p - vec3(h, 0, 0)), field_at(vol_tex, grad_tex, tf, vol, p - vec3(0, h, 0)),
+                       field_at(vol_tex, grad_tex, tf, vol, p - vec3(0, 0, h)));
+    return g / h * axis_scale(vol);
 }
 
 // g_i = (-f(p + 2h e_i) + 8 f(p + h e_i) - 8 f(p - h e_i) + f(p - 2h e_i)) / 12h
-vec3 gradient_central4(vec3 p, vec4 s)
+vec3 gradient_central4(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
+                       vec3 p, vec4 s)
 {
-    float h = G.h;
+    float h = grad.h;
     vec3 g;
     for (int i = 0; i < 3; ++i) {
         vec3 e = vec3(0.0);
         e[i] = h;
-        g[i] = -field_at(p + 2.0 * e) + 8.0 * field_at(p + e) - 8.0 * field_at(p - e) + field_at(p - 2.0 * e);
+        g[i] = -field_at(vol_tex, grad_tex, tf, vol, p + 2.0 * e) + 8.0 * field_at(vol_tex, grad_tex, tf, vol, p + e)
+               - 8.0 * field_at(vol_tex, grad_tex, tf, vol, p - e) + field_at(vol_tex, grad_tex, tf, vol, p - 2.0 * e);
     }
-    return g / (12.0 * h) * axis_scale();
+    return g / (12.0 * h) * axis_scale(vol);
 }
 
 // RGBA8: rgb = (g / |g| + 1) / 2, filtered; the unit length is lost in the packing.
-// RGBA16F: rgb = g in stored-alpha units; G.stored_to_u converts to u.
-vec3 gradient_precomputed(vec3 p, vec4 s)
+// RGBA16F: rgb = g in stored-alpha units; grad.stored_to_u converts to u.
+vec3 gradient_precomputed(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
+                          vec3 p, vec4 s)
 {
     if (GRADIENT_MODE == GRADIENT_PRECOMPUTED16)
-        return s.xyz * G.stored_to_u;
+        return s.xyz * grad.stored_to_u;
     return s.xyz * 2.0 - 1.0;
 }
 
-vec3 estimate_gradient(vec3 p, vec4 s)
+vec3 estimate_gradient(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
+                       vec3 p, vec4 s)
 {
-    if (GRADIENT_MODE == GRADIENT_FORWARD) return gradient_forward(p, s);
-    if (GRADIENT_MODE == GRADIENT_BACKWARD) return gradient_backward(p, s);
-    if (GRADIENT_MODE == GRADIENT_CENTRAL4) return gradient_central4(p, s);
-    if (GRADIENT_MODE == GRADIENT_PRECOMPUTED || GRADIENT_MODE == GRADIENT_PRECOMPUTED16)
-        return gradient_precomputed(p, s);
-    return gradient_central(p, s);
+    if (GRADIENT_MODE == GRADIENT_FORWARD) return gradient_forward(vol_tex, grad_tex, tf, vol, grad, p, s);
+    if (GRADIENT_MODE == GRADIENT_BACKWARD) return gradient_backward(vol_tex, grad_tex, tf, vol, grad, p, s);
+    if (GRADIENT_MODE == GRADIENT_CENTRAL4) return gradient_central4(vol_tex, grad_tex, tf, vol, grad, p, s);
+    if (GRADIENT_IS_PRECOMPUTED(GRADIENT_MODE)) return gradient_precomputed(vol_tex, grad_tex, tf, vol, grad, p, s);
+    return gradient_central(vol_tex, grad_tex, tf, vol, grad, p, s);
 }
 
 bool directional_mode()
@@ -98,15 +111,16 @@ bool directional_mode()
 // <g, l> for a world unit direction l, in the units of the estimators above, without a gradient:
 // forward (f(p + h l) - f(p)) / h, backward (f(p) - f(p - h l)) / h,
 // central (f(p + h l) - f(p - h l)) / 2h; h l is converted from world to index space.
-float gradient_directional(vec3 p, vec4 s, vec3 l)
+float gradient_directional(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
+                           vec3 p, vec4 s, vec3 l)
 {
-    float h = G.h;
-    vec3 d = h * l * axis_scale();
+    float h = grad.h;
+    vec3 d = h * l * axis_scale(vol);
     if (GRADIENT_MODE == GRADIENT_DIRECTIONAL_BACKWARD)
-        return (field_of(s.w) - field_at(p - d)) / h;
+        return (field_of(tf, s.w) - field_at(vol_tex, grad_tex, tf, vol, p - d)) / h;
     if (GRADIENT_MODE == GRADIENT_DIRECTIONAL_CENTRAL)
-        return (field_at(p + d) - field_at(p - d)) / (2.0 * h);
-    return (field_at(p + d) - field_of(s.w)) / h;
+        return (field_at(vol_tex, grad_tex, tf, vol, p + d) - field_at(vol_tex, grad_tex, tf, vol, p - d)) / (2.0 * h);
+    return (field_at(vol_tex, grad_tex, tf, vol, p + d) - field_of(tf, s.w)) / h;
 }
 
 #endif
