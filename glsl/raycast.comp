@@ -37,6 +37,12 @@ layout(set = SET_MAIN, binding = BINDING_TF2D) uniform sampler2D tf2d_tex;
 
 // Halvings of an iso crossing's bracket before its final linear interpolation (refine_crossing).
 const int ISO_BISECTIONS = 5;
+// REFINE_EXACT (below) fetches the bracket's ends from the full-precision value image first, so
+// it halves the bracket fewer times: 3 halvings and the interpolation put the sphere's hits
+// within 1e-3 voxel of the surface at 5 fetches instead of 7 (tests/test_shading.py).
+const int ISO_BISECTIONS_EXACT = 3;
+// What refine_crossing returns when the full-precision value does not cross after all.
+const float NO_CROSSING = -3.0e38;
 
 // Per-invocation counts, summed into the counters buffer once per ray (COUNT only); the
 // fetches are counted by sampling.glsl (n_fetch).
@@ -182,17 +188,56 @@ float iso_value(int k)
     return P.iso.value[k / 4][k % 4];
 }
 
+// RGBA8 precomputed gradients store the value in 8 bits: iso crossings found on it are up to
+// 0.2 voxel off the surface. The full-precision value image is resident, so that mode refines
+// its crossings on it (the march itself stays one RGBA8 fetch per sample). RGBA16F's 11 bits
+// put hits within 0.03 voxel already, and it keeps refining on its own value: the second image
+// costs lavapipe about a third of an RGBA8 iso frame (docs/performance.md).
+const bool REFINE_EXACT = GRADIENT_MODE == GRADIENT_PRECOMPUTED;
+
+// The u iso crossings are refined on.
+float refine_value(vec3 p)
+{
+    return REFINE_EXACT ? exact_value_at(volume_tex, V, p) : sample_at(p).w;
+}
+
 // The crossing of iso value `iso` between t0 (value u0) and t1 (value u1, on the other side)
 // along the ray: ISO_BISECTIONS halvings of the bracket, then the root of the straight line
 // through its ends. u0 may be a stand-in after an empty-space jump (right side of iso, not the
-// value); the estimate stays inside the final bracket either way.
+// value); the estimate stays inside the final bracket either way. REFINE_EXACT takes the
+// bracket's ends from the exact value first; where those do not straddle iso, the
+// neighbouring segment does (the quantized value crossed a sample early or late); where neither
+// does, only the quantized value crossed (a ray grazing the surface) and there is no hit.
 float refine_crossing(vec3 ro, vec3 rd, float t0, float u0, float t1, float u1, float iso)
 {
+    if (REFINE_EXACT) {
+        float e0 = refine_value(ro + t0 * rd);
+        float e1 = refine_value(ro + t1 * rd);
+        if ((e0 < iso) == (e1 < iso)) {
+            // Quantization moved the crossing past a sample: it lies in the neighbouring segment,
+            // before t0 when both ends are already on the far side (u1's), else after t1.
+            float w = t1 - t0;
+            if ((e0 < iso) == (u1 < iso)) {
+                t1 = t0;
+                e1 = e0;
+                t0 -= w;
+                e0 = refine_value(ro + t0 * rd);
+            } else {
+                t0 = t1;
+                e0 = e1;
+                t1 += w;
+                e1 = refine_value(ro + t1 * rd);
+            }
+            if ((e0 < iso) == (e1 < iso)) return NO_CROSSING;  // the exact value never crossed
+        }
+        u0 = e0;
+        u1 = e1;
+    }
     float f0 = u0 - iso;
     float f1 = u1 - iso;
-    for (int i = 0; i < ISO_BISECTIONS; ++i) {
+    for (int i = 0; i < (REFINE_EXACT ? ISO_BISECTIONS_EXACT : ISO_BISECTIONS); ++i) {
         float tm = 0.5 * (t0 + t1);
-        float fm = sample_at(ro + tm * rd).w - iso;
+        float fm = refine_value(ro + tm * rd) - iso;
         if ((fm < 0.0) == (f0 < 0.0)) {
             t0 = tm;
             f0 = fm;
@@ -215,7 +260,7 @@ void composite_iso(inout vec4 acc, inout uint hit_mask, vec3 ro, vec3 rd, float 
         float iso = iso_value(k);
         if ((hit_mask & (1u << k)) == 0u && ((u_prev < iso) != (u < iso))) {
             t_hit[k] = refine_crossing(ro, rd, t - step, u_prev, t, u, iso);
-            pending |= 1u << k;
+            if (t_hit[k] != NO_CROSSING) pending |= 1u << k;
         }
     }
     while (pending != 0u) {

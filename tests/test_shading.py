@@ -297,3 +297,23 @@ def test_mixed_point_and_directional_lights_match_reference(renderer, order):
                            shading=sh)
     diff = np.abs(res.rgba - ref)
     assert diff.mean() < 2e-3 and diff.max() < 3e-2, (diff.mean(), diff.max())
+
+
+@pytest.mark.parametrize("gradient", ["precomputed", "precomputed16"])
+def test_precomputed_iso_hits_are_refined_on_the_full_precision_value(renderer, gradient):
+    """The precomputed modes march on the value stored beside their gradients (8 bits in RGBA8,
+    11 in RGBA16F), but iso hits are refined against the resident full-precision value image:
+    every hit lies within 0.05 voxel of the trilinear interpolant's iso surface (distance
+    |f(p) - iso| / |grad f| in numpy), as the issue asks; RGBA8 was 0.095 voxel off before."""
+    vol = vkvol.phantom("sphere", 48)
+    cam = default_camera(vol, zoom=2.5)
+    res = renderer.render(vol, cam, TransferFunction.preset("iso-like"), size=(64, 64), mode="iso", iso=[Iso(0.5)],
+                          gradient=gradient, aov=True, jitter=False)
+    p = res.aov["P"]
+    hit = np.isfinite(p[..., 0])
+    assert hit.sum() > 1000
+    idx = (p[hit] - np.asarray(vol.origin)) / np.asarray(vol.spacing)
+    f = reference.trilinear(vol.data.astype(np.float64), idx)
+    g = np.linalg.norm(reference.central_gradient(vol.data.astype(np.float64), idx, vol.spacing, h=0.01), axis=-1)
+    dist = np.abs(f - 0.5) / g
+    assert dist.max() <= 0.05, (np.percentile(dist, 95), dist.max())

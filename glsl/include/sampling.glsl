@@ -38,6 +38,14 @@ vec4 fetch_sample(sampler3D volume_tex, sampler3D gradient_tex, VolumeParams vol
     return vec4(0.0, 0.0, 0.0, texture(volume_tex, index_to_texture(vol, p)).r * vol.value_scale + vol.value_offset);
 }
 
+// u from the full-precision value image whatever the mode: the precomputed modes march on the
+// value stored beside their gradients (8 bits in RGBA8), and refine iso crossings on this one.
+float exact_value_at(sampler3D volume_tex, VolumeParams vol, vec3 p)
+{
+    n_fetch += 1u;
+    return texture(volume_tex, index_to_texture(vol, p)).r * vol.value_scale + vol.value_offset;
+}
+
 float value_at(sampler3D volume_tex, sampler3D gradient_tex, VolumeParams vol, vec3 p)
 {
     return fetch_sample(volume_tex, gradient_tex, vol, p).w;
