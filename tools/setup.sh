@@ -6,7 +6,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 need=()
-for pkg in mesa-vulkan-drivers libvulkan1 glslang-tools vulkan-validationlayers; do
+# libegl1, libegl-mesa0 and libgl1-mesa-dri: VTK's offscreen EGL on llvmpipe, for tests/test_peers.py.
+for pkg in mesa-vulkan-drivers libvulkan1 glslang-tools vulkan-validationlayers libegl1 libegl-mesa0 libgl1-mesa-dri; do
     dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
 # Debian's python3 makes venvs only with python3-venv (ensurepip); other Pythons ship it.
