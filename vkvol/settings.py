@@ -50,9 +50,12 @@ class Environment:
 
     ``cube`` is a :class:`vkvol.envmap.CubeMap` (environment space, +y up); ``up`` is the world
     direction that environment +y maps to (fixed in the world: turning the camera does not turn
-    the sky); ``rotate`` turns the environment about it (degrees); ``blur`` in [0, 1] picks a
-    reflection mip level; ``emission=True`` adds the terms onto the TF colour (the classic
-    fragment program) instead of multiplying the diffuse term by it.
+    the sky); ``rotate`` turns the environment about it (degrees; positive angles turn it
+    clockwise seen from above: with up +z, ``rotate=90`` moves what environment +x shows from
+    world +x to world -y; tests/test_pinned.py pins the sense); ``blur`` in [0, 1] picks a
+    reflection mip level; ``emission=True`` is the classic fragment program's form: the
+    diffuse term is ``kd * E / pi`` without the TF colour (and the specular ``ks * L(r)`` as
+    always), added to the lit colour, instead of ``kd * Md * E / pi``.
     """
 
     cube: object
