@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 import traceback
 
 from . import __version__, schema
@@ -271,6 +273,7 @@ def main(argv=None) -> int:
     if args.command is None:
         ap.print_help()
         return 2
+    previous = _catch_termination()
     try:
         if args.command == "render":
             from .commands import render_command
@@ -285,6 +288,9 @@ def main(argv=None) -> int:
             traceback.print_exc()
         print(f"vkvol: error: {one_line(exc)}", file=sys.stderr)
         return 2
+    except Terminated as exc:
+        print(f"vkvol: terminated by {signal.Signals(exc.signum).name}", file=sys.stderr)
+        return 128 + exc.signum
     except KeyboardInterrupt:
         print("vkvol: interrupted", file=sys.stderr)
         return 130
@@ -294,6 +300,41 @@ def main(argv=None) -> int:
         print(f"vkvol: internal error: {type(exc).__name__}: {one_line(exc)} "
               "(rerun with --debug and report it)", file=sys.stderr)
         return 1
+    finally:
+        _restore_handlers(previous)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread where the signal found it. A KeyboardInterrupt,
+    so that every clean-up Ctrl-C gets (a video's temporary removed, the GPU released) runs the
+    same; :func:`main` exits 128 + the signal's number (143, 129)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+TERMINATING_SIGNALS = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name))
+
+
+def _terminate(signum, frame):
+    # One clean-up is enough: a second signal must not interrupt it (the process is ending anyway).
+    for sig in TERMINATING_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
+    raise Terminated(signum)
+
+
+def _catch_termination() -> dict:
+    """Turn SIGTERM and SIGHUP into :class:`Terminated` while a command runs; returns the
+    handlers to restore. Signal handlers belong to the main thread: elsewhere nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {sig: signal.signal(sig, _terminate) for sig in TERMINATING_SIGNALS}
+
+
+def _restore_handlers(previous: dict) -> None:
+    for sig, handler in previous.items():
+        signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
 if __name__ == "__main__":

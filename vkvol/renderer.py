@@ -9,7 +9,9 @@ dispatches and reads back.
 
 from __future__ import annotations
 
+import functools
 import os
+import threading
 import time
 import weakref
 from dataclasses import dataclass, field
@@ -18,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from . import layout, modes
-from .errors import VkvolError
+from .diagnostics import check_extent
+from .errors import DeviceError, VkvolError
 from .passes import Pass, VolumeFacts, fill_volume, pack_frame
 from .scene import Camera
 from .settings import Environment, RenderSettings
@@ -38,6 +41,7 @@ class _GpuVolume:
     def __init__(self, renderer: "Renderer", volume: Volume, precision: str):
         from . import gpu
         ctx = renderer.ctx
+        check_extent(volume)  # a box without thickness shows nothing: refuse it in words
         gpu.check_extent_3d(ctx, volume.dims)
         upload = Upload.choose(volume.data, precision)
         need = volume.data.size * {"r16": 2, "r16f": 2, "r32f": 4}[upload.fmt]
@@ -113,6 +117,51 @@ def pipeline_cache_dir() -> Path | None:
     return Path(base) / "vkvol"
 
 
+def _serialized(method=None, *, needs_open: bool = True):
+    """Run a public :class:`Renderer` method under the renderer's lock, one call at a time, and
+    give Vulkan errors one line (a :class:`DeviceError`); when the device is lost, the renderer
+    closes (everything on the device is gone) and says so."""
+    if method is None:
+        return functools.partial(_serialized, needs_open=needs_open)
+
+    @functools.wraps(method)
+    def serialized(self, *args, **kwargs):
+        with self._lock:
+            self._free_pending()
+            if needs_open and self.ctx.closed:
+                raise VkvolError("this Renderer " + ("closed when its Vulkan device was lost" if self.ctx.lost
+                                                     else "is closed") + "; create a new one")
+            try:
+                return method(self, *args, **kwargs)
+            except self._gpu.VulkanError as exc:
+                error = self._gpu.vulkan_error(self.ctx, exc)
+            except DeviceError as exc:
+                if not self.ctx.lost:
+                    raise
+                error = exc
+            if self.ctx.lost and not self.ctx.closed:
+                try:
+                    self._close()
+                except Exception:
+                    pass  # the loss is the error to report
+                error = DeviceError(f"{error}: this Renderer has closed; try again with a new one "
+                                    "(with a smaller image or volume if it recurs)")
+            raise error from None
+    return serialized
+
+
+def _free_volume(lock, pending: list, gv: "_GpuVolume") -> None:
+    """A Volume's finalizer: free its GPU images now, or, while another thread is inside the
+    renderer (the finalizer runs in whichever thread collects the Volume), at its next call."""
+    if lock.acquire(blocking=False):
+        try:
+            gv.destroy()
+        finally:
+            lock.release()
+    else:
+        pending.append(gv)
+
+
 def default_camera(volume: Volume, **kwargs) -> Camera:
     """The orbit camera that frames the volume's bounding sphere."""
     radius = 0.5 * float(np.linalg.norm(volume.world_max - volume.world_min))
@@ -139,16 +188,36 @@ class Renderer:
     Compiled pipelines persist in a VkPipelineCache file (see :func:`pipeline_cache_dir`;
     ``VKVOL_PIPELINE_CACHE=0`` turns it off), written by :meth:`close`.
     Use as a context manager, or call :meth:`close`.
+
+    **Threads.** A Renderer may be shared between threads: its public methods (:meth:`render`,
+    :meth:`upload`, :meth:`release`, :meth:`sample_gradients`, :meth:`fetch_probe`,
+    :meth:`memory_bytes`, :meth:`precompute_ms`, :meth:`live_counts`, :meth:`close`) hold one
+    lock for the whole call, so calls from several threads run one after another, never
+    interleaved (one queue, one command buffer). For renders that run at the same time, give
+    each thread a Renderer of its own: renderers share nothing.
+
+    **Faults.** Errors of the device are :class:`~vkvol.errors.DeviceError` with one line.
+    Running out of device memory (uploading a volume, making an output image, computing
+    gradients) frees whatever the failed call allocated and leaves the renderer usable: what it
+    held before is still resident, and the next call may try again (with a smaller image or
+    volume). A lost device cannot be recovered: the renderer frees everything and closes, and
+    every later call but :meth:`close`, :meth:`release` and :meth:`live_counts` raises
+    :class:`~vkvol.errors.VkvolError`; create a new Renderer.
     """
 
     def __init__(self, validation: bool | None = None, device: str | None = None,
                  workgroup: tuple[int, int] = (8, 8), precision: str = "auto"):
         from . import gpu  # loaded here so ``import vkvol`` needs no libvulkan
         self._gpu = gpu
+        self._lock = threading.RLock()  # see "Threads" above; reentrant: render() calls upload()
+        self._pending: list[_GpuVolume] = []  # volumes collected while another thread held the lock
         self.ctx = gpu.Context(validation=validation, device=device)
         try:
             self._create(workgroup, precision)
-        except Exception:
+        except gpu.VulkanError as exc:
+            self.ctx.close()
+            raise gpu.vulkan_error(self.ctx, exc) from None
+        except BaseException:
             self.ctx.close()
             raise
 
@@ -213,6 +282,11 @@ class Renderer:
 
     # -- resources ------------------------------------------------------------------------------
 
+    def _free_pending(self) -> None:
+        while self._pending:
+            self._pending.pop().destroy()
+
+    @_serialized
     def upload(self, volume: Volume) -> _GpuVolume:
         """Make ``volume`` resident (done by :meth:`render` on first use)."""
         if not isinstance(volume, Volume):
@@ -221,9 +295,10 @@ class Renderer:
         if gv is None:
             gv = _GpuVolume(self, volume, self.precision)
             self._volumes[volume] = gv
-            weakref.finalize(volume, gv.destroy)
+            weakref.finalize(volume, _free_volume, self._lock, self._pending, gv)
         return gv
 
+    @_serialized(needs_open=False)
     def release(self, volume: Volume) -> None:
         """Free a volume's GPU images now rather than when the Volume is garbage-collected."""
         gv = self._volumes.pop(volume, None)
@@ -235,11 +310,16 @@ class Renderer:
         cur = self._outputs.get(name)
         if cur is not None and cur[0].extent[:2] == size:
             return cur
-        if cur is not None:
+        if cur is not None:  # out of the table first: never handed out destroyed if what follows fails
+            del self._outputs[name]
             cur[0].destroy()
             cur[1].destroy()
         img = gpu.Image(self.ctx, (size[0], size[1], 1), "rgba32f", gpu.STORAGE)
-        buf = gpu.Buffer(self.ctx, size[0] * size[1] * 16, gpu.buffer_usage("readback"))
+        try:
+            buf = gpu.Buffer(self.ctx, size[0] * size[1] * 16, gpu.buffer_usage("readback"))
+        except BaseException:
+            img.destroy()
+            raise
         self._outputs[name] = (img, buf)
         return img, buf
 
@@ -248,6 +328,7 @@ class Renderer:
     def _run_tf(self, p: Pass, gv: _GpuVolume) -> dict:
         raw = p.args["rows"].tobytes()
         if raw != self._tf_bytes:  # re-upload only when the TF changed
+            self._tf_bytes = b""  # unknown until the upload succeeds
             self.tf_image.upload(self.submitter, [p.args["rows"]])
             self._tf_bytes = raw
         return {"tf": self.tf_image}
@@ -258,6 +339,7 @@ class Renderer:
                                               self._gpu.SAMPLED)
         raw = p.args["table"].tobytes()
         if raw != self._tf2d_bytes:  # re-upload only when the table changed
+            self._tf2d_bytes = b""
             self.tf2d_image.upload(self.submitter, [p.args["table"]])
             self._tf2d_bytes = raw
         return {"tf2d": self.tf2d_image}
@@ -316,10 +398,11 @@ class Renderer:
         if key == self._bricks_key:
             return {"bricks": self.bricks}
         values = brick_values(gv.brick_ranges, a["u_scale"], a["u_offset"], a["margin"], a["alpha"], a["iso_u"])
-        if self.bricks.size < values.nbytes:
+        self._bricks_key = None  # until the buffer holds this key's values
+        if self.bricks.size < values.nbytes:  # the new buffer first: self.bricks is never a destroyed one
+            bricks = self._gpu.Buffer(self.ctx, values.nbytes, self._gpu.buffer_usage("storage"), location="device")
             self.bricks.destroy()
-            self.bricks = self._gpu.Buffer(self.ctx, values.nbytes, self._gpu.buffer_usage("storage"),
-                                           location="device")
+            self.bricks = bricks
         self.bricks.upload(self.submitter, values.tobytes())
         self._bricks_key = key
         return {"bricks": self.bricks}
@@ -346,9 +429,16 @@ class Renderer:
             return np.concatenate([faces, np.ones(faces.shape[:-1] + (1,), faces.dtype)], axis=-1)
 
         irr_img = gpu.Image(self.ctx, (32, 32, 1), "rgba32f", gpu.SAMPLED, view="cube")
-        irr_img.upload(self.submitter, [rgba(irr.faces)])
-        refl_img = gpu.Image(self.ctx, (n, n, 1), "rgba32f", gpu.SAMPLED, view="cube", mips=len(mips))
-        refl_img.upload(self.submitter, [rgba(m.faces) for m in mips])
+        refl_img = None
+        try:
+            irr_img.upload(self.submitter, [rgba(irr.faces)])
+            refl_img = gpu.Image(self.ctx, (n, n, 1), "rgba32f", gpu.SAMPLED, view="cube", mips=len(mips))
+            refl_img.upload(self.submitter, [rgba(m.faces) for m in mips])
+        except BaseException:
+            irr_img.destroy()
+            if refl_img is not None:
+                refl_img.destroy()
+            raise
         self._envs[key] = (weakref.ref(env.cube), irr_img, refl_img)
         return irr_img, refl_img
 
@@ -371,6 +461,7 @@ class Renderer:
 
     # -- rendering ------------------------------------------------------------------------------
 
+    @_serialized
     def render(self, volume: Volume, camera: Camera | None = None, settings: RenderSettings | None = None,
                size=None, **options) -> RenderResult:
         """Render ``volume`` and return a :class:`RenderResult`.
@@ -436,6 +527,7 @@ class Renderer:
             options["size"] = size
         return RenderSettings.build(settings, **options) if options or settings is None else settings
 
+    @_serialized
     def sample_gradients(self, volume: Volume, points, gradient: str = "central", *, h: float = 1.0,
                          value_range=None, tf=None, gradient_of: str = "value") -> tuple[np.ndarray, np.ndarray]:
         """Evaluate a gradient estimator of the ray caster at world points (the gradient oracle).
@@ -479,6 +571,7 @@ class Renderer:
             grad = grad / (min(gv.facts.spacing) * a)  # u per min-spacing length -> data value per world unit
         return grad, out[:, 3]
 
+    @_serialized
     def fetch_probe(self, fmt: str = "r32f", size: int = 128, grid: tuple[int, int] = (256, 256),
                     fetches: int = 256, repeat: int = 3) -> dict:
         """Raw trilinear-fetch throughput of this device: ``grid`` invocations each make
@@ -518,6 +611,7 @@ class Renderer:
 
     # -- facts and teardown ---------------------------------------------------------------------
 
+    @_serialized
     def memory_bytes(self, volume: Volume) -> dict[str, int]:
         """Device memory of the volume's resources and of the current outputs, in bytes."""
         out = dict(self.upload(volume).memory_bytes())
@@ -526,19 +620,34 @@ class Renderer:
             out[f"output_{name}"] = img.memory_bytes
         return out
 
+    @_serialized
     def precompute_ms(self, volume: Volume) -> dict[str, float]:
         return dict(self.upload(volume).precompute_ms)
 
+    @_serialized(needs_open=False)
     def live_counts(self) -> dict[str, int]:
         return self.ctx.live_counts()
 
     def close(self) -> None:
         """Destroy every GPU object; the renderer is unusable afterwards. Idempotent."""
+        lock = getattr(self, "_lock", None)
+        if lock is None:  # __init__ failed before anything existed
+            return
+        with lock:
+            self._close()
+
+    def _close(self) -> None:
         ctx = getattr(self, "ctx", None)
         if ctx is None or ctx.closed:
             return
-        ctx.wait_idle()
-        self.pipeline_cache.save()
+        self._pending.clear()  # ctx.close() destroys what they hold
+        try:
+            ctx.wait_idle()
+        except DeviceError:
+            if not ctx.lost:
+                raise
+        if not ctx.lost:  # a lost device's cache holds nothing worth keeping
+            self.pipeline_cache.save()
         for gv in list(self._volumes.values()):
             gv.destroy()
         self._volumes = weakref.WeakKeyDictionary()

@@ -6,7 +6,7 @@ import numpy as np
 import vulkan as vk
 
 from ..errors import DeviceError
-from .context import Context, Resource
+from .context import Context, Resource, vulkan_error
 
 # A generous bound: a 4096^2 frame of a big volume on lavapipe takes minutes, not hours.
 FENCE_TIMEOUT_NS = 600 * 10**9
@@ -43,15 +43,18 @@ class Submitter(Resource):
         info = vk.VkSubmitInfo(commandBufferCount=1, pCommandBuffers=cmds)
         infos = [info]
         fences = [self.fence]
-        vk.vkQueueSubmit(self.ctx.queue, 1, infos, self.fence)
+        try:
+            self.ctx.faults.hit("submit")
+            vk.vkQueueSubmit(self.ctx.queue, 1, infos, self.fence)
+        except vk.VkError as exc:  # out of memory (nothing was submitted) or a lost device
+            raise vulkan_error(self.ctx, exc) from None
         try:
             vk.vkWaitForFences(self.ctx.device, 1, fences, vk.VK_TRUE, FENCE_TIMEOUT_NS)
         except vk.VkTimeout:
             raise DeviceError("the GPU did not finish within 10 minutes; use a smaller image, "
                               "a larger --step or a smaller volume") from None
-        except vk.VkErrorDeviceLost:
-            raise DeviceError("the Vulkan device was lost while rendering (driver crash or "
-                              "timeout); try a smaller image or volume") from None
+        except vk.VkError as exc:  # a lost device (marked by vulkan_error), or out of memory
+            raise vulkan_error(self.ctx, exc) from None
         vk.vkResetFences(self.ctx.device, 1, fences)
         self.ctx.check()
 

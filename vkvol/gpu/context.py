@@ -25,6 +25,10 @@ except OSError as exc:  # pragma: no cover - depends on the machine
 else:
     _IMPORT_ERROR = ""
 
+# The base class of the binding's exceptions for error results (VK_ERROR_*), for owners outside
+# gpu/ that turn them into one line with vulkan_error().
+VulkanError = vk.VkError if vk is not None else ()
+
 NO_DRIVER = ("no Vulkan loader found (libvulkan.so.1); on Debian install libvulkan1 and "
              "mesa-vulkan-drivers (CPU rendering with lavapipe)")
 VALIDATION_LAYER = "VK_LAYER_KHRONOS_validation"
@@ -36,6 +40,81 @@ _DEVICE_TYPE_RANK = {  # lower is preferred when VKVOL_DEVICE is not set
 def _require_vulkan():
     if vk is None:
         raise DeviceError(NO_DRIVER)
+
+
+# The binding keeps one Python debug callback for the whole process (a module global it sets when a
+# messenger is created), so with two contexts the second would receive the first's messages. Every
+# context's messenger calls _route_message instead, with the context's key as pUserData.
+_MESSAGE_TARGETS: "weakref.WeakValueDictionary[int, Context]" = weakref.WeakValueDictionary()
+_MESSAGE_KEYS = itertools.count(1)
+
+
+def _route_message(severity, types, data, user_data):
+    ctx = _MESSAGE_TARGETS.get(int(vk.ffi.cast("uintptr_t", user_data)))
+    if ctx is not None:
+        ctx._on_message(severity, types, data, user_data)
+    return vk.VK_FALSE  # the binding needs an int; VK_FALSE: do not abort the call
+
+
+class Faults:
+    """Fault injection for tests: make a later device-memory allocation fail as out of device
+    memory, or a later queue submission report a lost device, the way a driver would (the
+    binding's ``VkErrorOutOfDeviceMemory`` / ``VkErrorDeviceLost``, raised where the real call
+    would return it). Each armed fault fires once.
+
+    ``ctx.faults.arm("alloc", n)`` fails the n-th ``vkAllocateMemory`` from now (1: the next);
+    ``arm("submit", n)`` the n-th ``vkQueueSubmit``. ``counts[event]`` says how many of each have
+    happened on this context. The ``VKVOL_FAULT`` environment variable arms faults when a context
+    is created, counted from its creation: ``VKVOL_FAULT=alloc:12`` or ``submit:3`` (commas
+    separate several), so a test can fault a ``vkvol`` subprocess.
+    """
+
+    EVENTS = ("alloc", "submit")
+
+    def __init__(self, spec: str = ""):
+        self.counts: Counter = Counter()
+        self._at: dict[str, int] = {}
+        for part in filter(None, (p.strip() for p in spec.split(","))):
+            event, _, nth = part.partition(":")
+            try:
+                self.arm(event, int(nth))
+            except ValueError:
+                raise DeviceError(f"VKVOL_FAULT={spec!r}: expected EVENT:N with EVENT one of "
+                                  f"{', '.join(self.EVENTS)} and N a positive integer") from None
+
+    def arm(self, event: str, nth: int = 1) -> None:
+        if event not in self.EVENTS or nth < 1:
+            raise ValueError(f"fault event must be one of {self.EVENTS} and nth >= 1")
+        self._at[event] = self.counts[event] + nth
+
+    def disarm(self) -> None:
+        self._at.clear()
+
+    @property
+    def armed(self) -> bool:
+        return bool(self._at)
+
+    def hit(self, event: str) -> None:
+        """Count one ``event``; raise the binding's error when an armed fault is due."""
+        self.counts[event] += 1
+        if self._at.get(event) == self.counts[event]:
+            del self._at[event]
+            raise vk.VkErrorOutOfDeviceMemory() if event == "alloc" else vk.VkErrorDeviceLost()
+
+
+def vulkan_error(ctx: "Context | None", exc: BaseException) -> DeviceError:
+    """The one-line DeviceError for an error result the binding raised (a :data:`VulkanError`);
+    a lost device marks ``ctx.lost``."""
+    name = type(exc).__name__
+    where = f" on {ctx.device_name}" if ctx is not None and getattr(ctx, "device_name", None) else ""
+    if isinstance(exc, vk.VkErrorDeviceLost):
+        if ctx is not None:
+            ctx.lost = True
+        return DeviceError(f"the Vulkan device{where} was lost (a driver crash or reset)")
+    if isinstance(exc, (vk.VkErrorOutOfDeviceMemory, vk.VkErrorOutOfHostMemory)):
+        return DeviceError(f"out of {'device' if isinstance(exc, vk.VkErrorOutOfDeviceMemory) else 'host'} "
+                           f"memory{where}; use a smaller volume or image")
+    return DeviceError(f"Vulkan call failed{where}: {name.removeprefix('Vk')}")
 
 
 def _device_type_name(t: int) -> str:
@@ -102,6 +181,8 @@ class Context:
             validation = os.environ.get("VKVOL_VALIDATION", "") not in ("", "0")
         self.validation = bool(validation)
         self.closed = False
+        # Set when the driver reports VK_ERROR_DEVICE_LOST: nothing but destruction works then.
+        self.lost = False
         self.messages: list[tuple[str, str]] = []  # (severity, text) from the validation layer
         self._registry: "weakref.WeakValueDictionary[int, Resource]" = weakref.WeakValueDictionary()
         self._uids = itertools.count()
@@ -109,6 +190,7 @@ class Context:
         self.instance = None
         self.device = None
         self._messenger = None
+        self.faults = Faults(os.environ.get("VKVOL_FAULT", ""))
         try:
             self._create_instance()
             self._pick_physical_device(device if device is not None else os.environ.get("VKVOL_DEVICE"))
@@ -142,14 +224,17 @@ class Context:
             raise DeviceError("no Vulkan driver found; on Debian install mesa-vulkan-drivers "
                               "(lavapipe renders on the CPU)") from None
         if self.validation:
-            self._callback = self._on_message  # kept alive: the driver calls it for our lifetime
+            self._message_key = next(_MESSAGE_KEYS)
+            _MESSAGE_TARGETS[self._message_key] = self
+            self._user_data = vk.ffi.cast("void *", self._message_key)  # kept for our lifetime
             severity = (vk.VK_DEBUG_UTILS_MESSAGE_SEVERITY_WARNING_BIT_EXT
                         | vk.VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT)
             types = (vk.VK_DEBUG_UTILS_MESSAGE_TYPE_GENERAL_BIT_EXT
                      | vk.VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT
                      | vk.VK_DEBUG_UTILS_MESSAGE_TYPE_PERFORMANCE_BIT_EXT)
             minfo = vk.VkDebugUtilsMessengerCreateInfoEXT(messageSeverity=severity, messageType=types,
-                                                          pfnUserCallback=self._callback)
+                                                          pfnUserCallback=_route_message,
+                                                          pUserData=self._user_data)
             create = vk.vkGetInstanceProcAddr(self.instance, "vkCreateDebugUtilsMessengerEXT")
             self._destroy_messenger = vk.vkGetInstanceProcAddr(self.instance,
                                                                "vkDestroyDebugUtilsMessengerEXT")
@@ -159,7 +244,6 @@ class Context:
         text = vk.ffi.string(data.pMessage).decode("utf-8", "replace")
         level = "error" if severity & vk.VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT else "warning"
         self.messages.append((level, text))
-        return vk.VK_FALSE  # the binding needs an int; VK_FALSE: do not abort the call
 
     def _pick_physical_device(self, wanted):
         try:
@@ -281,6 +365,11 @@ class Context:
                  if mp.memoryHeaps[i].flags & vk.VK_MEMORY_HEAP_DEVICE_LOCAL_BIT]
         return int(max(sizes or [mp.memoryHeaps[0].size]))
 
+    def memory_type_heap_bytes(self, index: int) -> int:
+        """Size of the heap memory type ``index`` allocates from."""
+        mp = self.memory_properties
+        return int(mp.memoryHeaps[mp.memoryTypes[index].heapIndex].size)
+
     def memory_type(self, type_bits: int, wanted: int, fallback: int = 0) -> int:
         """Index of a memory type allowed by ``type_bits`` with the ``wanted`` property flags."""
         mp = self.memory_properties
@@ -321,8 +410,11 @@ class Context:
                               + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""))
 
     def wait_idle(self) -> None:
-        if self.device is not None:
-            vk.vkDeviceWaitIdle(self.device)
+        if self.device is not None and not self.lost:
+            try:
+                vk.vkDeviceWaitIdle(self.device)
+            except vk.VkError as exc:
+                raise vulkan_error(self, exc) from None
 
     # -- teardown -------------------------------------------------------------------------------
 
@@ -332,7 +424,11 @@ class Context:
             return
         self.closed = True
         if self.device is not None:
-            vk.vkDeviceWaitIdle(self.device)
+            try:
+                if not self.lost:
+                    vk.vkDeviceWaitIdle(self.device)
+            except vk.VkError:  # a lost device: destroying is all that is left to do
+                self.lost = True
             for key in sorted(self._registry.keys(), reverse=True):
                 res = self._registry.get(key)
                 if res is not None:

@@ -62,6 +62,14 @@ class Image(Resource):
         self.layout = vk.VK_IMAGE_LAYOUT_UNDEFINED
         w, h, d = self.extent
         self.is_3d = view == "3d"
+        # The texels alone beyond the heap: refuse before vkCreateImage warns of a resource beyond
+        # the format's limits and the allocation fails.
+        texels = self.texel_bytes * w * h * (d if self.is_3d else 1) * self.layers
+        heap = ctx.device_local_heap_bytes()
+        if texels > heap:
+            raise DeviceError(f"out of memory on {ctx.device_name}: a {w}x{h}x{d} {fmt} image needs "
+                              f"{texels / 2**20:.0f} MiB, more than its whole {heap / 2**20:.0f} MiB heap; "
+                              "use a smaller volume or image")
         image_type = vk.VK_IMAGE_TYPE_3D if self.is_3d else vk.VK_IMAGE_TYPE_2D
         info = vk.VkImageCreateInfo(
             flags=vk.VK_IMAGE_CREATE_CUBE_COMPATIBLE_BIT if cube else 0,
@@ -117,7 +125,9 @@ class Image(Resource):
                 off += a.nbytes
             with submitter.record() as cmd:
                 # host write -> transfer read is ordered by the submission itself;
-                # undefined -> transfer-dst before the copy.
+                # undefined -> transfer-dst before the copy. Every texel is rewritten, so the old
+                # contents do not matter, nor the layout a failed submission left unknown.
+                self.layout = vk.VK_IMAGE_LAYOUT_UNDEFINED
                 self.transition(cmd, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0,
                                 vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT,
                                 vk.VK_PIPELINE_STAGE_TRANSFER_BIT)

@@ -22,12 +22,19 @@ DEVICE = vk.VK_MEMORY_PROPERTY_DEVICE_LOCAL_BIT
 def allocate(ctx: Context, requirements, wanted: int, fallback: int = 0):
     """Allocate memory for ``requirements``; out-of-memory becomes a DeviceError saying so."""
     index = ctx.memory_type(requirements.memoryTypeBits, wanted, fallback)
-    info = vk.VkMemoryAllocateInfo(allocationSize=requirements.size, memoryTypeIndex=index)
+    size = int(requirements.size)
+    heap = ctx.memory_type_heap_bytes(index)
+    if size > heap:  # asking anyway is invalid usage (VUID-vkAllocateMemory-pAllocateInfo-01713)
+        raise DeviceError(f"out of memory on {ctx.device_name}: {size / 2**20:.1f} MiB asked for, more "
+                          f"than its whole {heap / 2**20:.0f} MiB heap; use a smaller volume or image")
+    info = vk.VkMemoryAllocateInfo(allocationSize=size, memoryTypeIndex=index)
     try:
+        ctx.faults.hit("alloc")
         return vk.vkAllocateMemory(ctx.device, info, None)
     except (vk.VkErrorOutOfDeviceMemory, vk.VkErrorOutOfHostMemory):
-        raise DeviceError(f"out of memory on {ctx.device_name} allocating "
-                          f"{requirements.size / 2**20:.1f} MiB; use a smaller volume or image") from None
+        amount = f"{size / 2**20:.1f} MiB" if size >= 2**20 else f"{-(-size // 1024)} KiB"
+        raise DeviceError(f"out of memory on {ctx.device_name} allocating {amount}; "
+                          "use a smaller volume or image") from None
 
 
 class Buffer(Resource):
