@@ -8,8 +8,9 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from vkvol import cli
-from vkvol.bench import PROBE_FORMATS, QUICK, SCHEMA, angular_error_deg, image_error, parse_scenes, theoretical_fetches
+from vkvol import bench, cli
+from vkvol.bench import (PROBE_FORMATS, QUICK, SCHEMA, angular_error_deg, image_error, parse_scenes, run_benchmark,
+                         theoretical_fetches)
 from vkvol.bench_plot import draw_label, label_height, sheet_size
 from vkvol.modes import GRADIENTS as GRADIENT_MODES
 
@@ -23,13 +24,30 @@ ROW_KEYS = {"scene", "mode", "gpu_ms", "wall_ms", "counters", "samples_per_secon
 
 
 @pytest.fixture(scope="module")
-def quick(tmp_path_factory):
-    """One ``vkvol bench --quick --validate`` run into a temporary folder: (report, folder)."""
+def quick_run(tmp_path_factory):
+    """One ``vkvol bench --quick --validate`` run into a temporary folder: (report, folder,
+    frames), the frames being the images the run measured (``{scene: {"reference": rgba, mode:
+    rgba}}``), taken from ``run_benchmark`` on their way to the contact sheet."""
     out = tmp_path_factory.mktemp("bench")
-    rc = cli.main(["bench", "--quick", "--validate", "--json", str(out / "b.json"),
-                   "--markdown", str(out / "b.md"), "--sheet", str(out / "sheet.png")])
+    seen = {}
+
+    def spy(*args, **kwargs):
+        report, frames = run_benchmark(*args, **kwargs)
+        seen["frames"] = frames
+        return report, frames
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(bench, "run_benchmark", spy)
+        rc = cli.main(["bench", "--quick", "--validate", "--json", str(out / "b.json"),
+                       "--markdown", str(out / "b.md"), "--sheet", str(out / "sheet.png")])
     assert rc == 0
-    return json.loads((out / "b.json").read_text()), out
+    return json.loads((out / "b.json").read_text()), out, seen["frames"]
+
+
+@pytest.fixture(scope="module")
+def quick(quick_run):
+    """The quick run's (report, folder)."""
+    return quick_run[:2]
 
 
 def _rows(report, scene=None):
@@ -106,12 +124,33 @@ def test_accuracy_figures(quick):
     assert report["scenes"]["head"]["reference"]["angular_error_deg"] is None
     for (scene, mode), row in rows.items():
         acc = row["accuracy"]
-        assert 0 <= acc["image_rmse"] < 1 and acc["image_psnr_db"] > 0, (scene, mode)
+        assert acc["image_rmse"] > 0 and acc["image_psnr_db"] == pytest.approx(-20 * np.log10(acc["image_rmse"]))
         no_normal = mode == "none" or mode.startswith("directional") or scene == "head"
         assert (acc["angular_error_deg"] is None) == no_normal, (scene, mode)
         assert bool(acc["angular_error_null_reason"]) == no_normal, (scene, mode)
     assert "directional" in rows["sphere", "directional-central"]["accuracy"]["angular_error_null_reason"]
     assert "analytic" in rows["head", "central"]["accuracy"]["angular_error_null_reason"]
+
+
+def test_image_error_is_the_rmse_of_the_measured_frames(quick_run):
+    """Each row's image RMSE is, recomputed here in numpy from the frames the run measured, the
+    root mean square over pixels and R, G, B of the difference between the mode's frame and its
+    scene's reference, both premultiplied linear RGB over black clipped to [0, 1] (alpha left
+    out); PSNR is 20 log10(1 / RMSE). To 1e-9 relative, every scene and mode. The reference at a
+    quarter of the step with central4 gradients differs from every mode's frame, and central4 at
+    the mode's step is closer to it than the unshaded mode none on the analytic phantoms."""
+    report, _, frames = quick_run
+    rows = _rows(report)
+    for (scene, mode), row in rows.items():
+        ref = np.clip(np.nan_to_num(frames[scene]["reference"][..., :3].astype(np.float64)), 0, 1)
+        img = np.clip(np.nan_to_num(frames[scene][mode][..., :3].astype(np.float64)), 0, 1)
+        rmse = np.sqrt(np.mean((img - ref) ** 2))
+        assert 0 < rmse < 0.5, (scene, mode)
+        acc = row["accuracy"]
+        assert acc["image_rmse"] == pytest.approx(rmse, rel=1e-9), (scene, mode)
+        assert acc["image_psnr_db"] == pytest.approx(20 * np.log10(1 / rmse), rel=1e-9), (scene, mode)
+    for scene in ("sphere", "marschner-lobb"):
+        assert rows[scene, "central4"]["accuracy"]["image_rmse"] < rows[scene, "none"]["accuracy"]["image_rmse"]
 
 
 def test_memory_and_precompute(quick):

@@ -83,10 +83,17 @@ def test_exr_with_aovs_and_npy_input(tmp_path):
 
 
 def test_info_lists_device_and_limits():
+    """``vkvol info`` names the device vkvol renders on: its ``device:`` line holds the name and
+    type that ``vkvol.gpu.Context()`` reports (the same VKVOL_DEVICE choice), and its limit lines
+    the context's numbers."""
+    from vkvol.gpu import Context
+    with Context() as ctx:
+        name, kind, dim3d = ctx.device_name, ctx.device_type, ctx.max_image_dimension_3d
     proc = run("info")
     assert proc.returncode == 0, proc.stderr
-    assert "llvmpipe" in proc.stdout or "device:" in proc.stdout
-    assert "max 3D image" in proc.stdout and "vkvol:" in proc.stdout
+    lines = {line.split(":", 1)[0]: line.split(":", 1)[1].strip() for line in proc.stdout.splitlines() if ":" in line}
+    assert name and lines["device"] == f"{name} ({kind})"
+    assert lines["max 3D image"] == f"{dim3d} per axis" and "vkvol" in lines
 
 
 def _npy(tmp_path, arr, name="v.npy"):
@@ -102,7 +109,7 @@ BAD_CASES = {
                       ("dtype",)),
     "NaN values": (lambda t: ["render", _npy(t, np.full((4, 4, 4), np.nan, np.float32)), "-o", t / "o.png"],
                    ("NaN",)),
-    "too large for the device": (lambda t: ["render", _npy(t, np.zeros((1, 1, 5000), np.float32)), "-o",
+    "too large for the device": (lambda t: ["render", _npy(t, np.arange(20000, dtype=np.float32).reshape(2, 2, 5000)), "-o",
                                             t / "o.png"], ("maximum 3D image size",)),
     "zero size": (lambda t: ["render", "phantom:sphere:8", "--size", "0x10", "-o", t / "o.png"], ("size",)),
     "negative step": (lambda t: ["render", "phantom:sphere:8", "--step", "-1", "-o", t / "o.png"], ("step",)),

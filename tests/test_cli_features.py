@@ -64,15 +64,47 @@ def has_module(name: str) -> bool:
 
 # -- python -m vkvol, --help -----------------------------------------------------------------
 
-def test_python_m_vkvol_is_the_cli():
+def test_python_m_vkvol_is_the_cli(capsys):
     """``python -m vkvol --version`` prints the package version, and ``python -m vkvol --help``
     prints what ``vkvol.cli.main`` prints."""
     proc = ok(run("--version"))
     assert proc.stdout.strip() == f"vkvol {vkvol.__version__}"
-    console = Path(sys.executable).with_name("vkvol")
-    if console.exists():
-        assert ok(run("--help")).stdout == subprocess.run([console, "--help"], capture_output=True,
-                                                          text=True, timeout=60).stdout
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--help"])
+    assert exc.value.code == 0
+    assert ok(run("--help")).stdout == capsys.readouterr().out
+
+
+def _installed_console_script():
+    """The ``vkvol`` script of the vkvol installed in this interpreter: (installed?, path or None).
+
+    An installation (a ``.dist-info`` with a RECORD, as pip writes for normal and editable
+    installs) lists the scripts it made; a source tree on ``sys.path`` (its ``.egg-info``, or
+    nothing) is no installation and has no script."""
+    from importlib import metadata
+    installed = False
+    for dist in metadata.distributions(name="vkvol"):
+        if dist.read_text("RECORD") is None:
+            continue
+        installed = True
+        for f in dist.files or ():
+            if f.name in ("vkvol", "vkvol.exe") and f.parent.name in ("bin", "Scripts"):
+                return True, Path(f.locate()).resolve()
+    return installed, None
+
+
+def test_console_script_is_the_cli():
+    """The installed ``vkvol`` command prints what ``python -m vkvol`` prints for --help. Skipped
+    (saying so) only where vkvol is imported from a source tree without being installed in this
+    interpreter; an installation without its script, or whose script is gone, fails."""
+    installed, script = _installed_console_script()
+    if not installed:
+        pytest.skip("vkvol is not installed in this interpreter (imported from a source tree), so there is "
+                    "no vkvol console script to compare; pip install -e . makes one")
+    assert script is not None, "vkvol is installed but records no vkvol console script ([project.scripts])"
+    assert script.is_file(), f"the installation records the console script {script}, which is missing; reinstall"
+    assert ok(run("--help")).stdout == subprocess.run([script, "--help"], capture_output=True,
+                                                      text=True, timeout=60).stdout
 
 
 @pytest.mark.parametrize("command, words", [

@@ -1,7 +1,9 @@
 """Tests for vkvol.imageio: formats, compositing, AOV channels, metadata and atomic writes."""
 
 import os
+import struct
 import sys
+import zlib
 
 import numpy as np
 import OpenImageIO as oiio
@@ -152,14 +154,67 @@ def test_exr_alpha_aov_is_the_alpha_channel(tmp_path):
         write_image(tmp_path / "b.exr", rgba, aov={"A": np.zeros((6, 9))})
 
 
-def test_encode_png_matches_written_file(tmp_path):
-    """encode_png returns the bytes write_image puts in a .png (PNG signature, same pixels)."""
-    rgba = _premultiplied()
-    data = encode_png(rgba, background=(0.1, 0.2, 0.3))
+def _decode_png(data: bytes) -> np.ndarray:
+    """A minimal PNG decoder, independent of OpenImageIO: 8-bit RGB, not interlaced, every chunk's
+    CRC checked, the five scanline filters undone. Returns the (h, w, 3) uint8 codes."""
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
-    (tmp_path / "mem.png").write_bytes(data)
-    write_image(tmp_path / "file.png", rgba, background=(0.1, 0.2, 0.3))
-    np.testing.assert_array_equal(read_image(tmp_path / "mem.png"), read_image(tmp_path / "file.png"))
+    pos, chunks = 8, []
+    while pos < len(data):
+        length = struct.unpack(">I", data[pos:pos + 4])[0]
+        kind, body = data[pos + 4:pos + 8], data[pos + 8:pos + 8 + length]
+        assert struct.unpack(">I", data[pos + 8 + length:pos + 12 + length])[0] == zlib.crc32(kind + body), kind
+        chunks.append((kind, body))
+        pos += 12 + length
+    assert chunks[0][0] == b"IHDR" and chunks[-1][0] == b"IEND"
+    w, h, depth, color, _, _, interlace = struct.unpack(">IIBBBBB", chunks[0][1])
+    assert (depth, color, interlace) == (8, 2, 0), "8-bit RGB, not interlaced"
+    raw = zlib.decompress(b"".join(body for kind, body in chunks if kind == b"IDAT"))
+    stride, bpp = 3 * w, 3
+    rows, prev = [], np.zeros(stride, np.int64)
+    for y in range(h):
+        line = raw[y * (stride + 1):(y + 1) * (stride + 1)]
+        kind, cur = line[0], np.frombuffer(line[1:], np.uint8).astype(np.int64)
+        out = np.zeros(stride, np.int64)
+        for i in range(stride):
+            a = out[i - bpp] if i >= bpp else 0
+            b, c = prev[i], prev[i - bpp] if i >= bpp else 0
+            if kind == 0:
+                pred = 0
+            elif kind == 1:
+                pred = a
+            elif kind == 2:
+                pred = b
+            elif kind == 3:
+                pred = (a + b) // 2
+            else:
+                assert kind == 4, kind
+                p = a + b - c
+                pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+                pred = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
+            out[i] = (cur[i] + pred) & 0xFF
+        rows.append(out)
+        prev = out
+    return np.stack(rows).reshape(h, w, 3).astype(np.uint8)
+
+
+def test_encode_png_holds_the_srgb_codes_of_the_frame_over_its_background():
+    """encode_png's bytes, decoded without OpenImageIO, are an 8-bit RGB PNG of the frame's size
+    whose codes are round(255 * sRGB(clip(rgb + (1 - a) * bg))) by the standard formula, row 0
+    at the top: exact for every pixel."""
+    rgba = _premultiplied(h=5, w=7)
+    rgba[0, 0] = (2.0, -1.0, 0.5, 1.0)  # clipped to 1 and 0
+    bg = np.array([0.1, 0.2, 0.3])
+    data = encode_png(rgba, background=tuple(bg))
+    lin = np.clip(rgba[:, :, :3].astype(np.float64) + (1 - rgba[:, :, 3:].astype(np.float64)) * bg, 0, 1)
+    srgb = np.where(lin <= 0.0031308, 12.92 * lin, 1.055 * lin ** (1 / 2.4) - 0.055)
+    expected = np.round(srgb * 255).astype(np.uint8)
+    decoded = _decode_png(data)
+    assert decoded.shape == (5, 7, 3)
+    # float32 rounding in the encoder may flip a code that sits within 1e-4 of a half step
+    near_half = np.abs(srgb * 255 - np.floor(srgb * 255) - 0.5) < 1e-4
+    assert np.array_equal(decoded[~near_half], expected[~near_half])
+    assert np.abs(decoded.astype(int) - expected).max() <= 1
+    assert decoded[0, 0].tolist() == [255, 0, round(255 * (1.055 * 0.5 ** (1 / 2.4) - 0.055))]
 
 
 @pytest.mark.parametrize("aov, words", [

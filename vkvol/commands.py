@@ -207,6 +207,24 @@ def open_output(args, frames: int, aov_keys: list[str]):
     return video.open_output(args.output, frames, aov_keys, fps=args.fps, size=args.size)
 
 
+def warn_if_blank(args, settings: RenderSettings, volume: Volume) -> None:
+    """Before rendering: refuse a volume whose box has no thickness, and say on stderr, in one
+    ``vkvol: warning:`` line, why the image will show nothing (the causes joined by ``; ``: the
+    CLI keeps to at most one line on stderr); with --strict that line is the error instead (exit
+    2, nothing written). See :mod:`vkvol.diagnostics`."""
+    from .cli import one_line
+    from .diagnostics import blank_reasons, check_extent
+    from .passes import VolumeFacts
+    from .upload import Upload
+    check_extent(volume)
+    reasons = blank_reasons(settings, VolumeFacts.of(volume, Upload.choose(volume.data, args.precision)))
+    if not reasons:
+        return
+    if args.strict:
+        raise VkvolError(f"{'; '.join(reasons)} (--strict: no image written)")
+    print(f"vkvol: warning: {one_line('; '.join(reasons))}", file=sys.stderr)
+
+
 def _progress(frames: int, setting: bool | None):
     """A tqdm bar over the frames on stderr: shown after a second (``setting`` None), from the
     start (True) or never (False); a single frame has nothing to show progress on."""
@@ -238,6 +256,7 @@ def render_command(args, fields: dict, given: set) -> int:
     output = open_output(args, frames, aov_keys)
     volume = load_volume(args)
     settings = render_settings(args, volume, aov=bool(aov_keys))
+    warn_if_blank(args, settings, volume)
     camera = make_camera(args, volume)
     scene = effective_scene(args, fields)
     azimuth0 = DEFAULT_AZIMUTH if args.azimuth is None else args.azimuth

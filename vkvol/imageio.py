@@ -8,6 +8,11 @@ Conventions:
   over a background colour first. ``.exr`` holds float32 linear RGBA plus optional AOV channels.
 * Writes are atomic, through :mod:`vkvol.atomic` (a temporary beside the target, fsync, rename,
   0666 less the umask).
+* The same pixels and metadata give the same bytes in every format: no write time is stored.
+  OpenImageIO stamps EXR and TIFF files with the current ``DateTime`` unless told otherwise, so
+  that stamp is left out (a caller's own ``DateTime`` in ``metadata`` is written as given). A
+  timestamp would say only when the file was made, which the file system already records; what
+  made the image (the vkvol version and scene) is in its metadata.
 """
 
 from __future__ import annotations
@@ -252,6 +257,9 @@ def write_image(path, rgba, *, background=(0.0, 0.0, 0.0), aov=None, metadata=No
             spec.attribute("oiio:UnassociatedAlpha", 1)
     else:
         spec.attribute("oiio:ColorSpace", _SRGB)
+    # OIIO writes the current time as DateTime unless the attribute is set; an empty one is left
+    # out of the file, so identical frames give identical bytes (see the module docstring).
+    spec.attribute("DateTime", meta.pop("DateTime", ""))
     for key, value in meta.items():
         spec.attribute(key, value)
     _write_atomic(path, spec, np.ascontiguousarray(pixels))
@@ -334,7 +342,7 @@ def read_metadata(path) -> dict[str, str]:
 
     Includes what :func:`write_image` stored from its ``metadata`` argument (TIFF's packed JSON is
     unpacked again) and whatever string attributes the format itself records (``compression``,
-    ``oiio:ColorSpace``, ``DateTime``, ...).
+    ``oiio:ColorSpace``, ...).
 
     Raises
     ------

@@ -182,7 +182,7 @@ def _fill_env(e, env) -> None:
     e["background"] = 1 if env.background else 0
 
 
-def _classify(s: RenderSettings, facts: VolumeFacts, a: float):
+def classify_tables(s: RenderSettings, facts: VolumeFacts, a: float):
     """The TF texture rows, the 2D TF table (or None), the opacity bound over u that decides
     events and empty bricks, the gradient-opacity row's end and the 2D TF's top magnitude."""
     c = s.classification
@@ -226,7 +226,7 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     rmode, g = modes.render_mode(s.mode), modes.gradient(s.gradient)
     lo, hi = s.classification.window(facts.value_range)
     a = 1.0 / (hi - lo)  # u = (v - lo) * a
-    table, tf_rows, table2d, alpha, grad_max, m_max = _classify(s, facts, a)
+    table, tf_rows, table2d, alpha, grad_max, m_max = classify_tables(s, facts, a)
     p = layout.render_params()
     _fill_camera(p["camera"], camera, s.size[0] / s.size[1])
     fill_volume(p["volume"], facts, lo, a)

@@ -261,6 +261,9 @@ RENDER_FIELDS: tuple[Field, ...] = (
           scene=False, group="output"),
     Field("progress", "bool", "turntable progress bar on stderr: always / never (default: once it runs "
           "longer than a second)", off_flag="--no-progress", scene=False, group="output"),
+    Field("strict", "bool", "refuse to write an image that will show nothing (an iso value outside the "
+          "data, a transfer function transparent over it): exit 2 instead of warning", scene=False,
+          group="output"),
     Field("scene", "str", "read settings from a .toml/.json scene file or a vkvol image; flags win",
           metavar="FILE", path=True, scene=False, group="output"),
     Field("save_scene", "str", "write the effective settings to OUT.toml or OUT.json", metavar="OUT",
