@@ -27,6 +27,7 @@ SHARED = ROOT.parent / "shared" / "data"
 
 def main() -> int:
     OUT.mkdir(parents=True, exist_ok=True)
+    tf = vkvol.TransferFunction.preset
     head = vkvol.phantom("head")
     head_cam = default_camera(head, zoom=1.35)
     lights = [vkvol.Light.headlight(), vkvol.Light.fill()]
@@ -34,21 +35,21 @@ def main() -> int:
     ml_cam = default_camera(ml, azimuth=60, elevation=35, zoom=1.25)
     with vkvol.Renderer() as r:
         jobs = {
-            "head.png": lambda: r.render(head, head_cam, vkvol.TransferFunction.preset("default"), (384, 384), lights=lights),
-            "head-mip.png": lambda: r.render(head, head_cam, vkvol.TransferFunction.preset("grayscale"), (256, 256), mode="mip", gradient="none"),
-            "head-sky.png": lambda: r.render(head, head_cam, vkvol.TransferFunction.preset("default"), (256, 256), lights=[],
+            "head.png": lambda: r.render(head, head_cam, tf("default"), (384, 384), lights=lights),
+            "head-mip.png": lambda: r.render(head, head_cam, tf("grayscale"), (256, 256), mode="mip", gradient="none"),
+            "head-sky.png": lambda: r.render(head, head_cam, tf("default"), (256, 256), lights=[],
                                              env=Environment(load_environment("sky", 128))),
-            "ml-studio.png": lambda: r.render(ml, ml_cam, vkvol.TransferFunction.preset("iso-like"), (256, 256), mode="iso", iso=[vkvol.Iso(0.5)],
+            "ml-studio.png": lambda: r.render(ml, ml_cam, tf("iso-like"), (256, 256), mode="iso", iso=[vkvol.Iso(0.5)],
                                               lights=[], env=Environment(load_environment("studio", 128))),
         }
         if (SHARED / "courtyard.exr").exists():
             court = Environment(load_environment(str(SHARED / "courtyard.exr"), 128))
-            jobs["ml-courtyard.png"] = lambda: r.render(ml, ml_cam, vkvol.TransferFunction.preset("iso-like"), (256, 256), mode="iso",
+            jobs["ml-courtyard.png"] = lambda: r.render(ml, ml_cam, tf("iso-like"), (256, 256), mode="iso",
                                                         iso=[vkvol.Iso(0.5)], lights=[vkvol.Light.headlight(0.3)],
                                                         env=court, shading=vkvol.Shading(ks=0.5))
         for mode in GRADIENTS:
             jobs[f"gradient-{mode}.png"] = (lambda m=mode: r.render(
-                ml, ml_cam, "iso-like", (160, 160), mode="iso", iso=[vkvol.Iso(0.5)], gradient=m, jitter=False))
+                ml, ml_cam, tf("iso-like"), (160, 160), mode="iso", iso=[vkvol.Iso(0.5)], gradient=m, jitter=False))
         for name, job in jobs.items():
             res = job()
             vkvol.save(OUT / name, res)
