@@ -160,3 +160,19 @@ def test_no_vulkan_driver_is_one_line(tmp_path):
 def test_debug_shows_the_traceback(tmp_path):
     proc = run("--debug", "render", tmp_path / "nope.npy", "-o", tmp_path / "o.png")
     assert proc.returncode == 2 and "Traceback" in proc.stderr
+
+
+@pytest.mark.parametrize("unbuffered", ["1", ""])
+def test_a_closed_stdout_pipe_ends_quietly(unbuffered):
+    """``vkvol info | head -c 1``: the reader leaves at once; vkvol stops without an error line and
+    exits 141 (128 + SIGPIPE), as a command killed by SIGPIPE would, whether its stdout is
+    line-by-line or block-buffered (then the write happens at the final flush)."""
+    import os
+    import subprocess
+    import sys
+    env = dict(os.environ, PYTHONUNBUFFERED=unbuffered)
+    proc = subprocess.Popen([sys.executable, "-m", "vkvol", "info"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=env)
+    proc.stdout.close()  # the reader leaves before anything is written: every write hits a closed pipe
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141 and err == "", err

@@ -175,7 +175,8 @@ class VkvolPeer:
         self.what = (("vkvol iso 0.5, first hit, 5 bisections + interpolation" if iso
                       else "vkvol DVR, Blinn-Phong, ERT 0.99")
                      + f", central gradients, workgroup {r.workgroup[0]}x{r.workgroup[1]}, precision {r.precision}"
-                     + ("" if skip_empty else ", no empty-space skipping") + f", {r.ctx.device_name}"
+                     + ("" if skip_empty else ", no empty-space skipping")
+                     + f", {r.ctx.device_name}, {r.ctx.driver_info or 'driver unknown'}"
                      + (", field in a 1-voxel shell" if scene.extent is not None else ""))
         self.kwargs = dict(scene.render_kwargs)
         if not skip_empty:  # an older vkvol has no such argument; leave it out when on

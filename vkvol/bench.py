@@ -365,6 +365,7 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
                 bar.update()
             r.release(volume)
         device = {"name": r.ctx.device_name, "driver_version": str(r.ctx.driver_version),
+                  "driver": r.ctx.driver_info,
                   "api_version": str(r.ctx.api_version)}
     settings = {
         "modes": list(modes), "scenes": [s.name for s in scenes], "size": list(size),

@@ -277,12 +277,15 @@ def main(argv=None) -> int:
     try:
         if args.command == "render":
             from .commands import render_command
-            return render_command(args, scene_fields(), given_options(argv))
-        if args.command == "bench":
+            code = render_command(args, scene_fields(), given_options(argv))
+        elif args.command == "bench":
             from .bench import bench_command
-            return bench_command(args)
-        from .commands import info_command
-        return info_command(args)
+            code = bench_command(args)
+        else:
+            from .commands import info_command
+            code = info_command(args)
+        sys.stdout.flush()  # here, not at exit, so a reader that left is caught below
+        return code
     except VkvolError as exc:
         if args.debug:
             traceback.print_exc()
@@ -294,6 +297,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("vkvol: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader of stdout left (`vkvol info | head`): stop quietly, as a killed-by-SIGPIPE
+        # command would, and keep Python from complaining again while it flushes stdout at exit.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
     except Exception as exc:  # a bug in vkvol: one line unless --debug
         if args.debug or os.environ.get("VKVOL_DEBUG"):
             traceback.print_exc()

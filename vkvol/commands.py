@@ -302,6 +302,7 @@ def info_command(args) -> int:
     with Context(validation=True if args.validate else None) as ctx:
         print(f"device:            {ctx.device_name} ({ctx.device_type})")
         print(f"driver version:    {ctx.driver_version}  (Vulkan API {ctx.api_version})")
+        print(f"driver:            {ctx.driver_info or 'unknown'}")
         print(f"max 3D image:      {ctx.max_image_dimension_3d} per axis")
         print(f"max 2D image:      {ctx.max_image_dimension_2d} per side")
         print(f"max workgroup:     {ctx.max_compute_workgroup_invocations} invocations")

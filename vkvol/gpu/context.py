@@ -309,6 +309,21 @@ class Context:
         v = self.properties.apiVersion
         return f"{vk.VK_VERSION_MAJOR(v)}.{vk.VK_VERSION_MINOR(v)}.{vk.VK_VERSION_PATCH(v)}"
 
+    @property
+    def driver_info(self) -> str:
+        """The driver's own name and version (e.g. ``llvmpipe: Mesa 22.3.6``), from
+        VkPhysicalDeviceDriverProperties: Mesa's ``driverVersion`` number does not encode the
+        Mesa release, so two lavapipe builds look alike without it. Empty where unsupported."""
+        driver = vk.VkPhysicalDeviceDriverProperties()
+        props2 = vk.VkPhysicalDeviceProperties2(pNext=driver)
+        try:
+            vk.vkGetPhysicalDeviceProperties2(self.physical_device, props2)
+        except vk.VkError:
+            return ""
+        name = vk.ffi.string(driver.driverName).decode("utf-8", "replace")
+        info = vk.ffi.string(driver.driverInfo).decode("utf-8", "replace")
+        return f"{name}: {info}" if name or info else ""
+
     def cache_identity(self) -> bytes:
         """What a pipeline cache made on this device depends on: vendor, device, driver version,
         the device and driver UUIDs and the pipeline-cache UUID."""
