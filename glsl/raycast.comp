@@ -324,7 +324,7 @@ vec4 march_composite(vec3 ro, vec3 rd, float t0, float t_end, float step, vec3 v
 {
     vec4 acc = vec4(0.0);
     float ert = M.ert;
-    BrickWalk walk = brick_walk(rd, M.bricks);
+    BrickWalk walk = brick_walk(ro, rd, M.bricks, t0, step, t_end);
     uint iso_hits = 0u;
     vec4 live0, live1;
     if (ISO) live_iso(iso_hits, live0, live1);
@@ -345,7 +345,7 @@ vec4 march_composite(vec3 ro, vec3 rd, float t0, float t_end, float step, vec3 v
                 if (entry.x < BRICK_OCCUPIED) {
                     // Samples up to the exit are invisible and cross no iso value; the last of them
                     // is on the same side of every iso value as entry.x, which stands in for it.
-                    k = last_sample_in(walk, b, entry.y, ro, t0, step, t_end, k);
+                    k = last_sample_in(walk, b, entry.y, k);
                     u_prev = entry.x;
                     continue;
                 }

@@ -395,7 +395,7 @@ ALPHA_EPS = 1e-5
 # Empty-space skipping: bricks of BRICK_SIZE^3 voxels. Brick b covers index space
 # [b, b + 1) * BRICK_SIZE; its value range includes a one-voxel apron on every side, so every
 # trilinear read of a sample inside the brick (or within a voxel of it) lies in that range.
-BRICK_SIZE = 8
+BRICK_SIZE = 8  # a power of two, 4 to 32 (bricks.glsl shifts by its log2); docs/performance.md
 # The BRICKS buffer holds a vec2 per brick (x fastest). x: BRICK_OCCUPIED_VALUE where a DVR or
 # iso sample in the brick may add to the image, else a u on the same side of every iso value as
 # all of the brick's samples (any value below BRICK_OCCUPIED). y (empty bricks): the radius r of

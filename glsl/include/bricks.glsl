@@ -14,18 +14,29 @@
 // One entry per BRICK_SIZE^3 brick, x fastest; see layout.py.
 layout(std430, set = SET_MAIN, binding = BINDING_BRICKS) readonly buffer BrickBlock { vec2 bricks[]; };
 
+// log2(BRICK_SIZE): brick indices are shifts of the (non-negative) integer voxel index.
+const int BRICK_SHIFT = BRICK_SIZE == 4 ? 2 : (BRICK_SIZE == 8 ? 3 : (BRICK_SIZE == 16 ? 4 : 5));
+
+// What a ray's jumps need, computed once per ray: an exit plane in brick units maps to a sample
+// index k (of t0 + k * step) as plane * a - c, so a jump costs no division.
 struct BrickWalk {
-    vec3 inv_d;  // 1 / d, with a huge positive value where d = 0 (that axis never limits)
-    vec3 side;   // 1 where d >= 0: the exit face is the brick's upper one
-    ivec3 last;  // highest brick index
-    ivec3 grid;  // brick counts x, y, z
+    vec3 side;    // 1 where d >= 0: the exit face is the brick's upper one
+    vec3 a;       // BRICK_SIZE / (d * step), huge where d = 0 (that axis never limits)
+    vec3 c;       // (o / d + t0) / step
+    float k_end;  // t_end as a sample index
+    ivec3 last;   // highest brick index
+    ivec3 grid;   // brick counts x, y, z
 };
 
-BrickWalk brick_walk(vec3 d, ivec3 grid)
+BrickWalk brick_walk(vec3 o, vec3 d, ivec3 grid, float t0, float step, float t_end)
 {
     BrickWalk w;
-    w.inv_d = mix(1.0 / d, vec3(1.0e30), equal(d, vec3(0.0)));
+    vec3 inv_d = mix(1.0 / d, vec3(1.0e30), equal(d, vec3(0.0)));
+    float inv_step = 1.0 / step;
     w.side = vec3(greaterThanEqual(d, vec3(0.0)));
+    w.a = inv_d * (float(BRICK_SIZE) * inv_step);
+    w.c = (o * inv_d + t0) * inv_step;
+    w.k_end = (t_end - t0) * inv_step;
     w.last = grid - 1;
     w.grid = grid;
     return w;
@@ -35,7 +46,7 @@ BrickWalk brick_walk(vec3 d, ivec3 grid)
 // may put p a hair past the last voxel).
 ivec3 brick_of(BrickWalk w, vec3 p)
 {
-    return min(ivec3(p) / BRICK_SIZE, w.last);
+    return min(ivec3(p) >> BRICK_SHIFT, w.last);
 }
 
 // x: BRICK_OCCUPIED_VALUE, or (empty) a stand-in u; y: the radius of the empty cube around it.
@@ -44,13 +55,14 @@ vec2 brick_entry(BrickWalk w, ivec3 b)
     return bricks[(b.z * w.grid.y + b.y) * w.grid.x + b.x];
 }
 
-// The index of the last sample t0 + k * step (k >= k_now) before the ray o + t d leaves the cube
-// of bricks b - r .. b + r, or before t_end; the march continues with the sample after it.
-uint last_sample_in(BrickWalk w, ivec3 b, float r, vec3 o, float t0, float step, float t_end, uint k_now)
+// The index of the last sample t0 + k * step (k >= k_now) before the ray leaves the cube of
+// bricks b - r .. b + r, or before t_end; the march continues with the sample after it. Rounding
+// may put that sample a hair past the cube's face: still inside the one-voxel apron of the
+// bricks' value ranges, so it could not have contributed either.
+uint last_sample_in(BrickWalk w, ivec3 b, float r, uint k_now)
 {
-    vec3 t = ((vec3(b) + w.side * (2.0 * r + 1.0) - r) * float(BRICK_SIZE) - o) * w.inv_d;
-    float t_exit = min(min(t.x, t.y), min(t.z, t_end));
-    return max(k_now, uint(max(t_exit - t0, 0.0) / step));
+    vec3 k = (vec3(b) + w.side * (2.0 * r + 1.0) - r) * w.a - w.c;
+    return max(k_now, uint(max(min(min(k.x, k.y), min(k.z, w.k_end)), 0.0)));
 }
 
 #endif
