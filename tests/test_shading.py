@@ -241,6 +241,18 @@ def test_iso_and_dvr_together(renderer):
     assert dvr[4, 4, 3] < 0.5 and both[4, 4, 3] > 0.999
 
 
+def iso_hit_distances(vol, res, iso: float) -> np.ndarray:
+    """Distance in voxels of every AOV hit position from the trilinear interpolant's iso surface,
+    |f(p) - iso| / |grad f|, evaluated in numpy; at least 1000 pixels must hit."""
+    p = res.aov["P"]
+    hit = np.isfinite(p[..., 0])
+    assert hit.sum() > 1000
+    idx = (p[hit] - np.asarray(vol.origin)) / np.asarray(vol.spacing)
+    f = reference.trilinear(vol.data.astype(np.float64), idx)
+    g = np.linalg.norm(reference.central_gradient(vol.data.astype(np.float64), idx, vol.spacing, h=0.01), axis=-1)
+    return np.abs(f - iso) / g
+
+
 @pytest.mark.parametrize("skip", [True, False])
 def test_iso_hits_lie_on_the_interpolated_surface(renderer, skip):
     """The iso crossing's refinement (bisections, then a linear interpolation) puts every hit on
@@ -252,13 +264,7 @@ def test_iso_hits_lie_on_the_interpolated_surface(renderer, skip):
     cam = default_camera(vol, zoom=1.4)
     res = renderer.render(vol, cam, TransferFunction.preset("iso-like"), size=(64, 64), mode="iso", iso=[Iso(0.5)], gradient="central",
                           aov=True, jitter=False, skip_empty=skip)
-    p = res.aov["P"]
-    hit = np.isfinite(p[..., 0])
-    assert hit.sum() > 1000
-    idx = (p[hit] - np.asarray(vol.origin)) / np.asarray(vol.spacing)
-    f = reference.trilinear(vol.data.astype(np.float64), idx)
-    g = np.linalg.norm(reference.central_gradient(vol.data.astype(np.float64), idx, vol.spacing, h=0.01), axis=-1)
-    dist = np.abs(f - 0.5) / g
+    dist = iso_hit_distances(vol, res, 0.5)
     assert np.percentile(dist, 95) < 1e-3 and dist.max() < 1e-2, (np.percentile(dist, 95), dist.max())
 
 
@@ -309,11 +315,5 @@ def test_precomputed_iso_hits_are_refined_on_the_full_precision_value(renderer, 
     cam = default_camera(vol, zoom=2.5)
     res = renderer.render(vol, cam, TransferFunction.preset("iso-like"), size=(64, 64), mode="iso", iso=[Iso(0.5)],
                           gradient=gradient, aov=True, jitter=False)
-    p = res.aov["P"]
-    hit = np.isfinite(p[..., 0])
-    assert hit.sum() > 1000
-    idx = (p[hit] - np.asarray(vol.origin)) / np.asarray(vol.spacing)
-    f = reference.trilinear(vol.data.astype(np.float64), idx)
-    g = np.linalg.norm(reference.central_gradient(vol.data.astype(np.float64), idx, vol.spacing, h=0.01), axis=-1)
-    dist = np.abs(f - 0.5) / g
+    dist = iso_hit_distances(vol, res, 0.5)
     assert dist.max() <= 0.05, (np.percentile(dist, 95), dist.max())
