@@ -34,6 +34,10 @@ layout(std430, set = SET_MAIN, binding = BINDING_COUNTERS) buffer CounterBlock {
 layout(set = SET_MAIN, binding = BINDING_ENV_IRRADIANCE) uniform samplerCube env_irradiance;
 layout(set = SET_MAIN, binding = BINDING_ENV_REFLECTION) uniform samplerCube env_reflection;
 layout(set = SET_MAIN, binding = BINDING_TF2D) uniform sampler2D tf2d_tex;
+layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME0) uniform sampler3D light_volume0;
+layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME1) uniform sampler3D light_volume1;
+layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME2) uniform sampler3D light_volume2;
+layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME3) uniform sampler3D light_volume3;
 
 // Halvings of an iso crossing's bracket before its final linear interpolation (refine_crossing).
 const int ISO_BISECTIONS = 5;
@@ -59,6 +63,7 @@ uint n_shaded_fetch = 0u;
 #include "shading.glsl"
 #include "envmap.glsl"
 #include "bricks.glsl"
+#include "shadows.glsl"
 
 // Private copies of the parameter groups the loops read, made once per invocation by
 // load_params() at the top of main(): reading a storage buffer inside the loops costs lavapipe
@@ -69,6 +74,7 @@ GradientParams G;  // P.gradient
 MarchParams M;     // P.march
 LightingParams S;  // P.lighting, the first LIGHT_COUNT lights
 EnvParams E;       // P.env (ENV_LIGHTING only)
+ShadowParams Sh;   // P.shadow (SHADOWS only)
 mat3 env_to_env;   // its rotation, world -> environment
 
 void load_params()
@@ -89,6 +95,7 @@ void load_params()
         E = P.env;
         env_to_env = mat3(E.world_to_env);
     }
+    if (SHADOWS) Sh = P.shadow;
 }
 
 // This shader's images bound to the includes' arguments.
@@ -131,10 +138,61 @@ void record_aov(vec3 p, vec4 s, vec3 g, bool have_g)
         aov_depth = dot(aov_position - P.camera.eye, P.camera.forward);
 }
 
+// The transmittance from index point p toward light i, whose world direction at p is l_world;
+// surface: p is an iso hit (light volumes are read a light voxel further toward the light).
+float transmittance(int i, vec3 p, vec3 l_world, bool surface)
+{
+    vec3 l = normalize(l_world / V.spacing);  // index space: a world direction d becomes d / spacing
+    if ((SHADOW_VOLUMES & (1 << i)) != 0) {
+        // A sampler array would need descriptor indexing: the four bindings are picked by the
+        // unrolled light index, a constant.
+        float offset = surface ? Sh.surface_offset : Sh.lookup_offset;
+        if (i == 0) return light_volume_at(light_volume0, Sh, offset, p, l);
+        if (i == 1) return light_volume_at(light_volume1, Sh, offset, p, l);
+        if (i == 2) return light_volume_at(light_volume2, Sh, offset, p, l);
+        return light_volume_at(light_volume3, Sh, offset, p, l);
+    }
+    if ((SHADOW_RAYS & (1 << i)) != 0) {
+        float t_max = Sh.reach;
+        if ((POINT_LIGHTS & (1 << i)) != 0)
+            t_max = min(t_max, length((S.lights[i].position - V.origin) / V.spacing - p));
+        return shadow_ray(volume_tex, tf_tex, V, P.iso, ISO_COUNT, RENDER_MODE == RENDER_DVR, Sh.step, Sh.bias, p, l, t_max);
+    }
+    return 1.0;
+}
+
+// Blinn/Phong at a unit normal, each light's terms times its transmittance.
+vec3 shade_lit(vec3 base, vec3 n, vec3 p, vec3 pw, vec3 v, bool surface)
+{
+    if (!SHADOWS) return shade_normal(S, base, n, pw, v);
+    vec3 color = S.ka * base * S.ambient;
+    for (int i = 0; i < LIGHT_COUNT; ++i) {
+        vec3 l, lc;
+        light_at(S, i, pw, l, lc);
+        if (dot(n, l) > 0.0) color += transmittance(i, p, l, surface) * light_term(S, base, n, l, lc, v);
+    }
+    return color;
+}
+
+// The directional modes' shading, each light's terms times its transmittance.
+vec3 shade_lit_directional(vec3 base, vec3 p, vec4 s, vec3 pw, vec3 v, bool surface)
+{
+    if (!SHADOWS) return shade_directional(volume_tex, gradient_tex, tf_tex, V, G, S, base, p, s, pw, v);
+    vec3 color = S.ka * base * S.ambient;
+    float ndv = directional_ndv(volume_tex, gradient_tex, tf_tex, V, G, S, p, s, v);
+    for (int i = 0; i < LIGHT_COUNT; ++i) {
+        vec3 l, lc;
+        light_at(S, i, pw, l, lc);
+        vec3 term = directional_light_term(volume_tex, gradient_tex, tf_tex, V, G, S, base, p, s, v, ndv, l, lc);
+        if (any(greaterThan(term, vec3(0.0)))) color += transmittance(i, p, l, surface) * term;
+    }
+    return color;
+}
+
 // Shades a sample of base colour `base`; `alpha` may be modulated by gradient opacity.
 // Returns the lit colour. A gradient the caller already estimated comes in g with have_g true
 // (the 2D TF's) and is reused; otherwise g receives the gradient when one is estimated.
-vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, inout bool have_g)
+vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, inout bool have_g, bool surface)
 {
     bool lit = LIGHTING || ENV_LIGHTING;
     if (GRADIENT_MODE == GRADIENT_NONE || !(lit || GRADIENT_OPACITY)) return base;
@@ -143,7 +201,7 @@ vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, i
     vec3 pw = index_to_world(p);
     vec3 color = base;
     if (directional_mode()) {
-        if (LIGHTING) color = shade_directional(volume_tex, gradient_tex, tf_tex, V, G, S, base, p, s, pw, v);
+        if (LIGHTING) color = shade_lit_directional(base, p, s, pw, v, surface);
     } else {
         if (!have_g) {
             g = gradient_at(p, s);
@@ -156,7 +214,7 @@ vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, i
         if (lit && m > gate) {
             vec3 n = -g / m;
             if (S.two_sided != 0 && dot(n, v) < 0.0) n = -n;
-            color = LIGHTING ? shade_normal(S, base, n, pw, v) : vec3(0.0);
+            color = LIGHTING ? shade_lit(base, n, p, pw, v, surface) : vec3(0.0);
             if (ENV_LIGHTING) color += env_light(env_irradiance, env_reflection, E, env_to_env, S, base, n, v);
         }
     }
@@ -274,7 +332,7 @@ void composite_iso(inout vec4 acc, inout uint hit_mask, vec3 ro, vec3 rd, float 
         vec4 c = P.iso.color[best];
         vec3 g = vec3(0.0);
         bool have_g = false;
-        vec3 rgb = shade(c.rgb, c.a, p, s, v, g, have_g);
+        vec3 rgb = shade(c.rgb, c.a, p, s, v, g, have_g, true);
         composite(acc, rgb, c.a);
         record_aov(p, s, g, have_g);
     }
@@ -385,7 +443,7 @@ vec4 march_composite(vec3 ro, vec3 rd, float t0, float t_end, float step, vec3 v
             }
             float a = c.a;
             if (a >= ALPHA_EPS) {
-                vec3 rgb = shade(c.rgb, a, p, s, v, g, have_g);
+                vec3 rgb = shade(c.rgb, a, p, s, v, g, have_g, false);
                 composite(acc, rgb, correct_opacity(a, step));
                 if (acc.a >= 0.5) record_aov(p, s, g, have_g);
                 if (acc.a >= ert) break;

@@ -169,11 +169,20 @@ def test_spirv_spec_ids_match_layout():
     module = Module(SPV / "raycast.spv")
     named = {module.names[c]: module.decorations[c][DEC_SPEC_ID] for c in module.spec_consts
              if c in module.names and DEC_SPEC_ID in module.decorations.get(c, {})}
-    variants = {k: v[0] for k, v in layout.SPEC.items() if not k.startswith("LOCAL_SIZE")}
+    variants = {k: v[0] for k, v in layout.SPEC.items()
+                if not k.startswith("LOCAL_SIZE") and k not in layout.LIGHT_SWEEP_ONLY_SPEC}
     assert named == variants
     local = sorted(module.decorations[c][DEC_SPEC_ID] for c in module.spec_consts
                    if DEC_SPEC_ID in module.decorations.get(c, {}) and c not in module.names)
     assert local == sorted(layout.SPEC[k][0] for k in ("LOCAL_SIZE_X", "LOCAL_SIZE_Y"))
+
+
+def test_light_sweep_spec_ids_match_layout():
+    module = Module(SPV / "light_volume.spv")
+    named = {module.names[c]: module.decorations[c][DEC_SPEC_ID] for c in module.spec_consts
+             if c in module.names and DEC_SPEC_ID in module.decorations.get(c, {})}
+    assert {"ISO_COUNT", "TF_OPACITY"} <= set(named)
+    assert named == {k: layout.SPEC[k][0] for k in named}
 
 
 def test_render_params_dtype_packs_as_declared():

@@ -44,6 +44,7 @@ TARGETS = {
     "precompute_gradients_rgba16f.spv": ("precompute_gradients.comp", {"OUT_FORMAT": "rgba16f"}),
     "brick_minmax.spv": ("brick_minmax.comp", {}),
     "fetch_probe.spv": ("fetch_probe.comp", {}),
+    "light_volume.spv": ("light_volume.comp", {}),
     "gradient_probe.spv": ("gradient_probe.comp", {}),
 }
 

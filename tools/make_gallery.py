@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Render the README's gallery into docs/images/ (small PNGs, committed).
 
-    .venv/bin/python tools/make_gallery.py
+    .venv/bin/python tools/make_gallery.py                  # every image
+    .venv/bin/python tools/make_gallery.py head-shadows      # those whose names start so
 
 Every image comes from the public API with the settings written next to it here, so the
 gallery can be regenerated after any renderer change.
@@ -47,10 +48,20 @@ def main() -> int:
             jobs["ml-courtyard.png"] = lambda: r.render(ml, ml_cam, tf("iso-like"), (256, 256), mode="iso",
                                                         iso=[vkvol.Iso(0.5)], lights=[vkvol.Light.headlight(0.3)],
                                                         env=court, shading=vkvol.Shading(ks=0.5))
+        # shadows: a light fixed in the world, from above and the side of the view
+        side = [vkvol.Light("directional", vector=(-0.5, -0.6, 0.62))]
+        for shadows in ("none", "rays", "volume"):
+            jobs[f"head-shadows-{shadows}.png"] = (lambda s=shadows: r.render(
+                head, head_cam, tf("default"), (256, 256), lights=side, shadows=s))
+        jobs["ml-shadows.png"] = lambda: r.render(ml, ml_cam, tf("iso-like"), (256, 256), mode="iso",
+                                                  iso=[vkvol.Iso(0.5)], lights=side, shadows="volume")
         for mode in GRADIENTS:
             jobs[f"gradient-{mode}.png"] = (lambda m=mode: r.render(
                 ml, ml_cam, tf("iso-like"), (160, 160), mode="iso", iso=[vkvol.Iso(0.5)], gradient=m, jitter=False))
+        wanted = sys.argv[1:]
         for name, job in jobs.items():
+            if wanted and not any(name.startswith(w) for w in wanted):
+                continue
             res = job()
             vkvol.save(OUT / name, res)
             print(f"docs/images/{name}: {res.wall_ms / 1e3:.2f} s")

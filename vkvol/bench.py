@@ -420,6 +420,9 @@ def add_arguments(p) -> None:
     p.add_argument("--plot", metavar="OUT.png",
                    help="chart of GPU time vs error per mode: .png, .pdf or .svg (needs vkvol[plot])")
     p.add_argument("--sheet", metavar="OUT.png", help="contact sheet of all modes with error heat maps")
+    p.add_argument("--shadows", action="store_true",
+                   help="instead: time --shadows none/rays/volume on the head and measure light volumes "
+                        "against shadow rays (docs/shadows.md)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--validate", action="store_true", help="run with the Vulkan validation layer")
 
@@ -462,6 +465,14 @@ def bench_command(args) -> int:
         check_output_path(args.sheet, "--sheet")
     if args.plot:
         require_matplotlib()
+    if args.shadows:
+        from .bench_shadows import format_shadow_table, run_shadow_bench
+        report = run_shadow_bench(size=size, repeat=repeat, validation=True if args.validate else None,
+                                  progress=not args.no_progress)
+        sys.stdout.write(format_shadow_table(report))
+        if args.json:
+            write_json(args.json, {"shadows": report})
+        return 0
 
     report, frames = run_benchmark(modes, scenes, size=size, volume_size=volume_size, repeat=repeat, step=step,
                                    probe_params=QUICK_PROBE if args.quick else PROBE,

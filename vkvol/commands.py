@@ -157,7 +157,9 @@ def render_settings(args, volume: Volume, aov: bool = False) -> RenderSettings:
     return RenderSettings(size=args.size, mode=args.mode, step=args.step, gradient=args.gradient,
                           gradient_of=args.gradient_of, classification=classification, shading=shading,
                           lights=make_lights(args), iso=iso, jitter=not args.no_jitter, seed=args.seed,
-                          ert=args.ert, aov=aov, env=env, background=args.background)
+                          ert=args.ert, aov=aov, env=env, background=args.background, shadows=args.shadows,
+                          shadow_reach=args.shadow_reach, shadow_step=args.shadow_step,
+                          shadow_resolution=args.shadow_resolution)
 
 
 def _is_path(key: str, value: str) -> bool:

@@ -98,6 +98,8 @@ class Struct:
 
 MAX_LIGHTS = 8
 MAX_ISO = 8
+# Light volumes (--shadows volume): at most this many lights have one; RAYCAST binds each.
+MAX_SHADOW_VOLUMES = 4
 # The u intervals of the TF that may be visible (RenderParams.march.event_lo/hi).
 MAX_EVENTS = 4
 
@@ -183,6 +185,19 @@ ENV_PARAMS = Struct("EnvParams", [
     Field("background", "int", doc="1: the environment is shown behind the volume"),
 ], doc="Environment lighting.")
 
+SHADOW_PARAMS = Struct("ShadowParams", [
+    Field("tex_scale", "vec3", doc="light-volume texture coordinate = index * tex_scale + tex_offset"),
+    Field("reach", "float", doc="longest shadow ray, in voxels"),
+    Field("tex_offset", "vec3"),
+    Field("step", "float", doc="shadow-ray step in voxels"),
+    Field("bias", "float", doc="shadow rays start this many voxels toward the light (an opaque "
+                               "surface does not shadow the samples just inside it)"),
+    Field("lookup_offset", "float", doc="DVR samples read light volumes this many voxels toward the light"),
+    Field("surface_offset", "float", doc="iso hits read light volumes this many voxels toward the light: "
+                                         "a light voxel further, so interpolation does not bring the "
+                                         "surface's own crossing into its lighting"),
+], doc="Shadows: transmittance toward each light, by shadow rays or from light volumes.")
+
 RENDER_PARAMS = Struct("RenderParams", [
     Field("camera", CAMERA_PARAMS),
     Field("volume", VOLUME_PARAMS),
@@ -192,6 +207,7 @@ RENDER_PARAMS = Struct("RenderParams", [
     Field("lighting", LIGHTING_PARAMS),
     Field("iso", ISO_PARAMS),
     Field("env", ENV_PARAMS),
+    Field("shadow", SHADOW_PARAMS),
 ], doc="Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.")
 
 ORACLE_PARAMS = Struct("OracleParams", [
@@ -211,13 +227,23 @@ BRICK_PARAMS = Struct("BrickParams", [
     Field("grid", "ivec4", doc="brick counts x, y, z"),
 ], doc="brick_minmax.comp: per-brick value range for empty-space skipping.")
 
+LIGHT_SWEEP_PARAMS = Struct("LightSweepParams", [
+    Field("volume", VOLUME_PARAMS),
+    Field("iso", ISO_PARAMS),
+    Field("grid", "ivec4", doc="light-volume voxel counts x, y, z; w: the sweep axis (0, 1, 2)"),
+    Field("toward", "vec4", doc="xyz: unit index-space direction toward the light; w: light voxel size in voxels"),
+    Field("segment", "vec4", doc="x: segment length in voxels between slices; y: samples per segment; "
+                                 "z: 1 when the light lies toward +axis (the sweep starts at the last slice)"),
+], doc="light_volume.comp: one slice of a light volume's sweep away from a directional light.")
+
 PROBE_PARAMS = Struct("ProbeParams", [
     Field("dims", "ivec4", doc="voxel counts of the probed image; w = fetches per invocation"),
     Field("frame", "ivec4", doc="invocation grid width, height"),
 ], doc="fetch_probe.comp: raw trilinear fetch throughput.")
 
 STRUCTS = [LIGHT, CAMERA_PARAMS, VOLUME_PARAMS, IMAGE_PARAMS, MARCH_PARAMS, GRADIENT_PARAMS, LIGHTING_PARAMS,
-           ISO_PARAMS, ENV_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS, PROBE_PARAMS]
+           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
+           LIGHT_SWEEP_PARAMS, PROBE_PARAMS]
 
 # --------------------------------------------------------------------------------------------
 # Enums shared with the shaders
@@ -325,6 +351,18 @@ RAYCAST = ShaderLayout("raycast", (
     Binding("ENV_REFLECTION", 9, Kind.SAMPLED),
     Binding("BRICKS", 10, Kind.STORAGE_BUFFER),
     Binding("TF2D", 11, Kind.SAMPLED),
+    # Light volumes of lights 0..MAX_SHADOW_VOLUMES-1 (--shadows volume), each its own image.
+    Binding("LIGHT_VOLUME0", 12, Kind.SAMPLED),
+    Binding("LIGHT_VOLUME1", 13, Kind.SAMPLED),
+    Binding("LIGHT_VOLUME2", 14, Kind.SAMPLED),
+    Binding("LIGHT_VOLUME3", 15, Kind.SAMPLED),
+))
+
+LIGHT_SWEEP = ShaderLayout("light_volume", (
+    Binding("LS_PARAMS", 0, Kind.STORAGE_BUFFER),
+    Binding("LS_VOLUME", 1, Kind.SAMPLED),
+    Binding("LS_TF", 2, Kind.SAMPLED),
+    Binding("LS_OUT", 3, Kind.STORAGE_IMAGE),
 ))
 
 PRECOMPUTE = ShaderLayout("precompute", (
@@ -354,7 +392,7 @@ GRADIENT_ORACLE = ShaderLayout("gradient_probe", (
     Binding("GO_RESULTS", 5, Kind.STORAGE_BUFFER),
 ))
 
-SHADER_LAYOUTS = [RAYCAST, PRECOMPUTE, BRICK_MINMAX, PROBE, GRADIENT_ORACLE]
+SHADER_LAYOUTS = [RAYCAST, PRECOMPUTE, BRICK_MINMAX, PROBE, GRADIENT_ORACLE, LIGHT_SWEEP]
 
 # name -> (constant_id, default). Defaults here are the GLSL defaults as well.
 SPEC = {
@@ -376,7 +414,13 @@ SPEC = {
     "EVENT_COUNT": (15, 4),      # used march.event_lo/hi intervals, 0..MAX_EVENTS (the fetch loop tests only those)
     "OPACITY_ROOTS": (16, -1),   # step = 2^-k voxels, k = 0..3: opacity correction by k square roots; -1: pow()
     "POINT_LIGHTS": (17, 0),     # bit i set: light i is a point light (else directional)
+    "SHADOW_RAYS": (18, 0),      # bit i set: light i is shadowed by a shadow ray from each shaded sample
+    "SHADOW_VOLUMES": (19, 0),   # bit i set: light i is shadowed through light volume i (i < MAX_SHADOW_VOLUMES)
+    "TF_OPACITY": (20, 1),       # light_volume.comp: the TF's opacity attenuates (DVR), not only iso surfaces
 }
+
+# Constants of light_volume.comp alone; every other one belongs to raycast.comp (tests/test_layout.py).
+LIGHT_SWEEP_ONLY_SPEC = ("TF_OPACITY",)
 
 MAX_INT_SHININESS = 256
 
@@ -422,7 +466,7 @@ def glsl_header() -> str:
     out = ["// GENERATED by tools/compile_shaders.py from vkvol/layout.py. Do not edit.",
            "#ifndef VKVOL_LAYOUT_GLSL", "#define VKVOL_LAYOUT_GLSL", "",
            f"#define SET_MAIN {SET_MAIN}", f"#define MAX_LIGHTS {MAX_LIGHTS}",
-           f"#define MAX_ISO {MAX_ISO}", f"#define MAX_EVENTS {MAX_EVENTS}", f"#define TF_WIDTH {TF_WIDTH}",
+           f"#define MAX_ISO {MAX_ISO}", f"#define MAX_SHADOW_VOLUMES {MAX_SHADOW_VOLUMES}", f"#define MAX_EVENTS {MAX_EVENTS}", f"#define TF_WIDTH {TF_WIDTH}",
            f"#define TF_ROWS {TF_ROWS}", f"#define TF2D_WIDTH {TF2D_WIDTH}",
            f"#define TF2D_ROWS {TF2D_ROWS}", f"#define N_COUNTERS {N_COUNTERS}",
            f"#define ALPHA_EPS {ALPHA_EPS!r}", f"#define BRICK_SIZE {BRICK_SIZE}",

@@ -89,6 +89,24 @@ RENDER_MODES: dict[str, RenderModeInfo] = {m.name: m for m in (
     RenderModeInfo("iso", RenderMode.ISO, True, True, True, True, "isosurfaces only"),
 )}
 
+@dataclass(frozen=True)
+class ShadowInfo:
+    """A way of finding the transmittance between a shaded sample and each light."""
+
+    name: str
+    doc: str
+
+
+SHADOWS: dict[str, ShadowInfo] = {m.name: m for m in (
+    ShadowInfo("none", "lights reach every sample unattenuated (local illumination)"),
+    ShadowInfo("rays", "a shadow ray from each shaded sample toward each light (exact, slow)"),
+    ShadowInfo("volume", "light volumes swept slice by slice away from each directional light, read "
+                         "once per shaded sample (point lights get shadow rays)"),
+)}
+
+#: Light-volume resolutions: the light voxel's size in volume voxels.
+SHADOW_RESOLUTIONS = {"full": 1, "half": 2, "quarter": 4}
+
 GRADIENT_OF = {"value": GradientOf.VALUE, "opacity": GradientOf.OPACITY}
 SPECULAR_MODELS = ("blinn", "phong")
 

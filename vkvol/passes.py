@@ -182,6 +182,76 @@ def _fill_env(e, env) -> None:
     e["background"] = 1 if env.background else 0
 
 
+#: Voxels toward the light before material attenuates it (ShadowParams.bias).
+SHADOW_BIAS = 1.0
+
+
+def light_grid(dims, voxel: int) -> tuple[int, int, int]:
+    """Light-volume voxel counts: light voxel j sits at volume index j * voxel, the last at or
+    beyond the volume's far face."""
+    return tuple(-(-(int(d) - 1) // voxel) + 1 for d in dims)
+
+
+def _light_sweep(s: RenderSettings, facts: VolumeFacts, vol_rec, iso_rec, toward_world, voxel: int,
+                 grid, tf_rows) -> dict:
+    """The light_volume.comp parameters and constants of one directional light's sweep."""
+    toward = np.asarray(toward_world, np.float64) / np.asarray(facts.spacing, np.float64)
+    toward /= np.linalg.norm(toward)
+    axis = int(np.argmax(np.abs(toward)))
+    seg = voxel / abs(toward[axis])  # voxels between consecutive slices along the light
+    rec = layout.LIGHT_SWEEP_PARAMS.zeros()
+    rec["volume"] = vol_rec
+    rec["iso"] = iso_rec
+    rec["grid"][:3], rec["grid"][3] = grid, axis
+    rec["toward"][:3], rec["toward"][3] = toward, voxel
+    rec["segment"][:3] = seg, max(int(np.ceil(seg / s.shadow_step - 1e-9)), 1), 1.0 if toward[axis] > 0 else 0.0
+    constants = {layout.spec_id("ISO_COUNT"): len(s.iso),
+                 layout.spec_id("TF_OPACITY"): 1 if s.mode == "dvr" else 0}
+    plane = [g for k, g in enumerate(grid) if k != axis]
+    groups = (-(-plane[0] // 8), -(-plane[1] // 8), 1)
+    params = rec.tobytes()
+    key = (params, tuple(sorted(constants.items())), tf_rows[0].tobytes() if s.mode == "dvr" else b"")
+    return {"params": params, "constants": constants, "grid": tuple(grid), "groups": groups,
+            "slices": int(grid[axis]), "key": key}
+
+
+def _fill_shadows(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, tf_rows) -> tuple[int, int, list]:
+    """ShadowParams; the SHADOW_RAYS and SHADOW_VOLUMES masks and the light-volume passes.
+    ``volume`` gives each directional light among the first MAX_SHADOW_VOLUMES a light volume;
+    point lights (a sweep follows one direction) and later lights get shadow rays."""
+    if s.shadows == "none":
+        return 0, 0, []
+    sh = p["shadow"]
+    dims = np.asarray(facts.dims, np.float64)
+    sh["reach"] = s.shadow_reach * float(np.linalg.norm(dims - 1))
+    sh["step"] = s.shadow_step
+    voxel = modes.SHADOW_RESOLUTIONS[s.shadow_resolution]
+    grid = light_grid(facts.dims, voxel)
+    sh["tex_scale"] = 1.0 / (voxel * np.asarray(grid, np.float64))
+    sh["tex_offset"] = 0.5 / np.asarray(grid, np.float64)
+    # Material within SHADOW_BIAS voxels of a shaded sample does not shadow it: in DVR the sample
+    # that makes a surface lies a fraction of a voxel inside the TF's ramp, and without a bias
+    # the rest of that ramp would put every opaque surface in its own shadow. Light volumes are
+    # read as far toward the light, and an iso hit a light voxel further: the eight light voxels
+    # a lookup blends then lie on the lit side of the surface (except at grazing light), where
+    # for DVR that extra voxel doubled the error against shadow rays (docs/shadows.md).
+    sh["bias"] = SHADOW_BIAS
+    sh["lookup_offset"] = SHADOW_BIAS
+    sh["surface_offset"] = SHADOW_BIAS + voxel
+    rays = volumes = 0
+    passes = []
+    for i, light in enumerate(s.lights):
+        vec, is_point = light.world_vector(camera)
+        if s.shadows == "volume" and not is_point and i < layout.MAX_SHADOW_VOLUMES:
+            volumes |= 1 << i
+            args = _light_sweep(s, facts, p["volume"], p["iso"], vec, voxel, grid, tf_rows)
+            passes.append(Pass("light_volume", reads=("volume", "tf"), writes=(f"light_volume{i}",),
+                               args={"slot": i, **args}))
+        else:
+            rays |= 1 << i
+    return rays, volumes, passes
+
+
 def classify_tables(s: RenderSettings, facts: VolumeFacts, a: float):
     """The TF texture rows, the 2D TF table (or None), the opacity bound over u that decides
     events and empty bricks, the gradient-opacity row's end and the 2D TF's top magnitude."""
@@ -259,14 +329,20 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
             "alpha": alpha if rmode.name == "dvr" else None, "iso_u": iso_u}))
     if s.env is not None:
         passes.append(Pass("env", writes=("env",), args={"env": s.env}))
+    shadow_rays, shadow_volumes, light_passes = _fill_shadows(p, s, facts, camera, tf_rows)
+    passes.extend(light_passes)
     rect, groups = _dispatch(p, s, facts, camera, workgroup, cpu_device)
     constants = _constants(s, rmode, g, workgroup, point_mask, skip, int(np.count_nonzero(march["event_lo"] <= march["event_hi"])),
                            opacity_roots(float(march["step"])))
+    constants[layout.spec_id("SHADOW_RAYS")] = shadow_rays
+    constants[layout.spec_id("SHADOW_VOLUMES")] = shadow_volumes
     outputs = ("rgba",) + (("aov",) if s.aov else ()) + (("counters",) if s.count else ())
     passes.append(Pass("raycast", reads=tuple(sorted({r for q in passes for r in q.writes})), writes=outputs,
                        args={"groups": groups, "rect": rect}))
     metadata = {"vkvol:mode": rmode.name, "vkvol:gradient": g.name, "vkvol:step": repr(float(s.step)),
                 "vkvol:window": f"{lo!r},{hi!r}"}
+    if s.shadows != "none":
+        metadata["vkvol:shadows"] = s.shadows
     return Frame(p, constants, passes, (lo, hi), metadata)
 
 

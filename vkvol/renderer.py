@@ -257,7 +257,11 @@ class Renderer:
         # the pass's ``writes``, and the raycast pass (render()'s own) binds those.
         self._executors = {"tf": self._run_tf, "tf2d": self._run_tf2d, "gradients": self._run_gradients,
                            "brick_ranges": self._run_brick_ranges, "bricks": self._run_bricks,
-                           "env": self._run_env}
+                           "env": self._run_env, "light_volume": self._run_light_volume}
+        # Light volumes by slot (one per shadowed light): (key, image), remade only when the
+        # volume, the light's direction, the TF, the iso set or the resolution change.
+        self._light_volumes: dict[int, tuple] = {}
+        self.light_volume_sweeps = 0  # light volumes swept so far (tests check the caching)
 
     def _create_dummies(self) -> None:
         """Bindings a variant does not read still need something bound: 1-texel dummies."""
@@ -271,13 +275,14 @@ class Renderer:
         self.dummy_cube = gpu.Image(ctx, (1, 1, 1), "rgba16f", gpu.SAMPLED, view="cube")
         self.dummy_cube.upload(self.submitter, [np.zeros((6, 1, 1, 4), np.float16)])
 
-    def _program(self, shader_layout, spv_name: str):
-        return self._gpu.Program(self.ctx, shader_layout, spv_name, cache=self.pipeline_cache)
+    def _program(self, shader_layout, spv_name: str, dispatch_base: bool = False):
+        return self._gpu.Program(self.ctx, shader_layout, spv_name, cache=self.pipeline_cache,
+                                 dispatch_base=dispatch_base)
 
-    def _helper_program(self, key: str, shader_layout, spv_name: str):
+    def _helper_program(self, key: str, shader_layout, spv_name: str, dispatch_base: bool = False):
         """A pass's program, created on first use."""
         if key not in self._programs:
-            self._programs[key] = self._program(shader_layout, spv_name)
+            self._programs[key] = self._program(shader_layout, spv_name, dispatch_base)
         return self._programs[key]
 
     # -- resources ------------------------------------------------------------------------------
@@ -407,6 +412,34 @@ class Renderer:
         self._bricks_key = key
         return {"bricks": self.bricks}
 
+    def _run_light_volume(self, p: Pass, gv: _GpuVolume) -> dict:
+        """Sweep light volume ``slot`` for one directional light (kept while its inputs hold)."""
+        a, gpu = p.args, self._gpu
+        name = f"light_volume{a['slot']}"
+        key = (gv.image.uid, a["key"])
+        held = self._light_volumes.get(a["slot"])
+        if held is not None and held[0] == key:
+            return {name: held[1]}
+        if held is not None:
+            self._light_volumes.pop(a["slot"])
+            if tuple(held[1].extent) != a["grid"]:
+                held[1].destroy()
+                held = None
+        img = held[1] if held is not None else gpu.Image(self.ctx, a["grid"], "r32f", gpu.STORAGE_SAMPLED, view="3d")
+        program = self._helper_program("light_volume", layout.LIGHT_SWEEP, "light_volume.spv", dispatch_base=True)
+        try:
+            gpu.run_once(self.submitter, program, a["constants"], {
+                "LS_PARAMS": a["params"], "LS_VOLUME": (gv.image, self.sampler), "LS_TF": (self.tf_image, self.sampler),
+                "LS_OUT": (img,)}, a["groups"], target=img, slices=a["slices"], timestamps=self.timestamps)
+        except Exception:
+            img.destroy()
+            raise
+        t = self.timestamps.read_ns()
+        self.last_light_volume_ms = (t[1] - t[0]) / 1e6
+        self.light_volume_sweeps += 1
+        self._light_volumes[a["slot"]] = (key, img)
+        return {name: img}
+
     def _run_env(self, p: Pass, gv: _GpuVolume) -> dict:
         return {"env": self._env_images(p.args["env"])}
 
@@ -453,7 +486,9 @@ class Renderer:
         env = written.get("env", (self.dummy_cube, self.dummy_cube))
         grad = written.get(f"gradient_{fmt}", self.dummy3d)
         tf2d = written.get("tf2d", self.dummy2d)
-        return {"PARAMS": (self.params,), "VOLUME": (gv.image, self.sampler), "COUNTERS": (self.counters,),
+        lights = {f"LIGHT_VOLUME{i}": (written.get(f"light_volume{i}", self.dummy3d), self.sampler)
+                  for i in range(layout.MAX_SHADOW_VOLUMES)}
+        return {**lights, "PARAMS": (self.params,), "VOLUME": (gv.image, self.sampler), "COUNTERS": (self.counters,),
                 "GRADIENT": (grad, self.sampler), "TF": (written["tf"], self.sampler), "TF2D": (tf2d, self.sampler),
                 "BRICKS": (written.get("bricks", self.bricks),), "OUTPUT": (out[0],),
                 "AOV_NZ": (images[1][0],) if settings.aov else storage, "AOV_P": (images[2][0],) if settings.aov else storage,

@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from .modes import GRADIENT_OF, GRADIENTS, RENDER_MODES, SPECULAR_MODELS
+from .modes import GRADIENT_OF, GRADIENTS, RENDER_MODES, SHADOW_RESOLUTIONS, SHADOWS, SPECULAR_MODELS
 from .settings import MAX_IMAGE_SIDE, STEP_RANGE  # the library's limits, written once
 
 #: A field's kinds: a switch, one number or string, a fixed-length tuple of numbers
@@ -353,6 +353,16 @@ RENDER_FIELDS: tuple[Field, ...] = (
           "(default)", default=True, off_flag="--one-sided",
           off_help="keep normals as the gradient gives them: faces turned away from the viewer stay dark",
           group="shading"),
+
+    # shadows
+    Field("shadows", "str", "; ".join(f"{m.name}: {m.doc}" for m in SHADOWS.values()) + " (default none)",
+          default="none", choices=tuple(SHADOWS), group="shadows"),
+    Field("shadow_reach", "float", "shadow rays end after this fraction of the volume's diagonal, > 0 and "
+          "<= 1 (default 1)", default=1.0, range=Range(0, 1, lo_open=True), metavar="F", group="shadows"),
+    Field("shadow_step", "float", f"shadow-ray step in voxels, {STEP_RANGE[0]} to {STEP_RANGE[1]:g} (default 1)",
+          default=1.0, range=Range(*STEP_RANGE), metavar="VOXELS", group="shadows"),
+    Field("shadow_resolution", "str", "light-volume voxels of 1, 2 or 4 volume voxels (default full)",
+          default="full", choices=tuple(SHADOW_RESOLUTIONS), group="shadows"),
 
     # environment
     Field("env", "str", "environment: sky, studio, white, a lat-long/cross image or a folder of faces",

@@ -110,6 +110,16 @@ class RenderSettings:
         Linear RGB under the image when it is flattened (PNG, notebooks).
     skip_empty : bool
         Empty-space skipping (DVR and iso); the image is the same either way.
+    shadows : ``none``, ``rays`` or ``volume`` (see :data:`vkvol.modes.SHADOWS`)
+        Each light's contribution at a shaded sample is multiplied by the transmittance toward
+        it: the TF's opacity (DVR) and every iso surface crossed (its opacity) attenuate light.
+    shadow_reach : float
+        Shadow rays end after this fraction of the volume's diagonal (in voxels), in (0, 1]
+        (VTK's GlobalIlluminationReach); light volumes always reach the volume's edge.
+    shadow_step : float
+        Shadow-ray step in voxels, and the longest sampling interval of a light-volume sweep.
+    shadow_resolution : ``full``, ``half`` or ``quarter``
+        Light-volume voxel size: 1, 2 or 4 volume voxels per side.
     """
 
     size: tuple = (256, 256)
@@ -129,6 +139,10 @@ class RenderSettings:
     count: bool = False
     background: tuple = (0.0, 0.0, 0.0)
     skip_empty: bool = True
+    shadows: str = "none"
+    shadow_reach: float = 1.0
+    shadow_step: float = 1.0
+    shadow_resolution: str = "full"
 
     def __post_init__(self):
         set_ = object.__setattr__.__get__(self)  # frozen: normalize through the base setter
@@ -147,8 +161,26 @@ class RenderSettings:
         if not 0 < _finite(self.ert, "early ray termination alpha") <= 1:
             raise VkvolError(f"early ray termination alpha must be in (0, 1], got {self.ert}")
         set_("background", tuple(float(v) for v in self.background))
+        self._check_shadows(set_)
         self._check_types()
         self._check_combinations()
+
+    def _check_shadows(self, set_) -> None:
+        if str(self.shadows) not in modes.SHADOWS:
+            raise VkvolError(f"shadows must be one of {', '.join(modes.SHADOWS)}, got {self.shadows!r}")
+        set_("shadows", str(self.shadows))
+        if str(self.shadow_resolution) not in modes.SHADOW_RESOLUTIONS:
+            raise VkvolError(f"shadow resolution must be one of {', '.join(modes.SHADOW_RESOLUTIONS)}, "
+                             f"got {self.shadow_resolution!r}")
+        set_("shadow_resolution", str(self.shadow_resolution))
+        reach = _finite(self.shadow_reach, "shadow reach")
+        if not 0 < reach <= 1:
+            raise VkvolError(f"shadow reach must be in (0, 1] (a fraction of the volume's diagonal), got {reach}")
+        set_("shadow_reach", reach)
+        step = _finite(self.shadow_step, "shadow step")
+        if not STEP_RANGE[0] <= step <= STEP_RANGE[1]:
+            raise VkvolError(f"shadow step must be between {STEP_RANGE[0]} and {STEP_RANGE[1]:g} voxels, got {step}")
+        set_("shadow_step", step)
 
     def _check_types(self) -> None:
         checks = (("classification", Classification), ("shading", Shading))
@@ -183,6 +215,14 @@ class RenderSettings:
             raise VkvolError("gradient-magnitude opacity needs a gradient mode that estimates a gradient")
         if c.tf2d is not None:
             c.check_tf2d(rmode, g, self.gradient_of)
+        if self.shadows != "none":
+            if not rmode.composites:
+                raise VkvolError(f"shadows need a shaded render mode (dvr or iso), not {rmode.name}")
+            # Light is attenuated by the 1D TF's opacity; a 2D TF's or gradient opacity's would need
+            # a gradient at every shadow sample.
+            if c.tf2d is not None or c.gradient_opacity is not None:
+                raise VkvolError("shadows work with a 1D transfer function; drop the 2D TF or the "
+                                 "gradient-magnitude opacity, or the shadows")
 
     @classmethod
     def build(cls, base: "RenderSettings | None" = None, **options) -> "RenderSettings":

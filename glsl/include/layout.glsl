@@ -5,6 +5,7 @@
 #define SET_MAIN 0
 #define MAX_LIGHTS 8
 #define MAX_ISO 8
+#define MAX_SHADOW_VOLUMES 4
 #define MAX_EVENTS 4
 #define TF_WIDTH 256
 #define TF_ROWS 2
@@ -28,6 +29,10 @@
 #define BINDING_ENV_REFLECTION 9
 #define BINDING_BRICKS 10
 #define BINDING_TF2D 11
+#define BINDING_LIGHT_VOLUME0 12
+#define BINDING_LIGHT_VOLUME1 13
+#define BINDING_LIGHT_VOLUME2 14
+#define BINDING_LIGHT_VOLUME3 15
 
 // bindings of precompute
 #define BINDING_GP_PARAMS 0
@@ -52,6 +57,12 @@
 #define BINDING_GO_POINTS 4
 #define BINDING_GO_RESULTS 5
 
+// bindings of light_volume
+#define BINDING_LS_PARAMS 0
+#define BINDING_LS_VOLUME 1
+#define BINDING_LS_TF 2
+#define BINDING_LS_OUT 3
+
 #define SPEC_LOCAL_SIZE_X 0
 #define SPEC_LOCAL_SIZE_Y 1
 #define SPEC_RENDER_MODE 2
@@ -70,6 +81,9 @@
 #define SPEC_EVENT_COUNT 15
 #define SPEC_OPACITY_ROOTS 16
 #define SPEC_POINT_LIGHTS 17
+#define SPEC_SHADOW_RAYS 18
+#define SPEC_SHADOW_VOLUMES 19
+#define SPEC_TF_OPACITY 20
 
 #define RENDER_DVR 0
 #define RENDER_MIP 1
@@ -187,6 +201,17 @@ struct EnvParams {
     int background;  // offset 80  // 1: the environment is shown behind the volume
 };
 
+// Shadows: transmittance toward each light, by shadow rays or from light volumes.
+struct ShadowParams {
+    vec3 tex_scale;  // offset 0  // light-volume texture coordinate = index * tex_scale + tex_offset
+    float reach;  // offset 12  // longest shadow ray, in voxels
+    vec3 tex_offset;  // offset 16
+    float step;  // offset 28  // shadow-ray step in voxels
+    float bias;  // offset 32  // shadow rays start this many voxels toward the light (an opaque surface does not shadow the samples just inside it)
+    float lookup_offset;  // offset 36  // DVR samples read light volumes this many voxels toward the light
+    float surface_offset;  // offset 40  // iso hits read light volumes this many voxels toward the light: a light voxel further, so interpolation does not bring the surface's own crossing into its lighting
+};
+
 // Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
 struct RenderParams {
     CameraParams camera;  // offset 0
@@ -197,6 +222,7 @@ struct RenderParams {
     LightingParams lighting;  // offset 288
     IsoParams iso;  // offset 720
     EnvParams env;  // offset 880
+    ShadowParams shadow;  // offset 976
 };
 
 // gradient_probe.comp: the gradient estimators at given points.
@@ -217,6 +243,15 @@ struct PrecomputeParams {
 struct BrickParams {
     ivec4 dims;  // offset 0  // voxel counts x, y, z of the volume
     ivec4 grid;  // offset 16  // brick counts x, y, z
+};
+
+// light_volume.comp: one slice of a light volume's sweep away from a directional light.
+struct LightSweepParams {
+    VolumeParams volume;  // offset 0
+    IsoParams iso;  // offset 80
+    ivec4 grid;  // offset 240  // light-volume voxel counts x, y, z; w: the sweep axis (0, 1, 2)
+    vec4 toward;  // offset 256  // xyz: unit index-space direction toward the light; w: light voxel size in voxels
+    vec4 segment;  // offset 272  // x: segment length in voxels between slices; y: samples per segment; z: 1 when the light lies toward +axis (the sweep starts at the last slice)
 };
 
 // fetch_probe.comp: raw trilinear fetch throughput.

@@ -53,18 +53,24 @@ float specular_power(float shininess, float x)
     return r;
 }
 
-// n: unit normal, already turned toward the viewer when lighting is two-sided.
+// Light i's diffuse and specular terms at a unit normal n (already turned toward the viewer when
+// lighting is two-sided), for l and lc from light_at; zero where the light is behind the surface.
+vec3 light_term(LightingParams lit, vec3 base, vec3 n, vec3 l, vec3 lc, vec3 v)
+{
+    float ndl = dot(n, l);
+    if (ndl <= 0.0) return vec3(0.0);
+    float spec = SPECULAR_MODEL == SPECULAR_PHONG ? specular_power(lit.shininess, dot(2.0 * ndl * n - l, v))
+                                                  : specular_power(lit.shininess, dot(normalize(v + l), n));
+    return lc * (lit.kd * base * ndl + lit.ks * lit.specular_color * spec);
+}
+
 vec3 shade_normal(LightingParams lit, vec3 base, vec3 n, vec3 pw, vec3 v)
 {
     vec3 color = lit.ka * base * lit.ambient;
     for (int i = 0; i < LIGHT_COUNT; ++i) {
         vec3 l, lc;
         light_at(lit, i, pw, l, lc);
-        float ndl = dot(n, l);
-        if (ndl <= 0.0) continue;
-        float spec = SPECULAR_MODEL == SPECULAR_PHONG ? specular_power(lit.shininess, dot(2.0 * ndl * n - l, v))
-                                                      : specular_power(lit.shininess, dot(normalize(v + l), n));
-        color += lc * (lit.kd * base * ndl + lit.ks * lit.specular_color * spec);
+        color += light_term(lit, base, n, l, lc, v);
     }
     return color;
 }
@@ -79,20 +85,33 @@ float directional_dot(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, Volum
     return lit.two_sided != 0 ? abs(d) : d;
 }
 
+// Light i's terms for the directional modes; ndv = directional_dot(.., v) (Phong only).
+vec3 directional_light_term(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
+                            LightingParams lit, vec3 base, vec3 p, vec4 s, vec3 v, float ndv, vec3 l, vec3 lc)
+{
+    float ndl = directional_dot(vol_tex, grad_tex, tf, vol, grad, lit, p, s, l);
+    if (ndl <= 0.0) return vec3(0.0);
+    float spec = SPECULAR_MODEL == SPECULAR_PHONG
+        ? specular_power(lit.shininess, 2.0 * ndl * ndv - dot(l, v))
+        : specular_power(lit.shininess, directional_dot(vol_tex, grad_tex, tf, vol, grad, lit, p, s, normalize(v + l)));
+    return lc * (lit.kd * base * min(ndl, 1.0) + lit.ks * lit.specular_color * spec);
+}
+
+float directional_ndv(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
+                      LightingParams lit, vec3 p, vec4 s, vec3 v)
+{
+    return SPECULAR_MODEL == SPECULAR_PHONG ? directional_dot(vol_tex, grad_tex, tf, vol, grad, lit, p, s, v) : 0.0;
+}
+
 vec3 shade_directional(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
                        LightingParams lit, vec3 base, vec3 p, vec4 s, vec3 pw, vec3 v)
 {
     vec3 color = lit.ka * base * lit.ambient;
-    float ndv = SPECULAR_MODEL == SPECULAR_PHONG ? directional_dot(vol_tex, grad_tex, tf, vol, grad, lit, p, s, v) : 0.0;
+    float ndv = directional_ndv(vol_tex, grad_tex, tf, vol, grad, lit, p, s, v);
     for (int i = 0; i < LIGHT_COUNT; ++i) {
         vec3 l, lc;
         light_at(lit, i, pw, l, lc);
-        float ndl = directional_dot(vol_tex, grad_tex, tf, vol, grad, lit, p, s, l);
-        if (ndl <= 0.0) continue;
-        float spec = SPECULAR_MODEL == SPECULAR_PHONG
-            ? specular_power(lit.shininess, 2.0 * ndl * ndv - dot(l, v))
-            : specular_power(lit.shininess, directional_dot(vol_tex, grad_tex, tf, vol, grad, lit, p, s, normalize(v + l)));
-        color += lc * (lit.kd * base * min(ndl, 1.0) + lit.ks * lit.specular_color * spec);
+        color += directional_light_term(vol_tex, grad_tex, tf, vol, grad, lit, base, p, s, v, ndv, l, lc);
     }
     return color;
 }

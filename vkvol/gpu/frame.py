@@ -113,6 +113,36 @@ def run_to_image(submitter: Submitter, pipeline, dset: DescriptorSet, groups, ta
         _buffers_to_host(cmd, buffers)
 
 
+def run_sweep(submitter: Submitter, pipeline, dset: DescriptorSet, plane_groups, slices: int, target: Image,
+              timestamps: Timestamps | None = None) -> None:
+    """Dispatch ``slices`` layers of ``plane_groups`` (x, y) workgroups in order, each after the
+    previous layer's writes to ``target`` (a storage image the pass reads and writes), and leave
+    ``target`` ready for sampling. Layer s runs as workgroup z = s (vkCmdDispatchBase), so the
+    shader knows its slice without a parameter per dispatch; the program must be made with
+    ``dispatch_base=True``."""
+    gx, gy = (int(g) for g in plane_groups[:2])
+    with submitter.record() as cmd:
+        if timestamps is not None:
+            timestamps.reset(cmd)
+        target.transition(cmd, _GENERAL, 0, vk.VK_ACCESS_SHADER_WRITE_BIT,
+                          vk.VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, _COMPUTE)
+        dset.bind(cmd)
+        vk.vkCmdBindPipeline(cmd, vk.VK_PIPELINE_BIND_POINT_COMPUTE, pipeline)
+        if timestamps is not None:
+            timestamps.write(cmd, 0)
+        for s in range(int(slices)):
+            if s:
+                # slice s - 1's writes -> slice s's reads of them
+                memory_barrier(cmd, vk.VK_ACCESS_SHADER_WRITE_BIT,
+                               vk.VK_ACCESS_SHADER_READ_BIT | vk.VK_ACCESS_SHADER_WRITE_BIT, _COMPUTE, _COMPUTE)
+            vk.vkCmdDispatchBase(cmd, 0, 0, s, gx, gy, 1)
+        if timestamps is not None:
+            timestamps.write(cmd, 1)
+        # the sweep's writes -> later passes' sampled reads
+        target.transition(cmd, vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, vk.VK_ACCESS_SHADER_WRITE_BIT,
+                          vk.VK_ACCESS_SHADER_READ_BIT, _COMPUTE, _COMPUTE)
+
+
 def prepare_storage(submitter: Submitter, image: Image) -> None:
     """Put a storage image that is bound but never written (a dummy) into the GENERAL layout."""
     with submitter.record() as cmd:
@@ -127,7 +157,8 @@ def buffer_usage(kind: str) -> int:
 
 
 def run_once(submitter: Submitter, program: Program, constants: dict[int, int], bindings: dict, groups, *,
-             read=(), target: Image | None = None, timestamps: Timestamps | None = None) -> dict:
+             read=(), target: Image | None = None, timestamps: Timestamps | None = None,
+             slices: int | None = None) -> dict:
     """Run one compute pass once: temporary buffers and descriptor set are made for it and
     destroyed afterwards, also when something raises. Blocks until done.
 
@@ -152,6 +183,8 @@ def run_once(submitter: Submitter, program: Program, constants: dict[int, int], 
         A storage image the pass writes, left ready for sampling (see :func:`run_to_image`).
     timestamps : Timestamps, optional
         Written around the dispatch; read them afterwards with ``timestamps.read_ns()``.
+    slices : int, optional
+        A sweep (see :func:`run_sweep`): ``groups`` is one layer's and ``target`` is required.
 
     Returns
     -------
@@ -173,7 +206,9 @@ def run_once(submitter: Submitter, program: Program, constants: dict[int, int], 
         dset.update({n: (temps[n],) if n in temps else v for n, v in resources.items()})
         pipeline = program.pipeline(constants)
         outputs = [temps[n] for n in read]
-        if target is None:
+        if slices is not None:
+            run_sweep(submitter, pipeline, dset, groups, slices, target, timestamps)
+        elif target is None:
             run_to_host(submitter, pipeline, dset, groups, images=[], buffers=outputs, timestamps=timestamps)
         else:
             run_to_image(submitter, pipeline, dset, groups, target, timestamps, buffers=outputs)

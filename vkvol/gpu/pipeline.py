@@ -22,6 +22,10 @@ DESCRIPTOR_TYPE = {
 }
 
 
+# VK_PIPELINE_CREATE_DISPATCH_BASE_BIT (Vulkan 1.1): the binding has only the KHR alias, as None.
+_DISPATCH_BASE = 0x00000010
+
+
 class Program(Resource):
     """A shader module with its descriptor-set layout and pipeline layout.
 
@@ -31,9 +35,12 @@ class Program(Resource):
 
     kind = "program"
 
-    def __init__(self, ctx: Context, shader_layout: ShaderLayout, spv_name: str, cache=None):
+    def __init__(self, ctx: Context, shader_layout: ShaderLayout, spv_name: str, cache=None,
+                 dispatch_base: bool = False):
         super().__init__(ctx)
         self.shader_layout = shader_layout
+        # Pipelines that may be dispatched with a base workgroup (frame.run_sweep) must say so.
+        self.flags = _DISPATCH_BASE if dispatch_base else 0
         self.cache = cache
         code = load_spirv(spv_name)
         minfo = vk.VkShaderModuleCreateInfo(codeSize=len(code), pCode=code)
@@ -63,7 +70,7 @@ class Program(Resource):
                                                        module=self.module, pName=name,
                                                        pSpecializationInfo=spec.info)
             info = vk.VkComputePipelineCreateInfo(stage=stage, layout=self.pipeline_layout,
-                                                  basePipelineIndex=-1)
+                                                  basePipelineIndex=-1, flags=self.flags)
             infos = [info]
             cache = self.cache.handle if self.cache is not None else vk.VK_NULL_HANDLE
             handle = vk.vkCreateComputePipelines(self.ctx.device, cache, 1, infos, None)[0]
