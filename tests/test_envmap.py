@@ -336,7 +336,7 @@ def test_courtyard_loads_as_finite_positive_cube(courtyard):
     assert np.all(np.isfinite(f)) and f.min() >= 0
     assert np.mean(f > 0) > 0.999
     assert 20 < f.max() < 100
-    e = irradiance_cube(courtyard, 16)
+    e = irradiance_cube(courtyard, 16, method="sh")
     assert e.faces.min() > 0
     assert e.faces[2].mean() > e.faces[3].mean()
 
@@ -433,7 +433,7 @@ def test_sh_basis_is_the_standard_real_basis():
 def test_constant_environment_irradiance_is_pi_l():
     """Constant L = 2 gives E = 2 pi at every normal of the irradiance cube (1e-3 relative; exact in
     practice because texel solid angles sum to 4 pi)."""
-    e = irradiance_cube(CubeMap(np.full((6, 16, 16, 3), 2.0)), 8)
+    e = irradiance_cube(CubeMap(np.full((6, 16, 16, 3), 2.0)), 8, method="sh")
     np.testing.assert_allclose(e.faces, 2 * np.pi, rtol=1e-3)
 
 
@@ -463,7 +463,7 @@ def test_band_limited_environment_irradiance_checks_every_band_factor():
     cube matches within 1e-4 relative at n = 32 (~5e-5 measured)."""
     d = face_directions(32)
     x, y = d[..., 0], d[..., 1]
-    e = irradiance_cube(_rgb_cube(0.7 + 0.5 * x + 0.8 * y * y), 8).faces[..., 0]
+    e = irradiance_cube(_rgb_cube(0.7 + 0.5 * x + 0.8 * y * y), 8, method="sh").faces[..., 0]
     n = face_directions(8)
     exact = 0.7 * np.pi + 0.5 * 2 * np.pi / 3 * n[..., 0] + 0.8 * np.pi / 4 * (1 + n[..., 1] ** 2)
     np.testing.assert_allclose(e, exact, rtol=1e-4)

@@ -148,7 +148,7 @@ def render_settings(args, volume: Volume, aov: bool = False) -> RenderSettings:
         env = Environment(load_environment(args.env, size=args.env_size), intensity=args.env_intensity,
                           rotate=args.env_rotate, up=args.env_up, blur=args.env_blur,
                           background=args.env_background,
-                          emission=args.env_emission)
+                          emission=args.env_emission, irradiance=args.env_irradiance)
     elif args.env_background or args.env_emission:
         raise VkvolError("--env-background and --env-emission need --env")
     classification = Classification(

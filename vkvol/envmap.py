@@ -535,10 +535,122 @@ def irradiance_from_sh(coeffs, dirs) -> np.ndarray:
     return sh9_basis(dirs) @ (_SH_BAND_FACTOR[:, None] * c)
 
 
-def irradiance_cube(cube: CubeMap, size: int = 32) -> CubeMap:
-    """Cube of irradiance ``E(n)`` (order-2 SH, clamped at 0) at each texel-centre normal."""
-    e = irradiance_from_sh(sh9_project(cube), face_directions(_check_size(size)))
+IRRADIANCE_METHODS = ("exact", "sh")
+# Face size the exact convolution reduces the environment to: 6 * 32^2 = 6144 source blocks, each
+# about 2.8 degrees across. Each block keeps its radiance-weighted first moment (below), so the
+# block size only matters for blocks the cosine's horizon cuts through.
+EXACT_SOURCE_SIZE = 32
+_EXACT_ROWS = 1024  # output normals per block of the (normals x sources) cosine matrix: 25 MB
+
+
+def irradiance_cube(cube: CubeMap, size: int = 32, method: str = "exact") -> CubeMap:
+    """Cube of irradiance ``E(n)`` at each texel-centre normal of an ``size`` x ``size`` cube.
+
+    Parameters
+    ----------
+    cube : CubeMap
+        Radiance.
+    size : int
+        Face edge length of the result.
+    method : ``exact`` or ``sh``
+        ``exact``: direct cosine convolution of the environment reduced to
+        :data:`EXACT_SOURCE_SIZE` texels per face (:func:`irradiance_exact`). ``sh``: the order-2
+        spherical-harmonics fit (Ramamoorthi & Hanrahan 2001), clamped at 0; faster, but it rings
+        around small bright sources (docs in README, "Environment lighting").
+    """
+    size = _check_size(size)
+    if method == "exact":
+        return irradiance_exact(cube, size)
+    if method != "sh":
+        raise VkvolError(f"irradiance method must be one of {', '.join(IRRADIANCE_METHODS)}, got {method!r}")
+    e = irradiance_from_sh(sh9_project(cube), face_directions(size))
     return CubeMap(np.maximum(e, 0.0))
+
+
+def _block_starts(n: int, m: int) -> np.ndarray:
+    """First fine index of each of ``m`` blocks over ``n`` texels (equal blocks when m divides n)."""
+    return (np.arange(m) * n) // m
+
+
+def source_moments(cube: CubeMap, size: int = EXACT_SOURCE_SIZE) -> tuple[np.ndarray, np.ndarray]:
+    """The environment reduced to ``size`` x ``size`` blocks per face, each a point source.
+
+    Every block holds the first moment of its radiance, ``V_c = sum L_c(w) w dw`` over its fine
+    texels (exact solid angles). For a normal ``n`` that sees the whole block above its horizon the
+    block's irradiance ``sum L_c max(<n, w>, 0) dw`` is exactly ``<n, V_c>``: the clamped cosine is
+    linear there. Only blocks the horizon of ``n`` cuts through are approximated. The three
+    channels share one direction (that of the luminance moment) so the convolution is one matrix
+    product; each channel's strength is its moment's projection on it, exact where a block's
+    colour is uniform.
+
+    Returns
+    -------
+    directions : numpy.ndarray
+        ``(6 * size * size, 3)`` float32 unit directions.
+    strengths : numpy.ndarray
+        ``(6 * size * size, 3)`` float32 per-channel strengths (radiance x solid angle).
+    """
+    n = cube.size
+    m = min(_check_size(size), n)
+    # Per face, the moment in the face's own frame (sc, tc, major) is sum L * omega * (x, y, 1) / r
+    # over the face plane point (x, y, 1); the same weights serve all six faces.
+    c = (np.arange(n) + 0.5) / n * 2.0 - 1.0
+    x, y = np.meshgrid(c, c)  # [row i, column j]: x along columns (sc), y along rows (tc)
+    r = np.sqrt(x * x + y * y + 1.0)
+    weights = np.stack([x / r, y / r, 1.0 / r], axis=-1) * texel_solid_angles(n)[0][..., None]
+    weights = weights.astype(np.float32)
+    starts = _block_starts(n, m)
+    moments = np.empty((6, m, m, 3, 3), np.float64)  # [face, bi, bj, channel, axis in world]
+    for f in range(6):
+        local = cube.faces[f][:, :, :, None] * weights[:, :, None, :]          # (n, n, channel, local axis)
+        local = np.add.reduceat(np.add.reduceat(local, starts, axis=0, dtype=np.float64), starts, axis=1)
+        # local axes (sc, tc, major) -> world: rows s_axis, t_axis, major of the face table
+        moments[f] = local @ _FACE_AXES[f][[1, 2, 0]]
+    moments = moments.reshape(-1, 3, 3)
+    lum = moments.transpose(0, 2, 1) @ _LUMINANCE                                 # (blocks, 3)
+    length = np.linalg.norm(lum, axis=-1, keepdims=True)
+    dark = length[:, 0] <= 0
+    # A black block has no direction of its own; any unit vector does (its strengths are 0).
+    direction = np.where(dark[:, None], np.array([1.0, 0.0, 0.0]), lum / np.where(dark[:, None], 1.0, length))
+    strengths = np.maximum(np.einsum("bca,ba->bc", moments, direction), 0.0)
+    return direction.astype(np.float32), strengths.astype(np.float32)
+
+
+# Rec. 709 luminance: the direction each source block is placed in weighs the channels so.
+_LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+
+
+def irradiance_exact(cube: CubeMap, size: int = 32, source_size: int = EXACT_SOURCE_SIZE) -> CubeMap:
+    """Irradiance by direct convolution: ``E(n) = sum over blocks max(<n, w_b>, 0) S_b``.
+
+    The blocks are :func:`source_moments` of the environment (``source_size`` per face; a smaller
+    cube is used as it is). Cost: ``6 size^2 x 6 source_size^2`` clamped dot products, done in row
+    blocks of one float32 matrix product each; about 0.1 s for the defaults.
+
+    Parameters
+    ----------
+    cube : CubeMap
+        Radiance.
+    size : int
+        Face edge length of the result.
+    source_size : int
+        Blocks per face edge the environment is reduced to.
+
+    Returns
+    -------
+    CubeMap
+        ``E(n)`` at each texel-centre normal, normalized as in the module docstring (a constant
+        ``L`` gives ``pi L``).
+    """
+    size = _check_size(size)
+    directions, strengths = source_moments(cube, source_size)
+    normals = face_directions(size).reshape(-1, 3).astype(np.float32)
+    out = np.empty((normals.shape[0], 3), np.float32)
+    for lo in range(0, normals.shape[0], _EXACT_ROWS):
+        cos = normals[lo:lo + _EXACT_ROWS] @ directions.T
+        np.maximum(cos, 0.0, out=cos)
+        out[lo:lo + _EXACT_ROWS] = cos @ strengths
+    return CubeMap(out.reshape(6, size, size, 3))
 
 
 def reflection_mip_count(cube: CubeMap) -> int:

@@ -251,7 +251,7 @@ class Renderer:
         self._bricks_key = None
         self._volumes: "weakref.WeakKeyDictionary[Volume, _GpuVolume]" = weakref.WeakKeyDictionary()
         self._outputs: dict[str, tuple] = {}  # name -> (image, readback buffer)
-        self._envs: dict[int, tuple] = {}      # id(cube) -> (cube ref, irradiance img, reflection img)
+        self._envs: dict[tuple, tuple] = {}    # (id(cube), irradiance) -> (cube ref, irradiance img, reflection img)
         self._programs: dict[str, object] = {}
         # One executor per pass name of vkvol.passes; each returns what it wrote, by the names in
         # the pass's ``writes``, and the raycast pass (render()'s own) binds those.
@@ -411,7 +411,7 @@ class Renderer:
         return {"env": self._env_images(p.args["env"])}
 
     def _env_images(self, env: Environment):
-        key = id(env.cube)
+        key = (id(env.cube), env.irradiance)
         cur = self._envs.get(key)
         if cur is not None and cur[0]() is env.cube:
             return cur[1:]
@@ -421,7 +421,7 @@ class Renderer:
             old[1].destroy()
             old[2].destroy()
         self._envs.clear()
-        irr = irradiance_cube(env.cube, size=32)
+        irr = irradiance_cube(env.cube, size=32, method=env.irradiance)
         mips = reflection_mips(env.cube)
         n = env.cube.faces.shape[1]
 

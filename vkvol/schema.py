@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .modes import GRADIENT_OF, GRADIENTS, RENDER_MODES, SPECULAR_MODELS
-from .settings import MAX_IMAGE_SIDE, STEP_RANGE  # the library's limits, written once
+from .settings import MAX_IMAGE_SIDE, STEP_RANGE, Environment  # the library's limits, written once
 
 #: A field's kinds: a switch, one number or string, a fixed-length tuple of numbers
 #: (``count`` of ``element``, written with ``sep``), or a repeatable list of strings.
@@ -368,6 +368,9 @@ RENDER_FIELDS: tuple[Field, ...] = (
     Field("env_background", "bool", "show the environment behind the volume", group="environment"),
     Field("env_emission", "bool", "add environment light as emission onto the TF colour (classic) instead of "
           "lighting the material", group="environment"),
+    Field("env_irradiance", "str", "diffuse environment light: exact (cosine convolution) or sh (order-2 "
+          "spherical harmonics, faster, rings around bright spots; default exact)", default="exact",
+          choices=Environment.IRRADIANCE, group="environment"),
     Field("env_size", "int", "cube face size for loaded environments, a power of two up to 4096 (default 128)",
           default=128, range=Range(1, 4096), metavar="N", group="environment"),
 

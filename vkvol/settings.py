@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -55,7 +56,11 @@ class Environment:
     world +x to world -y; tests/test_pinned.py pins the sense); ``blur`` in [0, 1] picks a
     reflection mip level; ``emission=True`` is the classic fragment program's form: the
     diffuse term is ``kd * E / pi`` without the TF colour (and the specular ``ks * L(r)`` as
-    always), added to the lit colour, instead of ``kd * Md * E / pi``.
+    always), added to the lit colour, instead of ``kd * Md * E / pi``. ``irradiance`` picks how
+    the diffuse term's irradiance cube is made from ``cube``: ``exact`` (direct cosine
+    convolution, <= 1 % from brute force; about 0.05 s for a 128 cube, 0.13 s for 512) or ``sh``
+    (order-2 spherical harmonics: 0.02 s / 0.4 s, but it rings around small bright sources; errors
+    in README, "Environment lighting").
     """
 
     cube: object
@@ -65,8 +70,16 @@ class Environment:
     blur: float = 0.0
     background: bool = False
     emission: bool = False
+    irradiance: str = "exact"
+
+    #: The irradiance methods (vkvol.envmap.IRRADIANCE_METHODS; here so that the CLI schema need
+    #: not import the cube-map module and OpenImageIO with it).
+    IRRADIANCE: ClassVar[tuple] = ("exact", "sh")
 
     def __post_init__(self):
+        if self.irradiance not in self.IRRADIANCE:
+            raise VkvolError(f"environment irradiance must be one of {', '.join(self.IRRADIANCE)}, "
+                             f"got {self.irradiance!r}")
         if _finite(self.intensity, "environment intensity") < 0:
             raise VkvolError(f"environment intensity must be >= 0, got {self.intensity}")
         if not 0.0 <= _finite(self.blur, "environment blur") <= 1.0:
