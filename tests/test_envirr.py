@@ -218,3 +218,18 @@ def test_cli_env_irradiance(tmp_path):
     err = [line for line in proc.stderr.splitlines() if line.strip()]
     assert proc.returncode == 2 and len(err) == 1 and "--env-irradiance" in err[0], proc.stderr
     assert not bad.exists()
+
+
+def test_bench_names_and_times_each_method():
+    """The bench's environment entry names the default and every method with a positive, finite
+    precompute time per environment size, and its terminal line names each method (no timing is
+    checked against a target)."""
+    from vkvol.bench import env_irradiance_times, format_env_irradiance
+    env = env_irradiance_times((16, 128), repeat=1)
+    assert env["default"] == "exact" and env["irradiance_size"] == 32
+    assert set(env["methods"]) == set(IRRADIANCE_METHODS)
+    for m in env["methods"].values():
+        assert set(m["precompute_ms"]) == {"16", "128"}
+        assert all(0 < t < float("inf") for t in m["precompute_ms"].values())
+    line = format_env_irradiance({"env_irradiance": env})
+    assert "exact (default)" in line and "sh " in line and line.count("\n") == 1

@@ -89,8 +89,9 @@ def test_constant_environment_lights_like_kd_plus_ks(renderer):
 
 def test_upper_hemisphere_irradiance(renderer):
     """L = 1 over the upper hemisphere (+y) only: E(+y) = pi, E(-y) = 0 and E(horizontal) = pi/2,
-    exact for the order-2 SH approximation (the hemisphere has no l = 2 part), so with kd = 1,
-    ks = 0 and a white surface the shader returns 1, 0 and 0.5, to 1e-2 (32^2 irradiance map)."""
+    for the default exact irradiance (within 6e-4, tests/test_envirr.py) and exactly for the
+    order-2 SH approximation too (the hemisphere has no l = 2 part), so with kd = 1, ks = 0 and a
+    white surface the shader returns 1, 0 and 0.5, to 1e-2 (32^2 irradiance map)."""
     env = Environment(_cube_from(lambda d: (d[..., 1:2] > 0) * np.ones(d.shape)), up=(0.0, 1.0, 0.0))
     sh = Shading(kd=1.0, ks=0.0)
     white = (1.0, 1.0, 1.0)

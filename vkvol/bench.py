@@ -46,6 +46,12 @@ HEAD_ZOOM = 1.35
 # Analytic phantoms are windowed to [0, 1] so the TF coordinate u equals the value: the
 # "iso-like" TF then peaks in opacity at the phantoms' iso value 0.5 in DVR too.
 PHANTOM_WINDOW = (0.0, 1.0)
+# Environment irradiance: the face sizes whose cube-map precompute each method is timed on (host
+# numpy, best of ENV_REPEAT), and the irradiance cube's own face size (the renderer's).
+ENV_SIZES = (128, 512)
+QUICK_ENV_SIZES = (128,)
+ENV_REPEAT = 3
+ENV_IRRADIANCE_SIZE = 32
 # The shading settings a report records (every bench frame uses the defaults).
 _SHADING_KEYS = ("ka", "kd", "ks", "shininess", "specular", "gradient_step", "gradient_threshold")
 
@@ -298,9 +304,54 @@ def _scene_info(spec: SceneSpec, volume, kwargs: dict, fmt: str, ref, ref_step: 
     }
 
 
+def env_irradiance_times(sizes=ENV_SIZES, repeat: int = ENV_REPEAT) -> dict:
+    """Host time to make the irradiance cube (32^2 per face) by each method of
+    :data:`vkvol.settings.Environment.IRRADIANCE`, for environments of each face size.
+
+    The environment is the built-in ``sky`` at 128, its texels repeated to reach larger sizes (the
+    cost depends on the size, not the content). Best of ``repeat`` after one untimed call.
+
+    Returns
+    -------
+    dict
+        ``{"default": name, "irradiance_size": 32, "repeat": repeat, "methods": {name:
+        {"precompute_ms": {str(size): ms}}}}``.
+    """
+    import time
+
+    from .envmap import CubeMap, builtin_environment, irradiance_cube
+    from .settings import Environment
+    base = builtin_environment("sky", 128).faces
+    methods = {m: {"precompute_ms": {}} for m in Environment.IRRADIANCE}
+    for size in sizes:
+        k = max(1, size // 128)
+        cube = CubeMap(base.repeat(k, axis=1).repeat(k, axis=2)) if size >= 128 else builtin_environment("sky", size)
+        for m in Environment.IRRADIANCE:
+            irradiance_cube(cube, ENV_IRRADIANCE_SIZE, method=m)
+            best = float("inf")
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                irradiance_cube(cube, ENV_IRRADIANCE_SIZE, method=m)
+                best = min(best, time.perf_counter() - t0)
+            methods[m]["precompute_ms"][str(cube.size)] = best * 1e3
+    return {"default": Environment.irradiance, "irradiance_size": ENV_IRRADIANCE_SIZE, "repeat": repeat,
+            "methods": methods}
+
+
+def format_env_irradiance(report: dict) -> str:
+    """One terminal line: each irradiance method's precompute time per environment size."""
+    env = report.get("env_irradiance")
+    if not env:
+        return ""
+    parts = [f"{m}{' (default)' if m == env['default'] else ''} "
+             + ", ".join(f"{ms:.0f} ms at {n}" for n, ms in t["precompute_ms"].items())
+             for m, t in env["methods"].items()]
+    return f"env irradiance precompute (host, best of {env['repeat']}): " + "; ".join(parts) + "\n"
+
+
 def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS["volume_size"],
                   repeat=DEFAULTS["repeat"], step=DEFAULT_STEP, probe_params=None, validation=None,
-                  progress=True, keep_frames=False, march_repeat=DEFAULTS["march_repeat"]):
+                  progress=True, keep_frames=False, march_repeat=DEFAULTS["march_repeat"], env_sizes=ENV_SIZES):
     """Measure every gradient mode on every scene.
 
     Parameters
@@ -326,6 +377,9 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
     march_repeat : int
         Timed frames (after one warm-up) of the same scene without empty-space skipping, whose
         fetch rate against the probe is the march efficiency.
+    env_sizes : sequence of int
+        Environment face sizes :func:`env_irradiance_times` times each irradiance method on
+        (empty: not measured).
 
     Returns
     -------
@@ -376,7 +430,9 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
         "probe": {"formats": list(PROBE_FORMATS), **probe_params, "grid": list(probe_params["grid"])},
         "validation": validation_on,
     }
-    return _report(device, settings, probes, scene_info, results), frames
+    report = _report(device, settings, probes, scene_info, results)
+    report["env_irradiance"] = json_safe(env_irradiance_times(env_sizes)) if env_sizes else None
+    return report, frames
 
 
 def _report(device: dict, settings: dict, probes: dict, scene_info: dict, results: list) -> dict:
@@ -467,9 +523,11 @@ def bench_command(args) -> int:
                                    probe_params=QUICK_PROBE if args.quick else PROBE,
                                    validation=True if args.validate else None,
                                    progress=not args.no_progress, keep_frames=bool(args.sheet),
-                                   march_repeat=base["march_repeat"])
+                                   march_repeat=base["march_repeat"],
+                                   env_sizes=QUICK_ENV_SIZES if args.quick else ENV_SIZES)
     report["settings"]["quick"] = bool(args.quick)
     sys.stdout.write(format_table(report))
+    sys.stdout.write(format_env_irradiance(report))
     if args.json:
         write_json(args.json, report)
     if args.markdown:
