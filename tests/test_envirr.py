@@ -186,6 +186,18 @@ def test_exact_matches_brute_force_for_any_face_size(n):
     assert rel.mean() < 0.01 and rel.max() < 0.05, (rel.mean(), rel.max())
 
 
+@pytest.mark.parametrize("n", [1, 3, 16, 128])
+def test_sh_projection_by_moments_equals_the_basis_sum(n):
+    """sh9_project sums the radiance's moments (the basis is quadratic in w); the plain sum of
+    L Y_k dw over every texel, written here with the basis and the exact solid angles, agrees to
+    1e-12 relative on a random cube (1e-14 measured)."""
+    from vkvol.envmap import sh9_basis, sh9_project, texel_solid_angles
+    cube = CubeMap(np.random.default_rng(n).random((6, n, n, 3), dtype=np.float32))
+    direct = np.einsum("fijk,fij,fijc->kc", sh9_basis(face_directions(n)), texel_solid_angles(n),
+                       cube.faces.astype(np.float64))
+    np.testing.assert_allclose(sh9_project(cube), direct, rtol=0, atol=1e-12 * np.abs(direct).max())
+
+
 def test_method_names_and_bad_values():
     """The settings, the schema and envmap name the same methods; exact is the default; an unknown
     method is a VkvolError in the library's words, from the settings and from irradiance_cube."""

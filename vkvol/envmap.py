@@ -193,11 +193,26 @@ def texel_solid_angles(n: int) -> np.ndarray:
     numpy.ndarray
         ``(6, n, n)`` float64.
     """
+    return np.repeat(_face_solid_angles(n)[None], 6, axis=0)
+
+
+def _face_solid_angles(n: int, rows: slice = slice(None)) -> np.ndarray:
+    """:func:`texel_solid_angles` of one face (all faces hold the same), for some rows only."""
     e = np.linspace(-1.0, 1.0, n + 1)
-    x, y = e[None, :], e[:, None]
+    start, stop, _ = rows.indices(n)
+    x, y = e[None, :], e[start:stop + 1, None]
     a = np.arctan2(x * y, np.sqrt(x * x + y * y + 1.0))
-    omega = a[1:, 1:] - a[:-1, 1:] - a[1:, :-1] + a[:-1, :-1]
-    return np.repeat(omega[None], 6, axis=0)
+    return a[1:, 1:] - a[:-1, 1:] - a[1:, :-1] + a[:-1, :-1]
+
+
+def _face_unit_vectors(n: int, rows: slice = slice(None)) -> np.ndarray:
+    """Face-local unit vectors ``(x, y, 1) / r`` through the texel centres of some rows of a face,
+    ``(rows, n, 3)`` float64: ``x`` along columns (sc), ``y`` along rows (tc). The world direction
+    of face ``f`` is ``u @ _FACE_AXES[f][[1, 2, 0]]`` (rows s_axis, t_axis, major)."""
+    c = (np.arange(n) + 0.5) / n * 2.0 - 1.0
+    x, y = np.meshgrid(c, c[rows])
+    r = np.sqrt(x * x + y * y + 1.0)
+    return np.stack([x / r, y / r, 1.0 / r], axis=-1)
 
 
 def _as_rgb(img, what: str) -> np.ndarray:
@@ -507,9 +522,46 @@ def sh9_project(cube: CubeMap) -> np.ndarray:
     numpy.ndarray
         ``(9, 3)`` float64 coefficients per RGB channel, in :func:`sh9_basis` order.
     """
+    # The nine basis functions are polynomials of degree <= 2 in w, so the coefficients are sums
+    # of the radiance's zeroth, first and second moments: no per-texel basis array (a 512 cube
+    # took 0.4 s that way, now about 0.05 s).
+    m0, m1, m2 = _radiance_moments(cube)
+    x, y, z = 0, 1, 2
+    return np.stack([_C0 * m0, _C1 * m1[:, y], _C1 * m1[:, z], _C1 * m1[:, x], _C2 * m2[:, x, y],
+                     _C2 * m2[:, y, z], _C20 * (3.0 * m2[:, z, z] - m0), _C2 * m2[:, x, z],
+                     _C22 * (m2[:, x, x] - m2[:, y, y])])
+
+
+def _radiance_moments(cube: CubeMap):
+    """``sum L_c dw``, ``sum L_c w dw`` and ``sum L_c w w^T dw`` over all texels (exact solid
+    angles), float64: ``(3,)``, ``(3, 3)`` and ``(3, 3, 3)``, channel first.
+
+    Every face shares one grid of face-local unit vectors ``u = (x, y, 1) / r`` (``w = u R`` with
+    ``R`` the face's rows s_axis, t_axis, major), so the per-texel weights are made once per row
+    chunk and each face is one (channel x texel) @ (texel x 10) product."""
     n = cube.size
-    weighted = sh9_basis(face_directions(n)) * texel_solid_angles(n)[..., None]
-    return np.einsum("fijk,fijc->kc", weighted, cube.faces.astype(np.float64))
+    sums = np.zeros((6, 3, 10))
+    pairs = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
+    chunk = max(1, (1 << 18) // n)  # rows per step: 2^18 texels of float64 weights, 20 MB
+    for r0 in range(0, n, chunk):
+        rows = slice(r0, min(n, r0 + chunk))
+        u = _face_unit_vectors(n, rows)
+        w = _face_solid_angles(n, rows)[..., None]
+        g = np.concatenate([w, w * u] + [w * u[..., a:a + 1] * u[..., b:b + 1] for a, b in pairs], axis=-1)
+        g = g.reshape(-1, 10)
+        for f in range(6):
+            sums[f] += cube.faces[f, rows].reshape(-1, 3).T.astype(np.float64) @ g
+    m0 = sums[:, :, 0].sum(axis=0)
+    m1 = np.zeros((3, 3))
+    m2 = np.zeros((3, 3, 3))
+    for f in range(6):
+        rot = _FACE_AXES[f][[1, 2, 0]]  # local (sc, tc, major) -> world
+        local2 = np.zeros((3, 3, 3))
+        for k, (a, b) in enumerate(pairs):
+            local2[:, a, b] = local2[:, b, a] = sums[f, :, 4 + k]
+        m1 += sums[f, :, 1:4] @ rot
+        m2 += rot.T @ local2 @ rot
+    return m0, m1, m2
 
 
 def irradiance_from_sh(coeffs, dirs) -> np.ndarray:
@@ -592,20 +644,31 @@ def source_moments(cube: CubeMap, size: int = EXACT_SOURCE_SIZE) -> tuple[np.nda
     """
     n = cube.size
     m = min(_check_size(size), n)
-    # Per face, the moment in the face's own frame (sc, tc, major) is sum L * omega * (x, y, 1) / r
-    # over the face plane point (x, y, 1); the same weights serve all six faces.
-    c = (np.arange(n) + 0.5) / n * 2.0 - 1.0
-    x, y = np.meshgrid(c, c)  # [row i, column j]: x along columns (sc), y along rows (tc)
-    r = np.sqrt(x * x + y * y + 1.0)
-    weights = np.stack([x / r, y / r, 1.0 / r], axis=-1) * texel_solid_angles(n)[0][..., None]
-    weights = weights.astype(np.float32)
     starts = _block_starts(n, m)
-    moments = np.empty((6, m, m, 3, 3), np.float64)  # [face, bi, bj, channel, axis in world]
-    for f in range(6):
-        local = cube.faces[f][:, :, :, None] * weights[:, :, None, :]          # (n, n, channel, local axis)
-        local = np.add.reduceat(np.add.reduceat(local, starts, axis=0, dtype=np.float64), starts, axis=1)
-        # local axes (sc, tc, major) -> world: rows s_axis, t_axis, major of the face table
-        moments[f] = local @ _FACE_AXES[f][[1, 2, 0]]
+    bounds = np.append(starts, n)
+    b = n // m
+    # Block rows per step, so that the (rows, n, channel, axis) product stays near 2^20 texels
+    # (36 MB) even for a 4096 cube.
+    step = max(1, (1 << 20) // (n * max(1, b)))
+    local = np.empty((6, m, m, 3, 3), np.float64)  # [face, bi, bj, channel, local axis]
+    for b0 in range(0, m, step):
+        b1 = min(m, b0 + step)
+        rows = slice(bounds[b0], bounds[b1])
+        # In a face's own frame (sc, tc, major) the moment is sum L omega u: the same weights
+        # serve all six faces.
+        weights = (_face_unit_vectors(n, rows) * _face_solid_angles(n, rows)[..., None]).astype(np.float32)
+        for f in range(6):
+            if b * m == n:
+                # Equal b x b blocks: one batched (channel x texel) @ (texel x axis) product per block.
+                lr = cube.faces[f, rows].reshape(b1 - b0, b, m, b, 3).transpose(0, 2, 4, 1, 3)
+                gr = weights.reshape(b1 - b0, b, m, b, 3).transpose(0, 2, 1, 3, 4)
+                local[f, b0:b1] = np.matmul(lr.reshape(b1 - b0, m, 3, b * b), gr.reshape(b1 - b0, m, b * b, 3))
+            else:
+                prod = cube.faces[f, rows, :, :, None] * weights[:, :, None, :]  # (rows, n, channel, axis)
+                prod = np.add.reduceat(prod, starts[b0:b1] - bounds[b0], axis=0, dtype=np.float64)
+                local[f, b0:b1] = np.add.reduceat(prod, starts, axis=1)
+    # local axes (sc, tc, major) -> world: rows s_axis, t_axis, major of the face table
+    moments = np.einsum("fijca,fab->fijcb", local, _FACE_AXES[:, [1, 2, 0]])
     moments = moments.reshape(-1, 3, 3)
     lum = moments.transpose(0, 2, 1) @ _LUMINANCE                                 # (blocks, 3)
     length = np.linalg.norm(lum, axis=-1, keepdims=True)
@@ -625,7 +688,7 @@ def irradiance_exact(cube: CubeMap, size: int = 32, source_size: int = EXACT_SOU
 
     The blocks are :func:`source_moments` of the environment (``source_size`` per face; a smaller
     cube is used as it is). Cost: ``6 size^2 x 6 source_size^2`` clamped dot products, done in row
-    blocks of one float32 matrix product each; about 0.1 s for the defaults.
+    blocks of one float32 matrix product each; about 0.04 s for the defaults.
 
     Parameters
     ----------

@@ -58,9 +58,9 @@ class Environment:
     diffuse term is ``kd * E / pi`` without the TF colour (and the specular ``ks * L(r)`` as
     always), added to the lit colour, instead of ``kd * Md * E / pi``. ``irradiance`` picks how
     the diffuse term's irradiance cube is made from ``cube``: ``exact`` (direct cosine
-    convolution, <= 1 % from brute force; about 0.05 s for a 128 cube, 0.13 s for 512) or ``sh``
-    (order-2 spherical harmonics: 0.02 s / 0.4 s, but it rings around small bright sources; errors
-    in README, "Environment lighting").
+    convolution, <= 1 % from brute force; about 0.04 s for a 128 cube, 0.06 s for 512) or ``sh``
+    (order-2 spherical harmonics: 0.002 s / 0.05 s, but it rings around small bright sources;
+    errors in README, "Environment lighting").
     """
 
     cube: object
