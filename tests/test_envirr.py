@@ -213,17 +213,20 @@ def test_method_names_and_bad_values():
 
 def test_cli_env_irradiance(tmp_path):
     """``--env-irradiance sh`` and ``exact`` both render (and differ under the studio's small
-    lights, so the flag reaches the renderer); a bad value exits 2 with one line naming the flag and
-    writes no file."""
+    lights, so the flag reaches the renderer); the scene key ``env_irradiance = "sh"`` gives the
+    flag's image; a bad value exits 2 with one line naming the flag and writes no file."""
+    common = ["render", "phantom:sphere:16", "--mode", "iso", "--iso", "0.5", "--size", "24x24", "--env", "studio",
+              "--env-size", "32", "--lights", "none"]
     outs = {}
     for m in ("exact", "sh"):
         out = tmp_path / f"{m}.exr"
-        rc = cli.main(["render", "phantom:sphere:16", "--mode", "iso", "--iso", "0.5", "--size", "24x24",
-                       "--env", "studio", "--env-size", "32", "--lights", "none", "--env-irradiance", m,
-                       "-o", str(out)])
-        assert rc == 0
+        assert cli.main(common + ["--env-irradiance", m, "-o", str(out)]) == 0
         outs[m] = read_image(out)
     assert np.abs(outs["exact"] - outs["sh"]).max() > 0.01
+    scene = tmp_path / "s.toml"
+    scene.write_text('env_irradiance = "sh"\n')
+    assert cli.main(common + ["--scene", str(scene), "-o", str(tmp_path / "scene.exr")]) == 0
+    np.testing.assert_array_equal(read_image(tmp_path / "scene.exr"), outs["sh"])
     bad = tmp_path / "bad.png"
     proc = subprocess.run([sys.executable, "-m", "vkvol.cli", "render", "phantom:sphere:16", "--env", "sky",
                            "--env-irradiance", "brute", "-o", str(bad)], capture_output=True, text=True, timeout=120)
