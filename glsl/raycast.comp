@@ -64,6 +64,7 @@ uint n_shaded_fetch = 0u;
 #include "envmap.glsl"
 #include "bricks.glsl"
 #include "shadows.glsl"
+#include "scattering.glsl"
 
 // Private copies of the parameter groups the loops read, made once per invocation by
 // load_params() at the top of main(): reading a storage buffer inside the loops costs lavapipe
@@ -74,7 +75,8 @@ GradientParams G;  // P.gradient
 MarchParams M;     // P.march
 LightingParams S;  // P.lighting, the first LIGHT_COUNT lights
 EnvParams E;       // P.env (ENV_LIGHTING only)
-ShadowParams Sh;   // P.shadow (SHADOWS only)
+ShadowParams Sh;   // P.shadow (SHADOWS or AO only)
+ScatterParams Sc;  // P.scatter
 mat3 env_to_env;   // its rotation, world -> environment
 
 void load_params()
@@ -95,7 +97,8 @@ void load_params()
         E = P.env;
         env_to_env = mat3(E.world_to_env);
     }
-    if (SHADOWS) Sh = P.shadow;
+    if (SHADOWS || AO_SAMPLES > 0) Sh = P.shadow;
+    if (SCATTERING != SCATTER_SURFACE || AO_SAMPLES > 0) Sc = P.scatter;
 }
 
 // This shader's images bound to the includes' arguments.
@@ -161,11 +164,12 @@ float transmittance(int i, vec3 p, vec3 l_world, bool surface)
     return 1.0;
 }
 
-// Blinn/Phong at a unit normal, each light's terms times its transmittance.
-vec3 shade_lit(vec3 base, vec3 n, vec3 p, vec3 pw, vec3 v, bool surface)
+// Blinn/Phong at a unit normal, each light's terms times its transmittance; ao multiplies the
+// ambient term.
+vec3 shade_lit(vec3 base, vec3 n, vec3 p, vec3 pw, vec3 v, bool surface, float ao)
 {
-    if (!SHADOWS) return shade_normal(S, base, n, pw, v);
-    vec3 color = S.ka * base * S.ambient;
+    if (!SHADOWS && AO_SAMPLES == 0) return shade_normal(S, base, n, pw, v);
+    vec3 color = S.ka * base * S.ambient * ao;
     for (int i = 0; i < LIGHT_COUNT; ++i) {
         vec3 l, lc;
         light_at(S, i, pw, l, lc);
@@ -175,10 +179,10 @@ vec3 shade_lit(vec3 base, vec3 n, vec3 p, vec3 pw, vec3 v, bool surface)
 }
 
 // The directional modes' shading, each light's terms times its transmittance.
-vec3 shade_lit_directional(vec3 base, vec3 p, vec4 s, vec3 pw, vec3 v, bool surface)
+vec3 shade_lit_directional(vec3 base, vec3 p, vec4 s, vec3 pw, vec3 v, bool surface, float ao)
 {
-    if (!SHADOWS) return shade_directional(volume_tex, gradient_tex, tf_tex, V, G, S, base, p, s, pw, v);
-    vec3 color = S.ka * base * S.ambient;
+    if (!SHADOWS && AO_SAMPLES == 0) return shade_directional(volume_tex, gradient_tex, tf_tex, V, G, S, base, p, s, pw, v);
+    vec3 color = S.ka * base * S.ambient * ao;
     float ndv = directional_ndv(volume_tex, gradient_tex, tf_tex, V, G, S, p, s, v);
     for (int i = 0; i < LIGHT_COUNT; ++i) {
         vec3 l, lc;
@@ -189,34 +193,63 @@ vec3 shade_lit_directional(vec3 base, vec3 p, vec4 s, vec3 pw, vec3 v, bool surf
     return color;
 }
 
+// Single scattering (scattering.glsl): kd * base * colour * T * 4 pi p_HG per light, no normal.
+vec3 shade_scattered(vec3 base, vec3 p, vec3 pw, vec3 v, bool surface, float ao)
+{
+    vec3 color = S.ka * base * S.ambient * ao;
+    for (int i = 0; i < LIGHT_COUNT; ++i) {
+        vec3 l, lc;
+        light_at(S, i, pw, l, lc);
+        color += (S.kd * hg_phase4pi(Sc.phase_g, dot(-l, v)) * transmittance(i, p, l, surface)) * base * lc;
+    }
+    return color;
+}
+
+// Local ambient occlusion at p: over the hemisphere of the normal n when there is one.
+float occlusion(vec3 p, vec3 n, bool have_n)
+{
+    if (AO_SAMPLES == 0) return 1.0;
+    return ambient_occlusion(volume_tex, tf_tex, V, P.iso, ISO_COUNT, RENDER_MODE == RENDER_DVR, Sc, Sh.bias, p, n, have_n);
+}
+
 // Shades a sample of base colour `base`; `alpha` may be modulated by gradient opacity.
 // Returns the lit colour. A gradient the caller already estimated comes in g with have_g true
 // (the 2D TF's) and is reused; otherwise g receives the gradient when one is estimated.
+// surface: the sample is an iso hit.
 vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, inout bool have_g, bool surface)
 {
     bool lit = LIGHTING || ENV_LIGHTING;
-    if (GRADIENT_MODE == GRADIENT_NONE || !(lit || GRADIENT_OPACITY)) return base;
+    const bool SCATTERS = SCATTERING != SCATTER_SURFACE;  // the phase function takes part
+    const bool SURFACES = SCATTERING != SCATTER_PHASE;    // Blinn/Phong at a normal takes part
+    if (!SCATTERS && (GRADIENT_MODE == GRADIENT_NONE || !(lit || GRADIENT_OPACITY))) return base;
     uint fetch_before = n_fetch - 1u;  // the sample's own fetch counts toward its shading cost
     n_shaded += 1u;
     vec3 pw = index_to_world(p);
     vec3 color = base;
+    float m = 0.0;
     if (directional_mode()) {
-        if (LIGHTING) color = shade_lit_directional(base, p, s, pw, v, surface);
-    } else {
+        if (LIGHTING && SURFACES) color = shade_lit_directional(base, p, s, pw, v, surface, occlusion(p, v, false));
+    } else if (GRADIENT_MODE != GRADIENT_NONE && (SURFACES || GRADIENT_OPACITY)) {
         if (!have_g) {
             g = gradient_at(p, s);
             have_g = true;
         }
-        float m = length(g);
+        m = length(g);
         if (GRADIENT_OPACITY) alpha *= gradient_opacity(tf_tex, G.opacity_max, m);
         // RGBA8 gradients keep no magnitude: only an all-zero gradient (stored as 0.5) is gated.
         float gate = GRADIENT_MODE == GRADIENT_PRECOMPUTED ? 0.5 : G.gate;
-        if (lit && m > gate) {
+        if (SURFACES && lit && m > gate) {
             vec3 n = -g / m;
             if (S.two_sided != 0 && dot(n, v) < 0.0) n = -n;
-            color = LIGHTING ? shade_lit(base, n, p, pw, v, surface) : vec3(0.0);
-            if (ENV_LIGHTING) color += env_light(env_irradiance, env_reflection, E, env_to_env, S, base, n, v);
+            float ao = occlusion(p, n, true);
+            color = LIGHTING ? shade_lit(base, n, p, pw, v, surface, ao) : vec3(0.0);
+            if (ENV_LIGHTING) color += ao * env_light(env_irradiance, env_reflection, E, env_to_env, S, base, n, v);
         }
+    }
+    if (SCATTERS) {
+        vec3 scattered = shade_scattered(base, p, pw, v, surface, occlusion(p, v, false));
+        color = SCATTERING == SCATTER_PHASE ? scattered
+                                            : max(mix(color, scattered, scattering_coefficient(Sc.blend, m, alpha)), 0.0);
     }
     n_shaded_fetch += n_fetch - fetch_before;
     return color;

@@ -219,7 +219,7 @@ def test_light_volume_is_kept_until_its_inputs_change(renderer):
     ({"shadow_reach": 1.5}, "shadow reach must be in (0, 1]"),
     ({"shadow_step": 0}, "shadow step must be between"),
     ({"shadow_resolution": "eighth"}, "shadow resolution must be one of full, half, quarter"),
-    ({"shadows": "volume", "gradient_opacity": [[0, 0], [1, 1]]}, "shadows work with a 1D transfer function"),
+    ({"shadows": "volume", "gradient_opacity": [[0, 0], [1, 1]]}, "shadows and ambient occlusion work with a 1D transfer"),
 ])
 def test_bad_shadow_settings(options, words):
     with pytest.raises(VkvolError, match=words.replace("(", r"\(").replace(")", r"\)")):

@@ -1,5 +1,5 @@
-"""``vkvol bench --shadows``: what volumetric shadows cost and how far light volumes are from
-shadow rays, on the default head scene.
+"""``vkvol bench --shadows``: what volumetric shadows, single scattering and ambient occlusion
+cost, and how far light volumes are from shadow rays, on the default head scene.
 
 Frame times are medians of ``repeat`` frames after a warm-up, with a directional light fixed in
 the world (its light volume is swept once and kept) and with a headlight while the camera
@@ -81,6 +81,10 @@ def run_shadow_bench(size=(512, 512), repeat: int = 5, validation=None, volume=N
             out["headlight_frames_s"][res], _ = _frames(r, volume, camera, repeat, orbit=True, size=size,
                                                         shadows="volume", shadow_resolution=res)
         out["headlight_frames_s"]["none"], _ = _frames(r, volume, camera, repeat, orbit=True, size=size)
+        for key, extra in (("phase", {"phase": 0.3}), ("blend", {"phase": 0.3, "scattering_blend": 1.0}),
+                           ("ao", {"ao": True}), ("volume+ao", {"shadows": "volume", "ao": True})):
+            note(key)
+            out["frames_s"][key], _ = _frames(r, volume, camera, repeat, size=size, lights=light, **extra)
         note("errors against shadow rays")
         reference = transmittance(r, volume, camera, size, lights=light, shadows="rays")
         for res in RESOLUTIONS:

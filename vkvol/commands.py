@@ -159,7 +159,9 @@ def render_settings(args, volume: Volume, aov: bool = False) -> RenderSettings:
                           lights=make_lights(args), iso=iso, jitter=not args.no_jitter, seed=args.seed,
                           ert=args.ert, aov=aov, env=env, background=args.background, shadows=args.shadows,
                           shadow_reach=args.shadow_reach, shadow_step=args.shadow_step,
-                          shadow_resolution=args.shadow_resolution)
+                          shadow_resolution=args.shadow_resolution, phase=args.phase,
+                          scattering_blend=args.scattering_blend, ao=args.ao, ao_radius=args.ao_radius,
+                          ao_samples=args.ao_samples)
 
 
 def _is_path(key: str, value: str) -> bool:

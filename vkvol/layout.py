@@ -198,6 +198,13 @@ SHADOW_PARAMS = Struct("ShadowParams", [
                                          "surface's own crossing into its lighting"),
 ], doc="Shadows: transmittance toward each light, by shadow rays or from light volumes.")
 
+SCATTER_PARAMS = Struct("ScatterParams", [
+    Field("phase_g", "float", doc="Henyey-Greenstein anisotropy g (-1..1; > 0 forward)"),
+    Field("blend", "float", doc="VTK's VolumetricScatteringBlending b in [0, 2] (SCATTER_BLEND)"),
+    Field("ao_radius", "float", doc="local ambient occlusion: voxels marched in each direction"),
+    Field("ao_step", "float", doc="its step in voxels"),
+], doc="Single scattering (phase function, blend with surface shading) and local ambient occlusion.")
+
 RENDER_PARAMS = Struct("RenderParams", [
     Field("camera", CAMERA_PARAMS),
     Field("volume", VOLUME_PARAMS),
@@ -208,6 +215,7 @@ RENDER_PARAMS = Struct("RenderParams", [
     Field("iso", ISO_PARAMS),
     Field("env", ENV_PARAMS),
     Field("shadow", SHADOW_PARAMS),
+    Field("scatter", SCATTER_PARAMS),
 ], doc="Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.")
 
 ORACLE_PARAMS = Struct("OracleParams", [
@@ -242,7 +250,7 @@ PROBE_PARAMS = Struct("ProbeParams", [
 ], doc="fetch_probe.comp: raw trilinear fetch throughput.")
 
 STRUCTS = [LIGHT, CAMERA_PARAMS, VOLUME_PARAMS, IMAGE_PARAMS, MARCH_PARAMS, GRADIENT_PARAMS, LIGHTING_PARAMS,
-           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
+           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
            LIGHT_SWEEP_PARAMS, PROBE_PARAMS]
 
 # --------------------------------------------------------------------------------------------
@@ -276,6 +284,14 @@ class SpecularModel(IntEnum):
     PHONG = 1
 
 
+class Scattering(IntEnum):
+    """How lights shade a sample: Blinn/Phong at the gradient's normal, the phase function, or both
+    blended (scattering.glsl)."""
+    SURFACE = 0
+    PHASE = 1
+    BLEND = 2
+
+
 class GradientOf(IntEnum):
     VALUE = 0
     OPACITY = 1
@@ -292,7 +308,7 @@ class Counter(IntEnum):
 
 N_COUNTERS = 8
 
-ENUMS = {"RENDER": RenderMode, "GRADIENT": GradientMode, "SPECULAR": SpecularModel,
+ENUMS = {"RENDER": RenderMode, "GRADIENT": GradientMode, "SPECULAR": SpecularModel, "SCATTER": Scattering,
          "GRADIENT_OF": GradientOf, "COUNTER": Counter}
 
 # --------------------------------------------------------------------------------------------
@@ -417,6 +433,8 @@ SPEC = {
     "SHADOW_RAYS": (18, 0),      # bit i set: light i is shadowed by a shadow ray from each shaded sample
     "SHADOW_VOLUMES": (19, 0),   # bit i set: light i is shadowed through light volume i (i < MAX_SHADOW_VOLUMES)
     "TF_OPACITY": (20, 1),       # light_volume.comp: the TF's opacity attenuates (DVR), not only iso surfaces
+    "SCATTERING": (21, int(Scattering.SURFACE)),  # Blinn/Phong, phase function, or the two blended
+    "AO_SAMPLES": (22, 0),       # local ambient occlusion directions (0: off)
 }
 
 # Constants of light_volume.comp alone; every other one belongs to raycast.comp (tests/test_layout.py).

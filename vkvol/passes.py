@@ -219,9 +219,10 @@ def _fill_shadows(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, tf_r
     """ShadowParams; the SHADOW_RAYS and SHADOW_VOLUMES masks and the light-volume passes.
     ``volume`` gives each directional light among the first MAX_SHADOW_VOLUMES a light volume;
     point lights (a sweep follows one direction) and later lights get shadow rays."""
+    sh = p["shadow"]
+    sh["bias"] = SHADOW_BIAS  # ambient occlusion's rays start there too
     if s.shadows == "none":
         return 0, 0, []
-    sh = p["shadow"]
     dims = np.asarray(facts.dims, np.float64)
     sh["reach"] = s.shadow_reach * float(np.linalg.norm(dims - 1))
     sh["step"] = s.shadow_step
@@ -235,7 +236,6 @@ def _fill_shadows(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, tf_r
     # read as far toward the light, and an iso hit a light voxel further: the eight light voxels
     # a lookup blends then lie on the lit side of the surface (except at grazing light), where
     # for DVR that extra voxel doubled the error against shadow rays (docs/shadows.md).
-    sh["bias"] = SHADOW_BIAS
     sh["lookup_offset"] = SHADOW_BIAS
     sh["surface_offset"] = SHADOW_BIAS + voxel
     rays = volumes = 0
@@ -250,6 +250,25 @@ def _fill_shadows(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, tf_r
         else:
             rays |= 1 << i
     return rays, volumes, passes
+
+
+#: Samples per ambient-occlusion direction (ScatterParams.ao_step = ao_radius / AO_STEPS).
+AO_STEPS = 4
+
+
+def _fill_scatter(sc, s: RenderSettings) -> dict:
+    """ScatterParams and the SCATTERING / AO_SAMPLES constants."""
+    if s.scattering_blend is not None:
+        model = layout.Scattering.BLEND
+    elif s.phase is not None:
+        model = layout.Scattering.PHASE
+    else:
+        model = layout.Scattering.SURFACE
+    sc["phase_g"] = s.phase if s.phase is not None else 0.0
+    sc["blend"] = s.scattering_blend if s.scattering_blend is not None else 0.0
+    sc["ao_radius"] = s.ao_radius
+    sc["ao_step"] = s.ao_radius / AO_STEPS
+    return {layout.spec_id("SCATTERING"): int(model), layout.spec_id("AO_SAMPLES"): s.ao_samples if s.ao else 0}
 
 
 def classify_tables(s: RenderSettings, facts: VolumeFacts, a: float):
@@ -336,6 +355,7 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
                            opacity_roots(float(march["step"])))
     constants[layout.spec_id("SHADOW_RAYS")] = shadow_rays
     constants[layout.spec_id("SHADOW_VOLUMES")] = shadow_volumes
+    constants.update(_fill_scatter(p["scatter"], s))
     outputs = ("rgba",) + (("aov",) if s.aov else ()) + (("counters",) if s.count else ())
     passes.append(Pass("raycast", reads=tuple(sorted({r for q in passes for r in q.writes})), writes=outputs,
                        args={"groups": groups, "rect": rect}))

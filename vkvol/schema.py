@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .modes import GRADIENT_OF, GRADIENTS, RENDER_MODES, SHADOW_RESOLUTIONS, SHADOWS, SPECULAR_MODELS
-from .settings import MAX_IMAGE_SIDE, STEP_RANGE, Environment  # the library's limits, written once
+from .settings import MAX_AO_SAMPLES, MAX_IMAGE_SIDE, STEP_RANGE, Environment  # the library's limits, written once
 
 #: A field's kinds: a switch, one number or string, a fixed-length tuple of numbers
 #: (``count`` of ``element``, written with ``sep``), or a repeatable list of strings.
@@ -363,6 +363,17 @@ RENDER_FIELDS: tuple[Field, ...] = (
           default=1.0, range=Range(*STEP_RANGE), metavar="VOXELS", group="shadows"),
     Field("shadow_resolution", "str", "light-volume voxels of 1, 2 or 4 volume voxels (default full)",
           default="full", choices=tuple(SHADOW_RESOLUTIONS), group="shadows"),
+    Field("phase", "float", "single scattering with a Henyey-Greenstein phase function of anisotropy G "
+          "(-1..1, > 0 forward) instead of Blinn/Phong at the gradient's normal", range=Range(-1, 1), metavar="G",
+          group="shadows"),
+    Field("scattering_blend", "float", "blend Blinn/Phong and scattering by gradient magnitude and opacity, as "
+          "VTK's VolumetricScatteringBlending: 0 surfaces only .. 2 scattering only", range=Range(0, 2),
+          metavar="B", group="shadows"),
+    Field("ao", "bool", "local ambient occlusion of the ambient and environment terms", group="shadows"),
+    Field("ao_radius", "float", "ambient occlusion radius in voxels (default 4)", default=4.0,
+          range=Range(0, STEP_RANGE[1], lo_open=True), metavar="VOXELS", group="shadows"),
+    Field("ao_samples", "int", f"ambient occlusion directions, 1 to {MAX_AO_SAMPLES} (default 8)", default=8,
+          range=Range(1, MAX_AO_SAMPLES), metavar="N", group="shadows"),
 
     # environment
     Field("env", "str", "environment: sky, studio, white, a lat-long/cross image or a folder of faces",

@@ -21,6 +21,7 @@ from .errors import VkvolError
 from .scene import Iso, Light, Shading
 
 MAX_IMAGE_SIDE = 16384
+MAX_AO_SAMPLES = 32
 STEP_RANGE = (0.01, 64.0)  # voxels
 
 
@@ -133,6 +134,16 @@ class RenderSettings:
         Shadow-ray step in voxels, and the longest sampling interval of a light-volume sweep.
     shadow_resolution : ``full``, ``half`` or ``quarter``
         Light-volume voxel size: 1, 2 or 4 volume voxels per side.
+    phase : float, optional
+        Henyey-Greenstein anisotropy g in [-1, 1]: lights shade samples by single scattering
+        (kd * colour * T * 4 pi p_HG, no normal) instead of Blinn/Phong at the gradient's normal.
+    scattering_blend : float, optional
+        VTK's VolumetricScatteringBlending in [0, 2]: both models, mixed by the gradient's
+        magnitude and the sample's opacity (0 surfaces only, 2 scattering only; the formula is in
+        glsl/include/scattering.glsl and docs/shadows.md). ``phase`` defaults to 0 with it.
+    ao : bool
+        Local ambient occlusion: the ambient and environment terms are multiplied by the mean
+        transmittance over ``ao_samples`` directions marched ``ao_radius`` voxels.
     """
 
     size: tuple = (256, 256)
@@ -156,6 +167,11 @@ class RenderSettings:
     shadow_reach: float = 1.0
     shadow_step: float = 1.0
     shadow_resolution: str = "full"
+    phase: float | None = None
+    scattering_blend: float | None = None
+    ao: bool = False
+    ao_radius: float = 4.0
+    ao_samples: int = 8
 
     def __post_init__(self):
         set_ = object.__setattr__.__get__(self)  # frozen: normalize through the base setter
@@ -194,6 +210,25 @@ class RenderSettings:
         if not STEP_RANGE[0] <= step <= STEP_RANGE[1]:
             raise VkvolError(f"shadow step must be between {STEP_RANGE[0]} and {STEP_RANGE[1]:g} voxels, got {step}")
         set_("shadow_step", step)
+        if self.phase is not None:
+            phase = _finite(self.phase, "phase anisotropy")
+            if not -1 <= phase <= 1:
+                raise VkvolError(f"phase anisotropy g must be between -1 and 1, got {phase}")
+            set_("phase", phase)
+        if self.scattering_blend is not None:
+            blend = _finite(self.scattering_blend, "scattering blend")
+            if not 0 <= blend <= 2:
+                raise VkvolError(f"scattering blend must be between 0 and 2, got {blend}")
+            set_("scattering_blend", blend)
+        set_("ao", bool(self.ao))
+        radius = _finite(self.ao_radius, "ambient occlusion radius")
+        if not 0 < radius <= STEP_RANGE[1]:
+            raise VkvolError(f"ambient occlusion radius must be > 0 and <= {STEP_RANGE[1]:g} voxels, got {radius}")
+        set_("ao_radius", radius)
+        if not isinstance(self.ao_samples, (int, np.integer)) or not 1 <= self.ao_samples <= MAX_AO_SAMPLES:
+            raise VkvolError(f"ambient occlusion samples must be an integer from 1 to {MAX_AO_SAMPLES}, "
+                             f"got {self.ao_samples!r}")
+        set_("ao_samples", int(self.ao_samples))
 
     def _check_types(self) -> None:
         checks = (("classification", Classification), ("shading", Shading))
@@ -228,14 +263,18 @@ class RenderSettings:
             raise VkvolError("gradient-magnitude opacity needs a gradient mode that estimates a gradient")
         if c.tf2d is not None:
             c.check_tf2d(rmode, g, self.gradient_of)
-        if self.shadows != "none":
-            if not rmode.composites:
-                raise VkvolError(f"shadows need a shaded render mode (dvr or iso), not {rmode.name}")
+        if (self.phase is not None or self.scattering_blend is not None or self.ao) and not rmode.composites:
+            raise VkvolError(f"scattering and ambient occlusion need a shaded render mode (dvr or iso), not {rmode.name}")
+        if self.scattering_blend is not None and not (g.estimates_gradient and g.magnitude):
+            raise VkvolError("the scattering blend weighs by the gradient's magnitude: use gradient mode central, "
+                             "forward, backward, central4 or precomputed16")
+        if self.shadows != "none" and not rmode.composites:
+            raise VkvolError(f"shadows need a shaded render mode (dvr or iso), not {rmode.name}")
+        if (self.shadows != "none" or self.ao) and (c.tf2d is not None or c.gradient_opacity is not None):
             # Light is attenuated by the 1D TF's opacity; a 2D TF's or gradient opacity's would need
             # a gradient at every shadow sample.
-            if c.tf2d is not None or c.gradient_opacity is not None:
-                raise VkvolError("shadows work with a 1D transfer function; drop the 2D TF or the "
-                                 "gradient-magnitude opacity, or the shadows")
+            raise VkvolError("shadows and ambient occlusion work with a 1D transfer function; drop the 2D TF or "
+                             "the gradient-magnitude opacity, or the shadows")
 
     @classmethod
     def build(cls, base: "RenderSettings | None" = None, **options) -> "RenderSettings":

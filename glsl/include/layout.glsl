@@ -84,6 +84,8 @@
 #define SPEC_SHADOW_RAYS 18
 #define SPEC_SHADOW_VOLUMES 19
 #define SPEC_TF_OPACITY 20
+#define SPEC_SCATTERING 21
+#define SPEC_AO_SAMPLES 22
 
 #define RENDER_DVR 0
 #define RENDER_MIP 1
@@ -104,6 +106,10 @@
 
 #define SPECULAR_BLINN 0
 #define SPECULAR_PHONG 1
+
+#define SCATTER_SURFACE 0
+#define SCATTER_PHASE 1
+#define SCATTER_BLEND 2
 
 #define GRADIENT_OF_VALUE 0
 #define GRADIENT_OF_OPACITY 1
@@ -212,6 +218,14 @@ struct ShadowParams {
     float surface_offset;  // offset 40  // iso hits read light volumes this many voxels toward the light: a light voxel further, so interpolation does not bring the surface's own crossing into its lighting
 };
 
+// Single scattering (phase function, blend with surface shading) and local ambient occlusion.
+struct ScatterParams {
+    float phase_g;  // offset 0  // Henyey-Greenstein anisotropy g (-1..1; > 0 forward)
+    float blend;  // offset 4  // VTK's VolumetricScatteringBlending b in [0, 2] (SCATTER_BLEND)
+    float ao_radius;  // offset 8  // local ambient occlusion: voxels marched in each direction
+    float ao_step;  // offset 12  // its step in voxels
+};
+
 // Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
 struct RenderParams {
     CameraParams camera;  // offset 0
@@ -223,6 +237,7 @@ struct RenderParams {
     IsoParams iso;  // offset 720
     EnvParams env;  // offset 880
     ShadowParams shadow;  // offset 976
+    ScatterParams scatter;  // offset 1024
 };
 
 // gradient_probe.comp: the gradient estimators at given points.
