@@ -45,6 +45,9 @@ def _configs(env: Environment) -> list[dict]:
                         env=env if (a + b // 2) % 2 else None)
             if mode == "iso":
                 opts["iso"] = [vkvol.Iso(0.4)]
+            if mode == "pathtrace":
+                opts["spp"] = 2  # each sample is a dispatch
+                opts["aov"] = False  # it writes none
             try:
                 RenderSettings.build(None, **opts)
             except VkvolError:
@@ -52,6 +55,14 @@ def _configs(env: Environment) -> list[dict]:
                 RenderSettings.build(None, **opts)
             out.append(opts)
     return out
+
+
+def _takes_aov(mode: str) -> bool:
+    try:
+        RenderSettings.build(None, mode=mode, aov=True, iso=[vkvol.Iso(0.4)] if mode == "iso" else None)
+    except VkvolError:
+        return False
+    return True
 
 
 @pytest.mark.slow
@@ -63,7 +74,7 @@ def test_ten_thousand_renders_keep_memory_and_objects_flat():
     for key, names in (("mode", modes.RENDER_MODES), ("gradient", modes.GRADIENTS)):
         for name in names:
             met = [c for c in configs if c[key] == name]
-            assert {c["aov"] for c in met} == {False, True}, name
+            assert {c["aov"] for c in met} == ({False, True} if key != "mode" or _takes_aov(name) else {False}), name
             assert {c["size"] for c in met} == set(SIZES) or len(met) < len(SIZES), name
     assert {c["env"] is None for c in configs if c["gradient"] == "central"} == {False, True}
     volumes = [vkvol.phantom("marschner-lobb", 10), vkvol.phantom("sphere", 8),

@@ -45,6 +45,7 @@ TARGETS = {
     "brick_minmax.spv": ("brick_minmax.comp", {}),
     "fetch_probe.spv": ("fetch_probe.comp", {}),
     "light_volume.spv": ("light_volume.comp", {}),
+    "pathtrace.spv": ("pathtrace.comp", {}),
     "gradient_probe.spv": ("gradient_probe.comp", {}),
 }
 

@@ -90,9 +90,40 @@ def run_shadow_bench(size=(512, 512), repeat: int = 5, validation=None, volume=N
         for res in RESOLUTIONS:
             t = transmittance(r, volume, camera, size, lights=light, shadows="volume", shadow_resolution=res)
             out["error_vs_rays"][res] = error_stats(t, reference)
+        note("path tracer")
+        out["pathtrace"] = pathtrace_bench(r, size)
     base = out["frames_s"]["none"]
     out["ratio_to_none"] = {k: v / base for k, v in out["frames_s"].items()}
     return out
+
+
+def pathtrace_bench(r, size, reference_spp: int = 1024) -> dict:
+    """Samples per second of --mode pathtrace on the Marschner-Lobb phantom (64^3, a light and
+    4 bounces) at a quarter of ``size`` per side, and the RMSE after 16, 64 and 256 samples per
+    pixel against a ``reference_spp`` run, with the seconds each took: the time to an RMSE."""
+    from .phantoms import phantom
+    from .renderer import default_camera
+    from .transfer import TransferFunction
+    v = phantom("marschner-lobb", 64)
+    cam = default_camera(v)
+    small = (max(size[0] // 4, 16), max(size[1] // 4, 16))
+    kw = dict(size=small, mode="pathtrace", bounces=4, tf=TransferFunction.preset("iso-like"),
+              lights=[BENCH_LIGHT])
+    t0 = _clock()
+    reference = r.render(v, cam, spp=reference_spp, seed=1, **kw).rgba[..., :3]
+    ref_s = _clock() - t0
+    runs = {}
+    for spp in (16, 64, 256):
+        t0 = _clock()
+        img = r.render(v, cam, spp=spp, seed=2, **kw).rgba[..., :3]
+        runs[str(spp)] = {"seconds": _clock() - t0, "rmse": float(np.sqrt(np.mean((img - reference) ** 2)))}
+    return {"size": list(small), "bounces": 4, "reference_spp": reference_spp, "reference_seconds": ref_s,
+            "samples_per_s": reference_spp * small[0] * small[1] / ref_s, "runs": runs}
+
+
+def _clock() -> float:
+    import time
+    return time.perf_counter()
 
 
 def format_shadow_table(report: dict) -> str:
@@ -109,4 +140,10 @@ def format_shadow_table(report: dict) -> str:
         mean_s, p95_s = (f"{err['mean']:.4f}", f"{err['p95']:.4f}") if err else ("-", "-")
         lines.append(f"{key:<22}{t:>9.3f}{report['ratio_to_none'][key]:>8.2f}{sweep:>10}{head_s:>13}"
                      f"{mean_s:>11}{p95_s:>8}")
+    pt = report.get("pathtrace")
+    if pt:
+        w, h = pt["size"]
+        lines.append(f"pathtrace, Marschner-Lobb 64^3, {w}x{h}, {pt['bounces']} bounces: "
+                     f"{pt['samples_per_s'] / 1e6:.2f} M samples/s; RMSE vs {pt['reference_spp']} spp: " +
+                     ", ".join(f"{k} spp {v['rmse']:.4f} in {v['seconds']:.2f} s" for k, v in pt["runs"].items()))
     return "\n".join(lines) + "\n"

@@ -161,7 +161,7 @@ def render_settings(args, volume: Volume, aov: bool = False) -> RenderSettings:
                           shadow_reach=args.shadow_reach, shadow_step=args.shadow_step,
                           shadow_resolution=args.shadow_resolution, phase=args.phase,
                           scattering_blend=args.scattering_blend, ao=args.ao, ao_radius=args.ao_radius,
-                          ao_samples=args.ao_samples)
+                          ao_samples=args.ao_samples, spp=args.spp, bounces=args.bounces, albedo=args.albedo)
 
 
 def _is_path(key: str, value: str) -> bool:

@@ -205,6 +205,15 @@ SCATTER_PARAMS = Struct("ScatterParams", [
     Field("ao_step", "float", doc="its step in voxels"),
 ], doc="Single scattering (phase function, blend with surface shading) and local ambient occlusion.")
 
+PATH_PARAMS = Struct("PathParams", [
+    Field("albedo", "vec3", doc="single-scattering albedo where tf_albedo is 0"),
+    Field("tf_albedo", "int", doc="1: the albedo is the TF colour"),
+    Field("g", "float", doc="Henyey-Greenstein anisotropy"),
+    Field("majorant", "float", doc="the largest extinction of the TF, per voxel (delta and ratio tracking)"),
+    Field("max_opacity", "float", doc="TF opacity is capped here, so extinction stays finite"),
+    Field("bounces", "int", doc="scattering events after the first that a path may have"),
+], doc="pathtrace.comp: the medium and the paths.")
+
 RENDER_PARAMS = Struct("RenderParams", [
     Field("camera", CAMERA_PARAMS),
     Field("volume", VOLUME_PARAMS),
@@ -216,6 +225,7 @@ RENDER_PARAMS = Struct("RenderParams", [
     Field("env", ENV_PARAMS),
     Field("shadow", SHADOW_PARAMS),
     Field("scatter", SCATTER_PARAMS),
+    Field("path", PATH_PARAMS),
 ], doc="Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.")
 
 ORACLE_PARAMS = Struct("OracleParams", [
@@ -250,7 +260,7 @@ PROBE_PARAMS = Struct("ProbeParams", [
 ], doc="fetch_probe.comp: raw trilinear fetch throughput.")
 
 STRUCTS = [LIGHT, CAMERA_PARAMS, VOLUME_PARAMS, IMAGE_PARAMS, MARCH_PARAMS, GRADIENT_PARAMS, LIGHTING_PARAMS,
-           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
+           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, PATH_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
            LIGHT_SWEEP_PARAMS, PROBE_PARAMS]
 
 # --------------------------------------------------------------------------------------------
@@ -264,6 +274,7 @@ class RenderMode(IntEnum):
     MINIP = 2
     AVERAGE = 3
     ISO = 4
+    PATHTRACE = 5  # pathtrace.comp (its own shader, the RAYCAST bindings)
 
 
 class GradientMode(IntEnum):

@@ -87,6 +87,8 @@ RENDER_MODES: dict[str, RenderModeInfo] = {m.name: m for m in (
     RenderModeInfo("minip", RenderMode.MINIP, False, False, False, False, "minimum intensity projection"),
     RenderModeInfo("average", RenderMode.AVERAGE, False, False, False, False, "mean value along the ray"),
     RenderModeInfo("iso", RenderMode.ISO, True, True, True, True, "isosurfaces only"),
+    RenderModeInfo("pathtrace", RenderMode.PATHTRACE, False, False, False, False,
+                   "progressive Monte-Carlo path tracing of the TF's medium (multiple scattering)"),
 )}
 
 @dataclass(frozen=True)

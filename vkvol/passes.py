@@ -252,6 +252,22 @@ def _fill_shadows(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, tf_r
     return rays, volumes, passes
 
 
+#: The path tracer caps TF opacity here (extinction -ln(1 - a) stays finite: 6.9 per voxel).
+MAX_PT_OPACITY = 0.999
+
+
+def _fill_path(pt, s: RenderSettings, alpha) -> None:
+    """PathParams: the medium's albedo and majorant, the phase function and the bounces."""
+    pt["tf_albedo"] = 1 if s.albedo is None else 0
+    pt["albedo"] = s.albedo if s.albedo is not None else (0.0, 0.0, 0.0)
+    pt["g"] = s.phase if s.phase is not None else 0.0
+    pt["max_opacity"] = MAX_PT_OPACITY
+    # classify() interpolates linearly between table entries, so no u exceeds the largest one.
+    a_max = min(float(np.max(alpha)), MAX_PT_OPACITY)
+    pt["majorant"] = max(-np.log1p(-a_max), 1e-6)
+    pt["bounces"] = s.bounces
+
+
 #: Samples per ambient-occlusion direction (ScatterParams.ao_step = ao_radius / AO_STEPS).
 AO_STEPS = 4
 
@@ -331,10 +347,13 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     if s.env is not None:
         _fill_env(p["env"], s.env)
     skip = bool(s.skip_empty) and rmode.skips
+    tracing = rmode.name == "pathtrace"
+    if tracing:
+        _fill_path(p["path"], s, table[:, 3])
     passes = [Pass("tf", writes=("tf",), args={"rows": tf_rows})]
     if table2d is not None:
         passes.append(Pass("tf2d", writes=("tf2d",), args={"table": table2d}))
-    if g.precomputed_format:
+    if g.precomputed_format and not tracing:
         passes.append(Pass("gradients", reads=("volume",), writes=(f"gradient_{g.precomputed_format}",),
                            args={"format": g.precomputed_format}))
     if skip:
@@ -357,8 +376,8 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     constants[layout.spec_id("SHADOW_VOLUMES")] = shadow_volumes
     constants.update(_fill_scatter(p["scatter"], s))
     outputs = ("rgba",) + (("aov",) if s.aov else ()) + (("counters",) if s.count else ())
-    passes.append(Pass("raycast", reads=tuple(sorted({r for q in passes for r in q.writes})), writes=outputs,
-                       args={"groups": groups, "rect": rect}))
+    passes.append(Pass("pathtrace" if tracing else "raycast", reads=tuple(sorted({r for q in passes for r in q.writes})),
+                       writes=outputs, args={"groups": groups, "rect": rect, "spp": s.spp}))
     metadata = {"vkvol:mode": rmode.name, "vkvol:gradient": g.name, "vkvol:step": repr(float(s.step)),
                 "vkvol:window": f"{lo!r},{hi!r}"}
     if s.shadows != "none":

@@ -262,6 +262,7 @@ class Renderer:
         # volume, the light's direction, the TF, the iso set or the resolution change.
         self._light_volumes: dict[int, tuple] = {}
         self.light_volume_sweeps = 0  # light volumes swept so far (tests check the caching)
+        self._trace_dset = None  # the path tracer's descriptor set, made on first use
 
     def _create_dummies(self) -> None:
         """Bindings a variant does not read still need something bound: 1-texel dummies."""
@@ -319,13 +320,18 @@ class Renderer:
             del self._outputs[name]
             cur[0].destroy()
             cur[1].destroy()
+        self._outputs[name] = self._new_output(size)
+        return self._outputs[name]
+
+    def _new_output(self, size: tuple[int, int]) -> tuple:
+        """An RGBA32F storage image of ``size`` and its readback buffer (the caller owns both)."""
+        gpu = self._gpu
         img = gpu.Image(self.ctx, (size[0], size[1], 1), "rgba32f", gpu.STORAGE)
         try:
             buf = gpu.Buffer(self.ctx, size[0] * size[1] * 16, gpu.buffer_usage("readback"))
         except BaseException:
             img.destroy()
             raise
-        self._outputs[name] = (img, buf)
         return img, buf
 
     # -- the passes of a frame (vkvol.passes), one executor each ------------------------------
@@ -523,6 +529,12 @@ class Renderer:
         written = {}
         for p in prepare:
             written.update(self._executors[p.name](p, gv))
+        if raycast.name == "pathtrace":
+            result = None
+            for result in self._trace(frame, gv, settings, every=settings.spp, output="rgba", written=written):
+                pass
+            result.wall_ms = (time.perf_counter() - wall0) * 1e3
+            return result
         resources, images = self._raycast_bindings(written, gv, settings)
         pipeline = self.program.pipeline(frame.constants)
         if settings.count:
@@ -548,6 +560,87 @@ class Renderer:
             result.counters = {k.name.lower(): int(c[k]) for k in layout.Counter}
         result.wall_ms = (time.perf_counter() - wall0) * 1e3
         return result
+
+    def _trace(self, frame, gv: _GpuVolume, settings: RenderSettings, *, every: int, output, written=None):
+        """Path-trace ``settings.spp`` samples in batches of ``every``, yielding a RenderResult of
+        the mean so far after each. ``output`` names the renderer's own output image, or is an
+        (image, readback) pair the caller owns. Each batch runs the frame's other passes again
+        first (each keeps what it made while its inputs hold), so a render between batches cannot
+        leave another TF bound. The caller holds the lock during each step."""
+        gpu = self._gpu
+        *prepare, p = frame.passes
+        program = self._helper_program("pathtrace", layout.RAYCAST, "pathtrace.spv", dispatch_base=True)
+        if self._trace_dset is None:
+            self._trace_dset = gpu.DescriptorSet(program)
+        pipeline = program.pipeline(frame.constants)
+        w, h = settings.size
+        done = 0
+        while done < settings.spp:
+            if written is None:
+                written = {}
+                for q in prepare:
+                    written.update(self._executors[q.name](q, gv))
+            resources, _ = self._raycast_bindings(written, gv, settings)
+            written = None
+            image, readback = self._output(output, settings.size) if isinstance(output, str) else output
+            resources["OUTPUT"] = (image,)
+            n = min(every, settings.spp - done)
+            self._trace_dset.update(resources)
+            gpu.run_accumulate(self.submitter, pipeline, self._trace_dset, p.args["groups"], done, n, image=image,
+                               readback=readback, clear=done == 0, timestamps=self.timestamps,
+                               updates=[(self.params, frame.params.tobytes())])
+            done += n
+            t = self.timestamps.read_ns()
+            rgba = readback.read(np.float32, w * h * 4).reshape(h, w, 4) / done
+            yield RenderResult(rgba=rgba, gpu_ms=(t[1] - t[0]) / 1e6, background=settings.background,
+                               metadata={**frame.metadata, "vkvol:spp": str(done), "vkvol:device": self.ctx.device_name})
+
+    def render_progressive(self, volume: Volume, camera: Camera | None = None,
+                           settings: RenderSettings | None = None, every: int = 16, size=None, **options):
+        """Path-trace (``mode="pathtrace"``) and yield the image every ``every`` samples per pixel:
+        a :class:`RenderResult` of the mean so far, with ``metadata["vkvol:spp"]``, the last one
+        after ``spp`` samples, equal to :meth:`render`'s. Each batch runs under the renderer's
+        lock, so other calls may come between batches."""
+        if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+            raise VkvolError(f"every must be a positive integer, got {every!r}")
+        settings = self._settings(settings, size, {"mode": "pathtrace", **options})
+        if settings.mode != "pathtrace":
+            raise VkvolError("render_progressive path-traces: mode must be pathtrace")
+        own = None
+        steps = None
+        try:
+            steps = self._trace_steps(volume, camera, settings, int(every))
+            own = next(steps)
+            for result in steps:
+                yield result
+        finally:
+            if steps is not None:
+                steps.close()
+            if own is not None:
+                with self._lock:
+                    for resource in own:
+                        resource.destroy()
+
+    def _trace_steps(self, volume, camera, settings, every):
+        """render_progressive's work: first the (image, readback) it owns, then each batch's result,
+        each step under the lock."""
+        start = _serialized(lambda self: self._trace_start(volume, camera, settings, every))
+        gen, own = start(self)
+        yield own
+        step = _serialized(lambda self: next(gen, None))
+        while True:
+            result = step(self)
+            if result is None:
+                return
+            yield result
+
+    def _trace_start(self, volume, camera, settings, every):
+        gv = self.upload(volume)
+        camera = camera or default_camera(volume)
+        frame = pack_frame(settings, gv.facts, camera, workgroup=self.workgroup,
+                           cpu_device=self.ctx.device_type == "cpu")
+        own = self._new_output(settings.size)
+        return self._trace(frame, gv, settings, every=every, output=own), own
 
     @staticmethod
     def _settings(settings, size, options: dict) -> RenderSettings:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .modes import GRADIENT_OF, GRADIENTS, RENDER_MODES, SHADOW_RESOLUTIONS, SHADOWS, SPECULAR_MODELS
-from .settings import MAX_AO_SAMPLES, MAX_IMAGE_SIDE, STEP_RANGE, Environment  # the library's limits, written once
+from .settings import MAX_AO_SAMPLES, MAX_BOUNCES, MAX_IMAGE_SIDE, MAX_SPP, STEP_RANGE, Environment  # the library's limits, written once
 
 #: A field's kinds: a switch, one number or string, a fixed-length tuple of numbers
 #: (``count`` of ``element``, written with ``sep``), or a repeatable list of strings.
@@ -374,6 +374,12 @@ RENDER_FIELDS: tuple[Field, ...] = (
           range=Range(0, STEP_RANGE[1], lo_open=True), metavar="VOXELS", group="shadows"),
     Field("ao_samples", "int", f"ambient occlusion directions, 1 to {MAX_AO_SAMPLES} (default 8)", default=8,
           range=Range(1, MAX_AO_SAMPLES), metavar="N", group="shadows"),
+    Field("spp", "int", "--mode pathtrace: samples per pixel (default 64)", default=64, range=Range(1, MAX_SPP),
+          metavar="N", group="shadows"),
+    Field("bounces", "int", "--mode pathtrace: scattering events after the first a path may have (default 8)",
+          default=8, range=Range(0, MAX_BOUNCES), metavar="N", group="shadows"),
+    _vec3("albedo", "--mode pathtrace: single-scattering albedo, 0..1 each (default: the TF colour)",
+          metavar="R,G,B", range=UNIT, group="shadows"),
 
     # environment
     Field("env", "str", "environment: sky, studio, white, a lat-long/cross image or a folder of faces",

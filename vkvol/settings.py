@@ -22,6 +22,8 @@ from .scene import Iso, Light, Shading
 
 MAX_IMAGE_SIDE = 16384
 MAX_AO_SAMPLES = 32
+MAX_SPP = 1 << 20
+MAX_BOUNCES = 1024
 STEP_RANGE = (0.01, 64.0)  # voxels
 
 
@@ -144,6 +146,11 @@ class RenderSettings:
     ao : bool
         Local ambient occlusion: the ambient and environment terms are multiplied by the mean
         transmittance over ``ao_samples`` directions marched ``ao_radius`` voxels.
+    spp, bounces, albedo : ``mode="pathtrace"``
+        Samples per pixel; scattering events after the first a path may have; the
+        single-scattering albedo (3 floats in [0, 1]; default the TF colour). The medium's
+        extinction is ``-ln(1 - a)`` per voxel length for the TF's opacity ``a``; ``phase`` is
+        its Henyey-Greenstein anisotropy (default 0).
     """
 
     size: tuple = (256, 256)
@@ -172,6 +179,9 @@ class RenderSettings:
     ao: bool = False
     ao_radius: float = 4.0
     ao_samples: int = 8
+    spp: int = 64
+    bounces: int = 8
+    albedo: tuple | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__.__get__(self)  # frozen: normalize through the base setter
@@ -229,6 +239,23 @@ class RenderSettings:
             raise VkvolError(f"ambient occlusion samples must be an integer from 1 to {MAX_AO_SAMPLES}, "
                              f"got {self.ao_samples!r}")
         set_("ao_samples", int(self.ao_samples))
+        self._check_path(set_)
+
+    def _check_path(self, set_) -> None:
+        for name, hi in (("spp", MAX_SPP), ("bounces", MAX_BOUNCES)):
+            value = getattr(self, name)
+            lo = 1 if name == "spp" else 0
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
+                raise VkvolError(f"{name} must be an integer from {lo} to {hi}, got {value!r}")
+            set_(name, int(value))
+        if self.albedo is not None:
+            try:
+                albedo = tuple(float(v) for v in self.albedo)
+            except (TypeError, ValueError):
+                raise VkvolError(f"albedo must be three numbers from 0 to 1, got {self.albedo!r}") from None
+            if len(albedo) != 3 or not all(0 <= v <= 1 for v in albedo):
+                raise VkvolError(f"albedo must be three numbers from 0 to 1, got {self.albedo!r}")
+            set_("albedo", albedo)
 
     def _check_types(self) -> None:
         checks = (("classification", Classification), ("shading", Shading))
@@ -263,11 +290,18 @@ class RenderSettings:
             raise VkvolError("gradient-magnitude opacity needs a gradient mode that estimates a gradient")
         if c.tf2d is not None:
             c.check_tf2d(rmode, g, self.gradient_of)
-        if (self.phase is not None or self.scattering_blend is not None or self.ao) and not rmode.composites:
+        if ((self.phase is not None and rmode.name != "pathtrace") or self.scattering_blend is not None
+                or self.ao) and not rmode.composites:
             raise VkvolError(f"scattering and ambient occlusion need a shaded render mode (dvr or iso), not {rmode.name}")
         if self.scattering_blend is not None and not (g.estimates_gradient and g.magnitude):
             raise VkvolError("the scattering blend weighs by the gradient's magnitude: use gradient mode central, "
                              "forward, backward, central4 or precomputed16")
+        if rmode.name == "pathtrace":
+            if c.tf2d is not None or c.gradient_opacity is not None:
+                raise VkvolError("the path tracer's medium comes from a 1D transfer function; drop the 2D TF "
+                                 "or the gradient-magnitude opacity")
+            if self.aov:
+                raise VkvolError("the path tracer writes no AOVs yet")
         if self.shadows != "none" and not rmode.composites:
             raise VkvolError(f"shadows need a shaded render mode (dvr or iso), not {rmode.name}")
         if (self.shadows != "none" or self.ao) and (c.tf2d is not None or c.gradient_opacity is not None):

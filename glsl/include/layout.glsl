@@ -92,6 +92,7 @@
 #define RENDER_MINIP 2
 #define RENDER_AVERAGE 3
 #define RENDER_ISO 4
+#define RENDER_PATHTRACE 5
 
 #define GRADIENT_NONE 0
 #define GRADIENT_CENTRAL 1
@@ -226,6 +227,16 @@ struct ScatterParams {
     float ao_step;  // offset 12  // its step in voxels
 };
 
+// pathtrace.comp: the medium and the paths.
+struct PathParams {
+    vec3 albedo;  // offset 0  // single-scattering albedo where tf_albedo is 0
+    int tf_albedo;  // offset 12  // 1: the albedo is the TF colour
+    float g;  // offset 16  // Henyey-Greenstein anisotropy
+    float majorant;  // offset 20  // the largest extinction of the TF, per voxel (delta and ratio tracking)
+    float max_opacity;  // offset 24  // TF opacity is capped here, so extinction stays finite
+    int bounces;  // offset 28  // scattering events after the first that a path may have
+};
+
 // Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
 struct RenderParams {
     CameraParams camera;  // offset 0
@@ -238,6 +249,7 @@ struct RenderParams {
     EnvParams env;  // offset 880
     ShadowParams shadow;  // offset 976
     ScatterParams scatter;  // offset 1024
+    PathParams path;  // offset 1040
 };
 
 // gradient_probe.comp: the gradient estimators at given points.

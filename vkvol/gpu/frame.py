@@ -143,6 +143,51 @@ def run_sweep(submitter: Submitter, pipeline, dset: DescriptorSet, plane_groups,
                           vk.VK_ACCESS_SHADER_READ_BIT, _COMPUTE, _COMPUTE)
 
 
+def run_accumulate(submitter: Submitter, pipeline, dset: DescriptorSet, groups, first: int, count: int, *,
+                   image: Image, readback: Buffer, clear: bool, timestamps: Timestamps | None = None,
+                   updates: list[tuple[Buffer, bytes]] = ()) -> None:
+    """Dispatch samples ``first .. first + count - 1`` of a pass that adds into ``image`` (a
+    storage image), each as workgroup z = its index (vkCmdDispatchBase; the program made with
+    ``dispatch_base=True``) after the previous one's writes; then copy ``image`` into
+    ``readback``. ``clear`` zeroes the image first; otherwise it keeps what the previous call
+    left, so that samples can be added and read in batches."""
+    gx, gy = (int(g) for g in groups[:2])
+    with submitter.record() as cmd:
+        if timestamps is not None:
+            timestamps.reset(cmd)
+        _record_updates(cmd, updates)
+        if clear:
+            image.layout = vk.VK_IMAGE_LAYOUT_UNDEFINED
+            # the previous frame's transfer read -> this clear
+            image.transition(cmd, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, vk.VK_ACCESS_TRANSFER_READ_BIT,
+                             vk.VK_ACCESS_TRANSFER_WRITE_BIT, _TRANSFER, _TRANSFER)
+            image.record_clear(cmd, (0.0, 0.0, 0.0, 0.0))
+            src_access = vk.VK_ACCESS_TRANSFER_WRITE_BIT
+        else:
+            src_access = vk.VK_ACCESS_TRANSFER_READ_BIT  # the previous batch's copy out
+        # clear or previous copy -> the samples' reads and writes; the contents are kept
+        image.transition(cmd, _GENERAL, src_access, vk.VK_ACCESS_SHADER_READ_BIT | vk.VK_ACCESS_SHADER_WRITE_BIT,
+                         _TRANSFER, _COMPUTE)
+        dset.bind(cmd)
+        vk.vkCmdBindPipeline(cmd, vk.VK_PIPELINE_BIND_POINT_COMPUTE, pipeline)
+        if timestamps is not None:
+            timestamps.write(cmd, 0)
+        for k in range(int(first), int(first) + int(count)):
+            if k > first:
+                # sample k - 1's writes -> sample k's read-modify-write of the same pixels
+                memory_barrier(cmd, vk.VK_ACCESS_SHADER_WRITE_BIT,
+                               vk.VK_ACCESS_SHADER_READ_BIT | vk.VK_ACCESS_SHADER_WRITE_BIT, _COMPUTE, _COMPUTE)
+            vk.vkCmdDispatchBase(cmd, 0, 0, k, gx, gy, 1)
+        if timestamps is not None:
+            timestamps.write(cmd, 1)
+        # shader writes -> the copy out
+        image.transition(cmd, vk.VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, vk.VK_ACCESS_SHADER_WRITE_BIT,
+                         vk.VK_ACCESS_TRANSFER_READ_BIT, _COMPUTE, _TRANSFER)
+        image.record_copy_to_buffer(cmd, readback)
+        buffer_barrier(cmd, readback.handle, readback.size, vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_ACCESS_HOST_READ_BIT,
+                       _TRANSFER, _HOST)
+
+
 def prepare_storage(submitter: Submitter, image: Image) -> None:
     """Put a storage image that is bound but never written (a dummy) into the GENERAL layout."""
     with submitter.record() as cmd:

@@ -1,0 +1,190 @@
+#version 450
+#extension GL_GOOGLE_include_directive : require
+// The volumetric path tracer (--mode pathtrace): multiple scattering in the medium the transfer
+// function describes. Each invocation adds one sample of its pixel's radiance to out_image;
+// workgroup z is the sample's index (the host dispatches one layer per sample with
+// vkCmdDispatchBase, a barrier between them) and divides the sum by the count.
+//
+// The medium: extinction sigma_t = -ln(1 - a(u)) per voxel length (a: the TF's opacity, at most
+// MAX_PT_OPACITY), so a voxel length lets 1 - a through, as in DVR; single-scattering albedo the
+// TF colour (or PathParams.albedo). Free paths by delta tracking against the majorant
+// PathParams.majorant (the largest sigma_t of the TF); at a collision the path scatters with
+// probability = albedo (here as a weight: the throughput is multiplied by the albedo, and
+// Russian roulette ends weak paths), picks a direction from the Henyey-Greenstein phase
+// function, and each light is reached by next-event estimation with ratio-tracked
+// transmittance. A path that leaves the volume sees the environment (or nothing).
+#include "layout.glsl"
+
+layout(local_size_x_id = SPEC_LOCAL_SIZE_X, local_size_y_id = SPEC_LOCAL_SIZE_Y) in;
+
+layout(std140, set = SET_MAIN, binding = BINDING_PARAMS) readonly buffer ParamsBlock { RenderParams P; };
+layout(set = SET_MAIN, binding = BINDING_VOLUME) uniform sampler3D volume_tex;
+layout(set = SET_MAIN, binding = BINDING_TF) uniform sampler2D tf_tex;
+layout(set = SET_MAIN, binding = BINDING_OUTPUT, rgba32f) uniform image2D out_image;
+layout(set = SET_MAIN, binding = BINDING_ENV_REFLECTION) uniform samplerCube env_reflection;
+
+layout(constant_id = SPEC_ENV_LIGHTING) const bool ENV_LIGHTING = false;
+
+#include "raybox.glsl"
+#include "hash.glsl"
+#include "sampling.glsl"
+#include "transfer.glsl"
+#include "shading.glsl"
+#include "scattering.glsl"
+
+VolumeParams V;
+LightingParams S;
+PathParams T;
+mat3 env_to_env;
+
+// A random stream per pixel and sample: a PCG state stepped by each draw.
+uint rng_state;
+
+float rand01()
+{
+    rng_state = rng_state * 747796405u + 2891336453u;
+    uint word = ((rng_state >> ((rng_state >> 28u) + 4u)) ^ rng_state) * 277803737u;
+    return float(((word >> 22u) ^ word) >> 8u) * (1.0 / 16777216.0);
+}
+
+// sigma_t and the albedo at index point p.
+float extinction(vec3 p, out vec3 albedo)
+{
+    vec4 c = classify(tf_tex, exact_value_at(volume_tex, V, p));
+    albedo = T.tf_albedo != 0 ? c.rgb : T.albedo;
+    return -log(1.0 - min(c.a, T.max_opacity));
+}
+
+float extinction_at(vec3 p)
+{
+    return -log(1.0 - min(classify(tf_tex, exact_value_at(volume_tex, V, p)).a, T.max_opacity));
+}
+
+// Delta tracking from o along unit d up to t_max (index space): the distance to the first real
+// collision, or a value above t_max when the path leaves.
+float free_path(vec3 o, vec3 d, float t_max, out vec3 albedo)
+{
+    float t = 0.0;
+    albedo = vec3(0.0);
+    for (int i = 0; i < 1 << 20; ++i) {
+        t -= log(1.0 - rand01()) / T.majorant;
+        if (t > t_max) break;
+        if (rand01() * T.majorant < extinction(o + t * d, albedo)) return t;
+    }
+    return t_max + 1.0;
+}
+
+// Ratio tracking: the transmittance from o along d over t_max voxels, unbiased.
+float transmittance(vec3 o, vec3 d, float t_max)
+{
+    float tr = 1.0;
+    float t = 0.0;
+    for (int i = 0; i < 1 << 20; ++i) {
+        t -= log(1.0 - rand01()) / T.majorant;
+        if (t > t_max) break;
+        tr *= 1.0 - extinction_at(o + t * d) / T.majorant;
+        if (tr < 1e-6) return 0.0;
+    }
+    return tr;
+}
+
+// A direction drawn from the HG phase function about the propagation direction w (g > 0:
+// forward), by inverting its CDF in cos t.
+vec3 sample_hg(vec3 w, float g)
+{
+    float u1 = rand01(), u2 = rand01();
+    float cos_t;
+    if (abs(g) < 1e-3) {
+        cos_t = 1.0 - 2.0 * u1;
+    } else {
+        float s = (1.0 - g * g) / (1.0 - g + 2.0 * g * u1);
+        cos_t = (1.0 + g * g - s * s) / (2.0 * g);
+    }
+    float sin_t = sqrt(max(1.0 - cos_t * cos_t, 0.0));
+    float phi = 2.0 * SCATTER_PI * u2;
+    vec3 t1, t2;
+    basis_of(w, t1, t2);
+    return normalize(sin_t * cos(phi) * t1 + sin_t * sin(phi) * t2 + cos_t * w);
+}
+
+// World <-> index directions.
+vec3 to_index(vec3 d_world) { return normalize(d_world / V.spacing); }
+vec3 to_world(vec3 d_index) { return normalize(d_index * V.spacing); }
+
+float box_exit(vec3 o, vec3 d)
+{
+    return intersect_box(o, d, vec3(0.0), vec3(V.dims - 1)).y;
+}
+
+void main()
+{
+    uint row = gl_WorkGroupID.y * uint(P.image.tile_stride) % uint(P.image.tile_rows);
+    ivec2 pix = ivec2(gl_GlobalInvocationID.x, row * gl_WorkGroupSize.y + gl_LocalInvocationID.y) + P.image.rect.xy;
+    if (pix.x >= P.image.rect.z || pix.y >= P.image.rect.w) return;
+    uint sample_index = gl_WorkGroupID.z;
+    V = P.volume;
+    S = P.lighting;
+    T = P.path;
+    if (ENV_LIGHTING) env_to_env = mat3(P.env.world_to_env);
+    rng_state = pcg_hash(uint(pix.y * P.image.size.x + pix.x) ^ pcg_hash(sample_index + pcg_hash(uint(P.image.seed))));
+
+    // A camera ray through a random point of the pixel.
+    vec2 sub = vec2(rand01(), rand01());
+    vec2 ndc = vec2(2.0 * (float(pix.x) + sub.x) / float(P.image.size.x) - 1.0,
+                    1.0 - 2.0 * (float(pix.y) + sub.y) / float(P.image.size.y));
+    vec3 ro_w, rd_w;
+    if (P.camera.orthographic != 0) {
+        ro_w = P.camera.eye + ndc.x * P.camera.right + ndc.y * P.camera.up;
+        rd_w = P.camera.forward;
+    } else {
+        ro_w = P.camera.eye;
+        rd_w = normalize(P.camera.forward + ndc.x * P.camera.right + ndc.y * P.camera.up);
+    }
+    vec3 o = (ro_w - V.origin) / V.spacing;
+    vec3 d = to_index(rd_w);
+    vec2 tb = intersect_box(o, d, vec3(0.0), vec3(V.dims - 1));
+    vec3 radiance = vec3(0.0);
+    float hit = 0.0;  // 1 when the camera ray collided: the pixel's alpha
+    vec3 throughput = vec3(1.0);
+    bool inside = tb.x <= tb.y && tb.y > 0.0;
+    if (inside) o += max(tb.x, 0.0) * d;
+    for (int bounce = 0; inside && bounce <= T.bounces; ++bounce) {
+        vec3 albedo;
+        float t = free_path(o, d, box_exit(o, d), albedo);
+        if (t > box_exit(o, d)) {
+            inside = false;
+            break;
+        }
+        if (bounce == 0) hit = 1.0;
+        o += t * d;
+        throughput *= albedo;
+        vec3 wo_world = -to_world(d);  // toward where the path came from
+        vec3 pw = V.origin + V.spacing * o;
+        // Next-event estimation: each light, attenuated by the medium on the way.
+        for (int i = 0; i < LIGHT_COUNT; ++i) {
+            vec3 l, lc;
+            light_at(S, i, pw, l, lc);
+            vec3 li = to_index(l);
+            float t_max = box_exit(o, li);
+            if ((POINT_LIGHTS & (1 << i)) != 0)
+                t_max = min(t_max, length((S.lights[i].position - V.origin) / V.spacing - o));
+            // p(cos t) with t between the light's propagation (-l) and the way back (wo)
+            float phase = hg_phase4pi(T.g, dot(-l, wo_world)) / (4.0 * SCATTER_PI);
+            radiance += throughput * lc * phase * transmittance(o, li, t_max);
+        }
+        if (bounce == T.bounces) break;
+        // Russian roulette on weak paths, unbiased.
+        float keep = clamp(max(throughput.r, max(throughput.g, throughput.b)), 0.05, 1.0);
+        if (keep < 1.0) {
+            if (rand01() >= keep) break;
+            throughput /= keep;
+        }
+        d = to_index(sample_hg(-wo_world, T.g));
+    }
+    if (!inside && ENV_LIGHTING && (hit > 0.0 || P.env.background != 0)) {
+        // the environment where the path left (index direction back to world)
+        radiance += throughput * textureLod(env_reflection, env_to_env * to_world(d), 0.0).rgb * P.env.intensity;
+    }
+    if (!inside && ENV_LIGHTING && hit == 0.0 && P.env.background != 0) hit = 1.0;
+    imageStore(out_image, pix, imageLoad(out_image, pix) + vec4(radiance, hit));
+}
