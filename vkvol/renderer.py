@@ -312,7 +312,6 @@ class Renderer:
             gv.destroy()
 
     def _output(self, name: str, size: tuple[int, int]):
-        gpu = self._gpu
         cur = self._outputs.get(name)
         if cur is not None and cur[0].extent[:2] == size:
             return cur
