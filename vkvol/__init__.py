@@ -53,6 +53,14 @@ def render(volume, **kwargs) -> RenderResult:
         return r.render(volume, **kwargs)
 
 
+def __getattr__(name):
+    # The viewer needs rendercanvas (the ``view`` extra): imported only when asked for.
+    if name == "Viewer":
+        from .viewer import Viewer
+        return Viewer
+    raise AttributeError(f"module 'vkvol' has no attribute {name!r}")
+
+
 __all__ = ["Camera", "Classification", "DeviceError", "Environment", "Iso", "Light", "Renderer", "RenderResult", "RenderSettings", "Shading",
-           "TransferFunction", "Volume", "VkvolError", "default_camera", "load", "phantom", "render", "save",
+           "TransferFunction", "Volume", "VkvolError", "Viewer", "default_camera", "load", "phantom", "render", "save",
            "__version__"]

@@ -1,0 +1,246 @@
+"""The interactive viewer on rendercanvas's offscreen canvas: scripted pointer, wheel and key
+events go through the same handlers as a window's; the camera they make is checked against
+Camera math written out here, and the refined frame against ``vkvol render`` of the viewer's
+own scene text (a separate process)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rendercanvas", reason="rendercanvas is not installed (pip install 'vkvol[view]')")
+
+import vkvol  # noqa: E402
+from vkvol.imageio import read_image, read_metadata  # noqa: E402
+from vkvol.math3d import look_at_basis  # noqa: E402
+
+W, H = 40, 32
+VOLUME = "phantom:sphere:24"
+
+
+def cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "vkvol.cli", *map(str, args)], capture_output=True, text=True,
+                          env=dict(os.environ), cwd=cwd, timeout=300)
+
+
+@pytest.fixture
+def viewer(renderer):
+    v = vkvol.Viewer(VOLUME, canvas="offscreen", size=(W, H), renderer=renderer, idle=0.05)
+    yield v
+    v.close()
+
+
+def orbit_camera(volume, azimuth, elevation, zoom=1.0):
+    """The CLI's orbit camera of the phantom (vkvol.default_camera frames its bounding sphere)."""
+    return vkvol.default_camera(volume, azimuth=azimuth, elevation=elevation, zoom=zoom)
+
+
+def test_initial_camera_is_the_render_commands(viewer):
+    """With no camera keys the viewer starts where `vkvol render` looks from: azimuth 60,
+    elevation 20, zoom 1 (the phantom's bounding-sphere framing)."""
+    expect = orbit_camera(viewer.state.volume, 60.0, 20.0)
+    assert np.allclose(viewer.camera.position, expect.position, atol=1e-12)
+    assert np.allclose(viewer.camera.target, expect.target, atol=1e-12)
+
+
+def test_horizontal_drag_of_the_width_orbits_180_degrees(viewer):
+    """A left drag across the whole canvas width turns the azimuth by -180 degrees (dragging
+    right moves the camera to its left); a drag of a quarter of the height down raises the
+    elevation by 45 degrees. Compared with Camera.orbit at the expected angles."""
+    vol = viewer.state.volume
+    viewer.drag((0, H / 2), (W, H / 2))
+    expect = orbit_camera(vol, 60.0 - 180.0, 20.0)
+    assert np.allclose(viewer.camera.position, expect.position, atol=1e-9)
+    viewer.drag((5, 3), (5, 3 + H / 4))
+    expect = orbit_camera(vol, 60.0 - 180.0, 20.0 + 45.0)
+    assert np.allclose(viewer.camera.position, expect.position, atol=1e-9)
+    # A drag of a fifth of the width to the left, made of 7 merged moves: +36 degrees.
+    viewer.drag((W, 0), (W - W / 5, 0), steps=7)
+    expect = orbit_camera(vol, 60.0 - 180.0 + 36.0, 65.0)
+    assert np.allclose(viewer.camera.position, expect.position, atol=1e-9)
+    assert np.allclose(viewer.camera.target, expect.target, atol=1e-12)
+
+
+def test_elevation_stops_short_of_the_pole(viewer):
+    """Dragging down by twice the height asks for +360 degrees of elevation; the orbit stops at
+    89 degrees so that the view never looks along the up axis."""
+    viewer.drag((0, 0), (0, 2 * H))
+    expect = orbit_camera(viewer.state.volume, 60.0, 89.0)
+    assert np.allclose(viewer.camera.position, expect.position, atol=1e-9)
+
+
+def test_wheel_steps_zoom_by_1_1_each(viewer):
+    """Each wheel step toward the screen divides the distance to the target by 1.1 (the view
+    direction stays); steps away multiply it."""
+    cam0 = viewer.camera
+    d0 = np.linalg.norm(np.subtract(cam0.position, cam0.target))
+    viewer.scroll(3)
+    d3 = np.linalg.norm(np.subtract(viewer.camera.position, viewer.camera.target))
+    assert d3 == pytest.approx(d0 / 1.1 ** 3, rel=1e-12)
+    expect = orbit_camera(viewer.state.volume, 60.0, 20.0, zoom=1.1 ** 3)
+    assert np.allclose(viewer.camera.position, expect.position, atol=1e-9)
+    viewer.scroll(-5)
+    d = np.linalg.norm(np.subtract(viewer.camera.position, viewer.camera.target))
+    assert d == pytest.approx(d0 * 1.1 ** 2, rel=1e-12)
+
+
+def test_wheel_zoom_of_an_orthographic_view_scales_its_height(renderer):
+    """In an orthographic view a wheel step divides the view's height by 1.1."""
+    with vkvol.Viewer(VOLUME, canvas="offscreen", size=(W, H), renderer=renderer, ortho=30.0) as v:
+        v.scroll(2)
+        assert v.camera.ortho_height == pytest.approx(30.0 / 1.21, rel=1e-12)
+
+
+@pytest.mark.parametrize("button", ["right", "middle"])
+def test_pan_keeps_the_target_under_the_pointer(viewer, button):
+    """A right or middle drag by (dx, dy) pixels moves the view so that the old target, at the
+    target's depth, projects (x right, y down) (dx, dy) pixels away from the canvas centre;
+    the view direction does not change."""
+    cam0 = viewer.camera
+    dx, dy = 7.0, -4.0
+    viewer.drag((10, 10), (10 + dx, 10 + dy), button=button)
+    cam = viewer.camera
+    right, up, forward = look_at_basis(cam.position, cam.target, cam.up)
+    _, _, forward0 = look_at_basis(cam0.position, cam0.target, cam0.up)
+    assert np.allclose(forward, forward0, atol=1e-12)
+    rel = np.subtract(cam0.target, cam.position)
+    depth = rel @ forward
+    half_h = depth * np.tan(np.radians(cam.fov) / 2)  # world half-height at that depth
+    px = (rel @ right) / half_h * (H / 2)
+    py = -(rel @ up) / half_h * (H / 2)
+    assert px == pytest.approx(dx, abs=1e-9) and py == pytest.approx(dy, abs=1e-9)
+
+
+def test_interaction_frames_are_quarter_size_with_a_doubled_step(viewer, renderer):
+    """While the button is held the frame is 1/4 of the canvas per side, rendered with twice the
+    ray step: it equals Renderer.render of that smaller, coarser scene. After release the full
+    frame comes back."""
+    viewer.drag((0, 0), (W / 2, 0), release=False)
+    coarse = viewer.draw()
+    assert coarse.shape == (H // 4, W // 4, 4)
+    assert viewer.stats["quality"] == "interaction"
+    expect = renderer.render(viewer.state.volume, viewer.camera,
+                             viewer.settings.replace(size=(W // 4, H // 4), step=2 * viewer.settings.step)).rgba
+    assert np.abs(coarse - expect).max() <= 1e-6
+    viewer.drag((W / 2, 0), (W / 2, 0))
+    assert viewer.draw().shape == (H, W, 4)
+
+
+def test_refined_frame_equals_vkvol_render_of_its_scene(viewer, tmp_path):
+    """After a drag, a wheel zoom, a pan and a switch to MIP, once idle the viewer's frame
+    equals (to 1e-6) what `vkvol render --scene` makes of viewer.scene in another process."""
+    viewer.drag((0, 0), (13, 5))
+    viewer.scroll(2)
+    assert viewer.draw().shape == (H // 4, W // 4, 4)  # the wheel is not idle yet
+    viewer.drag((0, 0), (3, -2), button="right")
+    viewer.key("m")
+    assert viewer.settings.mode == "mip"
+    viewer.wait_idle()
+    frame = viewer.draw()
+    assert frame.shape == (H, W, 4) and viewer.stats["quality"] == "full"
+    scene = tmp_path / "view.toml"
+    scene.write_text(viewer.scene)
+    out = tmp_path / "again.exr"
+    proc = cli("render", "--scene", scene, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    again = read_image(out)
+    assert again.shape == frame.shape
+    assert np.abs(again - frame).max() <= 1e-6
+    assert frame[..., 3].max() > 0.1  # the sphere is in view
+
+
+def test_snapshot_round_trips_through_vkvol_render(viewer, tmp_path):
+    """viewer.snapshot writes the full-quality frame through vkvol.save with the scene in its
+    metadata; `vkvol render --scene SNAPSHOT` renders the same pixels."""
+    viewer.drag((0, 0), (W / 3, H / 5))
+    viewer.key("t")  # the next TF preset
+    snap = tmp_path / "snap.exr"
+    viewer.snapshot(snap)
+    assert "vkvol:scene" in read_metadata(snap)
+    out = tmp_path / "again.exr"
+    proc = cli("render", "--scene", snap, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    assert np.abs(read_image(out) - read_image(snap)).max() <= 1e-6
+    assert np.abs(read_image(snap) - viewer.render("full").rgba).max() <= 1e-6
+
+
+def test_keys_switch_mode_gradient_tf_lights_and_reset(viewer):
+    """m, g, t, l step through render modes (iso skipped without iso values), gradient modes,
+    TF presets and lightings; r returns to the first camera exactly."""
+    seen = set()
+    for _ in range(5):
+        viewer.key("m")
+        seen.add(viewer.settings.mode)
+    assert seen == {"dvr", "mip", "minip", "average"}
+    viewer.key("g")
+    assert viewer.settings.gradient != "central"
+    tf0 = viewer.state.args.tf
+    viewer.key("t")
+    assert viewer.state.args.tf != tf0
+    viewer.key("l")
+    n0 = len(viewer.settings.lights)
+    viewer.key("l")
+    assert len(viewer.settings.lights) != n0
+    home = viewer.camera
+    viewer.drag((0, 0), (9, 9))
+    assert viewer.camera != home
+    viewer.key("r")
+    assert viewer.camera == home
+
+
+def test_iso_mode_keeps_its_values_across_mode_switches(renderer):
+    """A scene with iso values visits iso mode; the values leave with MIP and come back."""
+    with vkvol.Viewer(VOLUME, canvas="offscreen", size=(W, H), renderer=renderer, mode="iso", iso=["0.5"]) as v:
+        modes = []
+        for _ in range(5):
+            v.key("m")
+            modes.append(v.settings.mode)
+            assert bool(v.settings.iso) == (v.settings.mode in ("dvr", "iso"))
+        assert "iso" not in modes[:-1] and modes[-1] == "iso"
+
+
+def test_scene_file_and_options(renderer, tmp_path):
+    """A scene file sets the view; keyword options win over it, as flags do."""
+    scene = tmp_path / "s.toml"
+    scene.write_text(f'volume = "{VOLUME}"\nmode = "mip"\nazimuth = 10.0\nsize = [20, 16]\n')
+    with vkvol.Viewer(scene=scene, canvas="offscreen", renderer=renderer, mode="average") as v:
+        assert v.settings.mode == "average" and v.settings.size == (20, 16)
+        expect = orbit_camera(v.state.volume, 10.0, 20.0)
+        assert np.allclose(v.camera.position, expect.position, atol=1e-12)
+        assert v.draw().shape == (16, 20, 4)
+
+
+def test_in_memory_volume(renderer, tmp_path):
+    """A Volume object views like a file; its scene names no volume and says so."""
+    vol = vkvol.phantom("sphere", 16)
+    with vkvol.Viewer(vol, canvas="offscreen", size=(W, H), renderer=renderer) as v:
+        frame = v.draw()
+        assert "volume =" not in v.scene and "in-memory volume" in v.scene
+        assert np.abs(frame - renderer.render(vol, v.camera, v.settings).rgba).max() == 0
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"bogus": 1}, "unknown viewer option"),
+    ({"mode": "nope"}, "mode"),
+    ({"size": (0, 5)}, "size"),
+    ({"canvas": "nope"}, "unknown canvas"),
+    ({"mode": "iso"}, "iso"),
+])
+def test_bad_options_are_vkvol_errors(renderer, kwargs, words):
+    """Bad options raise VkvolError in words (the CLI prints them as one line)."""
+    kwargs = {"canvas": "offscreen", **kwargs}
+    with pytest.raises(vkvol.VkvolError, match=words):
+        vkvol.Viewer(VOLUME, renderer=renderer, **kwargs)
+
+
+def test_importing_vkvol_does_not_import_the_viewer():
+    """`import vkvol` and `vkvol.Viewer` load neither rendercanvas nor vulkan: the canvas
+    library loads when a viewer is made."""
+    code = ("import sys, vkvol; a = 'rendercanvas' in sys.modules; vkvol.Viewer; "
+            "print(a, 'rendercanvas' in sys.modules, 'vulkan' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["False", "False", "False"]

@@ -1,0 +1,422 @@
+"""The interactive viewer: a rendercanvas canvas showing a Renderer's frames as bitmaps.
+
+Input arrives as rendercanvas events (the same dicts from a glfw window, a Qt widget, a
+jupyter_rfb widget or, for scripts and tests, :meth:`Viewer.drag` / :meth:`Viewer.scroll` /
+:meth:`Viewer.key` on any canvas); the handlers change the camera or the scene and ask the
+canvas for a draw. rendercanvas keeps at most one draw pending and merges pointer moves and
+wheel steps that arrive before it, so a draw renders the latest input and never falls more
+than one frame behind.
+
+Refinement: while a button is held, or for ``idle`` seconds after a wheel step, frames are
+rendered at 1/``interaction_scale`` of the canvas size with the ray step multiplied by
+``interaction_step`` (the canvas stretches the small bitmap); once the input is idle the
+next draw renders the scene at full quality, which is ``vkvol render`` of :attr:`Viewer.scene`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+import time
+
+import numpy as np
+
+from ..errors import VkvolError
+from ..settings import STEP_RANGE
+from .orbit import WHEEL_UNITS_PER_STEP, Orbit
+from .state import ViewState
+
+#: rendercanvas's button numbers (jupyter_rfb's convention).
+LEFT, RIGHT, MIDDLE = 1, 2, 3
+BUTTONS = {"left": LEFT, "right": RIGHT, "middle": MIDDLE}
+CANVASES = ("auto", "offscreen", "glfw", "qt", "jupyter", "pyside6", "pyqt6", "pyqt5", "pyside2", "wx")
+KEYS_HELP = ("drag: orbit, right/middle drag: pan, wheel: zoom, r: reset, m: mode, g: gradient, "
+             "t: TF preset, l: lights, e: environment, s: snapshot")
+
+
+def _canvas_class(name: str):
+    try:
+        importlib.import_module("rendercanvas")
+    except ImportError:
+        raise VkvolError("the viewer needs rendercanvas: pip install 'vkvol[view]'") from None
+    if name not in CANVASES:
+        raise VkvolError(f"unknown canvas {name!r}; use one of {', '.join(CANVASES)} or a rendercanvas canvas")
+    try:
+        return importlib.import_module(f"rendercanvas.{name}").RenderCanvas
+    except ImportError as exc:
+        raise VkvolError(f"canvas {name!r} is not available: {exc}") from None
+
+
+class Viewer:
+    """Turn a volume with the mouse: orbit, pan, zoom, modes, refinement, snapshots.
+
+    Parameters
+    ----------
+    volume : Volume, str or None
+        A :class:`~vkvol.Volume`, a volume file, ``phantom:NAME[:SIZE]``, or None for the MRI
+        head (as ``vkvol render`` takes its VOLUME).
+    canvas : str or rendercanvas canvas
+        ``"auto"`` (rendercanvas picks: a notebook widget in Jupyter, else a desktop window),
+        ``"offscreen"`` (no window: scripts and tests), ``"glfw"``, ``"qt"``, ``"jupyter"``, or a
+        canvas object made by the caller.
+    scene : path, optional
+        A ``.toml``/``.json`` scene file or a vkvol image; keyword options win over it.
+    idle : float
+        Seconds without wheel input after which the view refines.
+    interaction_scale, interaction_step : int, float
+        While interacting: render 1/scale of the size, with the ray step times ``step``.
+    renderer : Renderer, optional
+        Use this renderer (not closed by the viewer) instead of a new one.
+    **options
+        Scene keys of ``vkvol render`` with scene-file values: ``mode="iso"``,
+        ``iso=["0.5"]``, ``tf="ct-bone"``, ``azimuth=30``, ``size=(256, 256)``, ``light=[...]``.
+
+    Notes
+    -----
+    Controls, angles, factors and the refinement policy: docs/viewer.md.
+    """
+
+    def __init__(self, volume=None, *, canvas="auto", scene=None, idle: float = 0.3,
+                 interaction_scale: int = 4, interaction_step: float = 2.0, renderer=None,
+                 title: str = "vkvol", _state: ViewState | None = None, **options):
+        if not (isinstance(interaction_scale, int) and interaction_scale >= 1):
+            raise VkvolError(f"interaction scale must be an integer >= 1, got {interaction_scale!r}")
+        if not (math.isfinite(interaction_step) and interaction_step > 0):
+            raise VkvolError(f"interaction step must be a positive number, got {interaction_step!r}")
+        self.state = _state if _state is not None else ViewState(volume, scene, options)
+        self.idle = float(idle)
+        self.interaction_scale = interaction_scale
+        self.interaction_step = float(interaction_step)
+        self._home = self.state.camera
+        self._camera = self._home
+        self._orbit: Orbit | None = None  # made on the first turn: until then the camera is exact
+        self._drag = None  # (button, x0, y0, orbit at the press)
+        self._wheel_until = 0.0
+        self._last = None  # (RenderResult, quality)
+        self._error: BaseException | None = None
+        self._frame_times: list[float] = []
+        self.stats: dict = {}
+        self._snapshots = 0
+        self._title = title
+        self._own_renderer = renderer is None
+        if renderer is None:
+            from ..renderer import Renderer
+            renderer = Renderer(precision=self.state.args.precision,
+                                validation=True if getattr(self.state.args, "validate", False) else None)
+        self.renderer = renderer
+        try:
+            self.renderer.upload(self.state.volume)  # once; every frame reuses it
+            self._make_canvas(canvas)
+        except BaseException:
+            self.close()
+            raise
+
+    # -- canvas and events ---------------------------------------------------------------------
+
+    def _make_canvas(self, canvas) -> None:
+        w, h = self.state.settings.size
+        if isinstance(canvas, str):
+            cls = _canvas_class(canvas)
+            canvas = cls(size=(w, h), title=self._title, update_mode="ondemand")
+        self.canvas = canvas
+        self._context = canvas.get_context("bitmap")
+        for handler, kinds in ((self._on_pointer_down, ("pointer_down",)), (self._on_pointer_move, ("pointer_move",)),
+                               (self._on_pointer_up, ("pointer_up",)), (self._on_wheel, ("wheel",)),
+                               (self._on_key, ("key_down",)), (self._on_resize, ("resize",))):
+            canvas.add_event_handler(handler, *kinds)
+        canvas.request_draw(self._draw_frame)
+
+    def _canvas_size(self) -> tuple[float, float]:
+        w, h = self.canvas.get_logical_size()
+        return max(float(w), 1.0), max(float(h), 1.0)
+
+    def _set_orbit(self, orbit: Orbit) -> None:
+        self._orbit = orbit
+        self._camera = orbit.camera()
+
+    def _current_orbit(self) -> Orbit:
+        if self._orbit is None:
+            self._orbit = Orbit.of(self._camera)
+        return self._orbit
+
+    def _on_pointer_down(self, event) -> None:
+        if event.get("button") in (LEFT, RIGHT, MIDDLE):
+            self._drag = (event["button"], float(event["x"]), float(event["y"]), self._current_orbit())
+            self.canvas.request_draw()
+
+    def _on_pointer_move(self, event) -> None:
+        if self._drag is None:
+            return
+        button, x0, y0, start = self._drag
+        dx, dy = float(event["x"]) - x0, float(event["y"]) - y0
+        w, h = self._canvas_size()
+        # From the press, not the last move: merged moves and dropped frames change nothing.
+        self._set_orbit(start.rotated(dx, dy, w, h) if button == LEFT else start.panned(dx, dy, h))
+        self.canvas.request_draw()
+
+    def _on_pointer_up(self, event) -> None:
+        if self._drag is None:
+            return
+        self._on_pointer_move(event)
+        self._drag = None
+        self.canvas.request_draw()  # the refined frame
+
+    def _on_wheel(self, event) -> None:
+        steps = -float(event.get("dy", 0.0)) / WHEEL_UNITS_PER_STEP
+        if steps == 0:
+            return
+        base = self._drag[3] if self._drag is not None else None
+        self._set_orbit(self._current_orbit().zoomed(steps))
+        if base is not None:  # zooming mid-drag: the drag continues from the zoomed view
+            self._drag = (*self._drag[:3], base.zoomed(steps))
+        self._wheel_until = time.perf_counter() + self.idle
+        self.canvas.request_draw()
+
+    def _on_key(self, event) -> None:
+        key = str(event.get("key", "")).lower()
+        actions = {"r": self.reset, "m": self.state.next_mode, "g": self.state.next_gradient,
+                   "t": self.state.next_tf, "l": self.state.next_lighting, "e": self.state.next_env,
+                   "s": self._snapshot_key}
+        action = actions.get(key)
+        if action is None:
+            return
+        try:
+            action()
+        except VkvolError as exc:
+            self.stats["message"] = str(exc)
+        self.canvas.request_draw()
+
+    def _on_resize(self, event) -> None:
+        pw, ph = self.canvas.get_physical_size()
+        if (pw, ph) != tuple(self.state.settings.size) and pw > 0 and ph > 0:
+            self.state.change(size=(int(pw), int(ph)))
+            self.canvas.request_draw()
+
+    def _snapshot_key(self) -> None:
+        from pathlib import Path
+        while True:
+            self._snapshots += 1
+            path = Path(f"vkvol-view-{self._snapshots:03d}.png")
+            if not path.exists():
+                break
+        self.snapshot(path)
+        self.stats["message"] = f"wrote {path}"
+
+    # -- drawing ---------------------------------------------------------------------------------
+
+    @property
+    def interacting(self) -> bool:
+        """Whether input is in progress (a button held, or a wheel step within ``idle`` seconds)."""
+        return self._drag is not None or time.perf_counter() < self._wheel_until
+
+    def _frame_settings(self, quality: str):
+        settings = self.state.settings
+        if quality == "full":
+            return settings
+        w, h = settings.size
+        s = self.interaction_scale
+        step = min(settings.step * self.interaction_step, STEP_RANGE[1])
+        return settings.replace(size=(max(1, -(-w // s)), max(1, -(-h // s))), step=step)
+
+    def render(self, quality: str = "full"):
+        """Render the current view (``"full"`` or ``"interaction"`` quality) and return the
+        :class:`~vkvol.RenderResult`, without presenting it."""
+        if quality not in ("full", "interaction"):
+            raise VkvolError(f"quality must be full or interaction, got {quality!r}")
+        return self.renderer.render(self.state.volume, self._camera, self._frame_settings(quality))
+
+    def _draw_frame(self) -> None:
+        try:
+            quality = "interaction" if self.interacting else "full"
+            t0 = time.perf_counter()
+            result = self.render(quality)
+            from ..imageio import display_pixels
+            rgb = display_pixels(result.rgba, background=result.background)
+            bitmap = np.empty(rgb.shape[:2] + (4,), np.uint8)
+            bitmap[..., :3], bitmap[..., 3] = rgb, 255
+            self._context.set_bitmap(bitmap)
+            self._last = (result, quality)
+            self._count_frame(t0, result, quality)
+            if quality == "interaction" and self._drag is None:
+                self._refine_later()
+        except BaseException as exc:  # rendercanvas logs and swallows draw errors: keep it for draw()
+            self._error = exc
+            raise
+
+    def _count_frame(self, t0: float, result, quality: str) -> None:
+        now = time.perf_counter()
+        self._frame_times = [t for t in self._frame_times if now - t < 1.0] + [now]
+        h, w = result.rgba.shape[:2]
+        ms = (now - t0) * 1e3
+        fps = (len(self._frame_times) - 1) / (now - self._frame_times[0]) if len(self._frame_times) > 1 else 0.0
+        self.stats.update(frame_ms=ms, render_ms=result.wall_ms, fps=fps, quality=quality, size=(w, h))
+        title = f"{self._title}  {self.state.args.mode}  {w}x{h} {quality}  {ms:.0f} ms"
+        if fps:
+            title += f"  {fps:.1f} fps"
+        try:
+            self.canvas.set_title(title)
+        except Exception:  # a canvas without a title (a notebook widget) just keeps none
+            pass
+
+    def _refine_later(self) -> None:
+        """Ask for a draw once the wheel has been idle for ``idle`` seconds."""
+        group = getattr(self.canvas, "_rc_canvas_group", None)
+        loop = group.get_loop() if group is not None else None
+        delay = max(self._wheel_until - time.perf_counter(), 0.0) + 1e-3
+        if loop is not None:
+            loop.call_later(delay, self._refine_if_idle)
+
+    def _refine_if_idle(self) -> None:
+        if self._last is not None and self._last[1] == "interaction" and not self.interacting:
+            self.canvas.request_draw()
+
+    def _process_events(self) -> None:
+        # rendercanvas dispatches submitted events from its scheduler just before a draw; the
+        # offscreen canvas has no scheduler, so scripted input is dispatched here, through the
+        # same path (merging included).
+        self.canvas._process_events()
+
+    def draw(self) -> np.ndarray:
+        """Dispatch pending input, draw the canvas now and return the frame: linear,
+        premultiplied float32 RGBA ``(h, w, 4)``, as :meth:`vkvol.Renderer.render` returns it
+        (smaller while interacting)."""
+        self._process_events()
+        self._error = None
+        self.canvas.force_draw()
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+        if self._last is None:
+            raise VkvolError("the canvas did not draw (is it closed?)")
+        return self._last[0].rgba
+
+    @property
+    def frame(self):
+        """The :class:`~vkvol.RenderResult` last drawn, or None."""
+        return None if self._last is None else self._last[0]
+
+    # -- scripted input (the same events a window sends) -----------------------------------------
+
+    def _submit(self, event_type: str, x: float, y: float, button: int, buttons: tuple, **extra) -> None:
+        self.canvas.submit_event({"event_type": event_type, "x": float(x), "y": float(y), "button": button,
+                                  "buttons": buttons, "modifiers": (), "ntouches": 0, "touches": {}, **extra})
+
+    def drag(self, start_xy, end_xy, button: str = "left", steps: int = 4, release: bool = True) -> None:
+        """Press ``button`` at ``start_xy`` (logical pixels, y down), move to ``end_xy`` in
+        ``steps`` moves and release there (unless ``release`` is False: the drag goes on)."""
+        if button not in BUTTONS:
+            raise VkvolError(f"button must be left, right or middle, got {button!r}")
+        b = BUTTONS[button]
+        (x0, y0), (x1, y1) = (float(v) for v in start_xy), (float(v) for v in end_xy)
+        self._submit("pointer_down", x0, y0, b, (b,))
+        for k in range(1, max(int(steps), 1) + 1):
+            t = k / max(int(steps), 1)
+            self._submit("pointer_move", x0 + t * (x1 - x0), y0 + t * (y1 - y0), 0, (b,))
+        if release:
+            self._submit("pointer_up", x1, y1, b, ())
+        self._process_events()
+
+    def scroll(self, steps: float) -> None:
+        """Turn the wheel by ``steps`` notches (positive: zoom in)."""
+        w, h = self._canvas_size()
+        self.canvas.submit_event({"event_type": "wheel", "dx": 0.0, "dy": -float(steps) * WHEEL_UNITS_PER_STEP,
+                                  "x": w / 2, "y": h / 2, "buttons": (), "modifiers": ()})
+        self._process_events()
+
+    def key(self, key: str) -> None:
+        """Press and release a key (``"r"``, ``"m"``, ...)."""
+        for kind in ("key_down", "key_up"):
+            self.canvas.submit_event({"event_type": kind, "key": key, "modifiers": ()})
+        self._process_events()
+
+    def wait_idle(self) -> None:
+        """Wait until the input counts as idle (the next draw refines)."""
+        time.sleep(max(self._wheel_until - time.perf_counter(), 0.0))
+
+    # -- the view --------------------------------------------------------------------------------
+
+    @property
+    def camera(self):
+        """The current :class:`~vkvol.Camera`."""
+        return self._camera
+
+    @camera.setter
+    def camera(self, camera) -> None:
+        from ..scene import Camera
+        if not isinstance(camera, Camera):
+            raise VkvolError(f"camera must be a vkvol Camera, got {type(camera).__name__}")
+        self._camera, self._orbit = camera, None
+        self.canvas.request_draw()
+
+    @property
+    def settings(self):
+        """The full-quality :class:`~vkvol.RenderSettings`."""
+        return self.state.settings
+
+    def set(self, **options) -> None:
+        """Change scene keys (``mode="mip"``, ``tf="ct-bone"``, ``range=(0.1, 0.9)``); nothing
+        changes if the result is invalid (VkvolError)."""
+        from .state import apply_options, default_args
+        scratch = default_args()
+        apply_options(scratch, options)  # checks each value by the schema
+        self.state.change(**{k: getattr(scratch, k) for k in options})
+        if "iso" in options:
+            self.state.iso_given = self.state.args.iso
+        self.canvas.request_draw()
+
+    def reset(self) -> None:
+        """Back to the initial camera."""
+        self._camera, self._orbit = self._home, None
+        self.canvas.request_draw()
+
+    @property
+    def scene(self) -> str:
+        """Scene-file text (TOML) that reproduces the current view with ``vkvol render --scene``."""
+        return self.state.scene_text(self._camera, self.state.settings.size)
+
+    def snapshot(self, path) -> None:
+        """Render the current view at full quality and write it through :func:`vkvol.save`,
+        with the scene in the image's metadata (``vkvol render --scene IMAGE`` reads it)."""
+        from .. import __version__, save
+        from ..imageio import check_output_path
+        check_output_path(path)
+        result = self.render("full")
+        save(path, result, metadata={"vkvol:scene": self.state.scene_json(self._camera, self.state.settings.size),
+                                     "vkvol:version": __version__})
+
+    # -- notebooks and lifetime -----------------------------------------------------------------
+
+    def _repr_mimebundle_(self, **kwargs):
+        widget = getattr(self, "widget", None)
+        if widget is not None and hasattr(widget, "_repr_mimebundle_"):
+            return widget._repr_mimebundle_(**kwargs)
+        if hasattr(self.canvas, "_repr_mimebundle_"):
+            return self.canvas._repr_mimebundle_(**kwargs)
+        from ..imageio import encode_png
+        return {"image/png": encode_png(self.render("full").rgba, background=self.state.settings.background)}
+
+    def show(self) -> None:
+        """Run the canvas's event loop until the window is closed (desktop canvases)."""
+        group = getattr(self.canvas, "_rc_canvas_group", None)
+        loop = group.get_loop() if group is not None else None
+        if loop is None:
+            raise VkvolError("this canvas has no event loop to run")
+        loop.run()
+
+    def close(self) -> None:
+        canvas = getattr(self, "canvas", None)
+        if canvas is not None:
+            try:
+                canvas.close()
+            except Exception:
+                pass
+        renderer, self.renderer = getattr(self, "renderer", None), None
+        if renderer is not None and self._own_renderer:
+            renderer.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
