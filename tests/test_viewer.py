@@ -244,3 +244,27 @@ def test_importing_vkvol_does_not_import_the_viewer():
             "print(a, 'rendercanvas' in sys.modules, 'vulkan' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "False", "False"]
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--mode", "nope"], "vkvol view --help"),
+    (["--size", "0x5"], "--size"),
+    (["--fov=--"], "expected one argument"),
+    (["--output", "x.png"], "unrecognized arguments"),
+])
+def test_vkvol_view_bad_flags_are_one_line(args, words):
+    """`vkvol view` takes render's scene flags (not its output ones); a bad one is one line on
+    stderr naming `vkvol view --help`, exit 2, before any window opens."""
+    proc = cli("view", *args)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr and words in lines[0], proc.stderr
+
+
+def test_vkvol_view_takes_negative_coordinates():
+    """Signed values join their flags as for render (`--camera-pos -5,0,0`); here the parse
+    succeeds and the command stops at the missing display."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.run([sys.executable, "-m", "vkvol.cli", "view", "--camera-pos", "-5,0,0"], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "DISPLAY" in proc.stderr and "argument" not in proc.stderr, proc.stderr

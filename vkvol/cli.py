@@ -56,6 +56,21 @@ examples:
   vkvol info scan.nrrd     also the volume's dimensions, spacing, world origin and axis codes
 """
 
+VIEW_EXAMPLES = """\
+examples:
+  vkvol view                                           the built-in MRI head in a window
+  vkvol view scan.nii --auto --cmap magma              the same flags as vkvol render
+  vkvol view --scene scan.toml                         a scene file, or an image vkvol wrote
+
+controls (docs/viewer.md): left drag orbits (the window's width = 180 degrees), right or middle
+drag pans, the wheel zooms (1.1 per notch); r reset, m render mode, g gradient mode, t TF preset,
+l lights, e environment, s snapshot (vkvol-view-001.png, ... with the scene), q or Esc closes.
+The title shows the frame time; while dragging, frames are 1/4 size and refine when idle.
+"""
+
+#: Render flags that only say where a file goes: `vkvol view` has no output file.
+VIEW_EXCLUDED = ("output", "aov", "turntable", "fps", "progress", "save_scene")
+
 MAIN_EXAMPLES = """\
 examples:
   vkvol render -o head.png      render the built-in MRI head
@@ -155,7 +170,7 @@ def build_parser(suppress: bool = False) -> argparse.ArgumentParser:
                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=MAIN_EXAMPLES)
     ap.add_argument("--version", action="version", version=f"vkvol {__version__}")
     ap.add_argument("--debug", action="store_true", help="show tracebacks")
-    sub = ap.add_subparsers(dest="command", parser_class=_Parser, metavar="{render,bench,info}")
+    sub = ap.add_subparsers(dest="command", parser_class=_Parser, metavar="{render,view,bench,info}")
 
     r = sub.add_parser("render", help="render a volume to an image, a turntable or a video",
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=RENDER_EXAMPLES,
@@ -163,6 +178,16 @@ def build_parser(suppress: bool = False) -> argparse.ArgumentParser:
                                    "or a turntable of it to numbered frames, MP4 or GIF.")
     _add_debug(r)
     add_scene_arguments(r, suppress=suppress)
+
+    v = sub.add_parser("view", help="turn a volume with the mouse in a window (needs vkvol[view])",
+                       formatter_class=argparse.RawDescriptionHelpFormatter, epilog=VIEW_EXAMPLES,
+                       description="Show a volume (or the built-in MRI head) in an interactive window,\n"
+                                   "with the settings of vkvol render and its scene files.")
+    _add_debug(v)
+    v.add_argument("--canvas", default="auto", choices=("auto", "glfw", "qt", "pyside6", "pyqt6", "pyqt5", "wx"),
+                   help="the window's toolkit (default: rendercanvas picks, glfw when installed)")
+    add_scene_arguments(v, fields=tuple(f for f in schema.RENDER_FIELDS if f.name not in VIEW_EXCLUDED),
+                        suppress=suppress)
 
     b = sub.add_parser("bench", help="compare gradient modes on speed, memory and accuracy",
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=BENCH_EXAMPLES,
@@ -180,7 +205,7 @@ def build_parser(suppress: bool = False) -> argparse.ArgumentParser:
                    help="a volume file: also print its dimensions, spacing, world origin and axis codes")
     i.add_argument("--validate", action="store_true", help="load the Vulkan validation layer")
     _add_debug(i)
-    ap.commands = {"render": r, "bench": b, "info": i}  # so that errors can name the command's --help
+    ap.commands = {"render": r, "view": v, "bench": b, "info": i}  # so that errors can name the command's --help
     return ap
 
 
@@ -190,13 +215,13 @@ def parse(ap: argparse.ArgumentParser, argv: list[str]) -> argparse.Namespace:
     args, extra = ap.parse_known_args(argv)
     if extra:
         ap.commands.get(args.command, ap).error(f"unrecognized arguments: {' '.join(extra)}")
-    if args.command == "render":
+    if args.command in ("render", "view"):
         for field in schema.RENDER_FIELDS:
             # argparse drops a value of exactly "--" (--fov=--) and stores [] without calling the
             # type, which the settings would then choke on.
             value = getattr(args, field.name, None)
             if any(isinstance(v, list) for v in (value if field.kind == "strings" and value else [value])):
-                ap.commands["render"].error(f"argument {field.flag}: expected one argument")
+                ap.commands[args.command].error(f"argument {field.flag}: expected one argument")
     return args
 
 
@@ -221,17 +246,17 @@ def _resolve(token: str, options: dict):
 
 
 def join_signed_values(argv: list[str], fields=schema.RENDER_FIELDS) -> list[str]:
-    """``--camera-pos -127,500,400`` -> ``--camera-pos=-127,500,400`` for the render command.
+    """``--camera-pos -127,500,400`` -> ``--camera-pos=-127,500,400`` for the render and view commands.
 
     argparse takes any argument that starts with ``-`` and is not a plain negative number
     (``-127,500,400``, ``-5x10``, ``-1e3``, ``-500:1,0,0``) for a flag and then reports
     "expected one argument"; world coordinates and windows are often negative. Each value of a
     field the schema calls ``signed`` is joined to its flag with ``=``, which argparse always
-    takes as the value. Arguments before the ``render`` command, after ``--`` and of other
+    takes as the value. Arguments before the command, after ``--`` and of other
     commands are left alone.
     """
     command = next((k for k, a in enumerate(argv) if not a.startswith("-")), None)
-    if command is None or argv[command] != "render":
+    if command is None or argv[command] not in ("render", "view"):
         return list(argv)
     options = _option_fields(fields)
     out, rest = list(argv[:command + 1]), iter(argv[command + 1:])
@@ -278,6 +303,9 @@ def main(argv=None) -> int:
         if args.command == "render":
             from .commands import render_command
             code = render_command(args, scene_fields(), given_options(argv))
+        elif args.command == "view":
+            from .viewer.command import view_command
+            code = view_command(args, scene_fields(), given_options(argv))
         elif args.command == "bench":
             from .bench import bench_command
             code = bench_command(args)

@@ -32,7 +32,7 @@ LEFT, RIGHT, MIDDLE = 1, 2, 3
 BUTTONS = {"left": LEFT, "right": RIGHT, "middle": MIDDLE}
 CANVASES = ("auto", "offscreen", "glfw", "qt", "jupyter", "pyside6", "pyqt6", "pyqt5", "pyside2", "wx")
 KEYS_HELP = ("drag: orbit, right/middle drag: pan, wheel: zoom, r: reset, m: mode, g: gradient, "
-             "t: TF preset, l: lights, e: environment, s: snapshot")
+             "t: TF preset, l: lights, e: environment, s: snapshot, q/Esc: close")
 
 
 def _canvas_class(name: str):
@@ -177,7 +177,7 @@ class Viewer:
         key = str(event.get("key", "")).lower()
         actions = {"r": self.reset, "m": self.state.next_mode, "g": self.state.next_gradient,
                    "t": self.state.next_tf, "l": self.state.next_lighting, "e": self.state.next_env,
-                   "s": self._snapshot_key}
+                   "s": self._snapshot_key, "q": self.canvas.close, "escape": self.canvas.close}
         action = actions.get(key)
         if action is None:
             return
