@@ -268,3 +268,27 @@ def test_vkvol_view_takes_negative_coordinates():
     proc = subprocess.run([sys.executable, "-m", "vkvol.cli", "view", "--camera-pos", "-5,0,0"], env=env,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "DISPLAY" in proc.stderr and "argument" not in proc.stderr, proc.stderr
+
+
+def test_notebook_controls_change_the_scene(renderer):
+    """On a jupyter_rfb canvas the viewer displays as a widget: dropdowns for the TF preset,
+    mode, gradient and environment and a window range slider, each changing the scene the
+    next frame renders; a value the scene cannot take leaves it as it was and says why."""
+    pytest.importorskip("jupyter_rfb", reason="jupyter_rfb is not installed (pip install 'vkvol[notebook]')")
+    pytest.importorskip("ipywidgets", reason="ipywidgets is not installed (pip install 'vkvol[notebook]')")
+    from rendercanvas.jupyter import RenderCanvas
+    with vkvol.Viewer(VOLUME, canvas=RenderCanvas(size=(W, H)), renderer=renderer) as v:
+        widget = v.widget
+        assert "application/vnd.jupyter.widget-view+json" in v._repr_mimebundle_()
+        (tf, mode), (gradient, env), window, canvas, status = (
+            widget.children[0].children, widget.children[1].children, *widget.children[2:])
+        assert canvas is v.canvas and tf.value == "default"
+        tf.value = "hot"
+        mode.value = "mip"
+        window.value = (0.1, 0.5)
+        assert (v.state.args.tf, v.settings.mode, v.settings.classification.value_range) == ("hot", "mip", (0.1, 0.5))
+        mode.value = "dvr"
+        env.value = "sky"
+        assert v.settings.env is not None
+        gradient.value = "directional-central"  # estimates no normal: environment light needs one
+        assert v.settings.gradient == "central" and "not applied" in status.value

@@ -8,9 +8,11 @@ cd "$(dirname "$0")/.."
 need=()
 # libegl1, libegl-mesa0 and libgl1-mesa-dri: VTK's offscreen EGL on llvmpipe, for tests/test_peers.py.
 # xvfb, xdotool and the X libraries glfw loads (libxrandr2 ... libxkbcommon0): `vkvol view` in a
-# real window for tests/test_viewer_desktop.py (PyPI's glfw wheel brings libglfw itself).
+# real window for tests/test_viewer_desktop.py (PyPI's glfw wheel brings libglfw itself);
+# chromium and chromium-driver: the notebook widget in a browser, tests/test_viewer_notebook.py.
 for pkg in mesa-vulkan-drivers libvulkan1 glslang-tools vulkan-validationlayers libegl1 libegl-mesa0 libgl1-mesa-dri \
-           xvfb xdotool libx11-6 libx11-xcb1 libxrandr2 libxinerama1 libxcursor1 libxi6 libxkbcommon0; do
+           xvfb xdotool libx11-6 libx11-xcb1 libxrandr2 libxinerama1 libxcursor1 libxi6 libxkbcommon0 \
+           chromium chromium-driver; do
     dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
 # Debian's python3 makes venvs only with python3-venv (ensurepip); other Pythons ship it.

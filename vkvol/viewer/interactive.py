@@ -48,6 +48,10 @@ def _canvas_class(name: str):
         raise VkvolError(f"canvas {name!r} is not available: {exc}") from None
 
 
+def _is_widget(canvas) -> bool:
+    return hasattr(canvas, "_repr_mimebundle_") and hasattr(canvas, "send_frame")
+
+
 class Viewer:
     """Turn a volume with the mouse: orbit, pan, zoom, modes, refinement, snapshots.
 
@@ -97,6 +101,7 @@ class Viewer:
         self._error: BaseException | None = None
         self._frame_times: list[float] = []
         self.stats: dict = {}
+        self.on_frame: list = []  # callables(stats) after each frame (the notebook's status line)
         self._snapshots = 0
         self._title = title
         self._own_renderer = renderer is None
@@ -254,10 +259,13 @@ class Viewer:
         title = f"{self._title}  {self.state.args.mode}  {w}x{h} {quality}  {ms:.0f} ms"
         if fps:
             title += f"  {fps:.1f} fps"
+        self.stats["title"] = title
         try:
             self.canvas.set_title(title)
-        except Exception:  # a canvas without a title (a notebook widget) just keeps none
+        except Exception:  # a canvas without a title just keeps none
             pass
+        for callback in self.on_frame:
+            callback(self.stats)
 
     def _refine_later(self) -> None:
         """Ask for a draw once the wheel has been idle for ``idle`` seconds."""
@@ -365,6 +373,13 @@ class Viewer:
             self.state.iso_given = self.state.args.iso
         self.canvas.request_draw()
 
+    def switch(self, key: str, choice) -> None:
+        """Show ``choice`` for ``key``: ``mode``, ``gradient``, ``tf`` (a preset), ``lighting``
+        (see :data:`vkvol.viewer.state.LIGHTINGS`) or ``env`` (None or a built-in); a mode that
+        takes no iso values sets them aside until one that does comes back."""
+        self.state.switch(key, choice)
+        self.canvas.request_draw()
+
     def reset(self) -> None:
         """Back to the initial camera."""
         self._camera, self._orbit = self._home, None
@@ -387,12 +402,19 @@ class Viewer:
 
     # -- notebooks and lifetime -----------------------------------------------------------------
 
+    @property
+    def widget(self):
+        """In a notebook (a jupyter_rfb canvas): the canvas under ipywidgets controls for the TF
+        preset, the window, mode, gradient and environment, and a status line; else None."""
+        if getattr(self, "_widget", None) is None and _is_widget(self.canvas):
+            from .notebook import viewer_widget
+            self._widget = viewer_widget(self)
+        return getattr(self, "_widget", None)
+
     def _repr_mimebundle_(self, **kwargs):
-        widget = getattr(self, "widget", None)
-        if widget is not None and hasattr(widget, "_repr_mimebundle_"):
+        widget = self.widget
+        if widget is not None:
             return widget._repr_mimebundle_(**kwargs)
-        if hasattr(self.canvas, "_repr_mimebundle_"):
-            return self.canvas._repr_mimebundle_(**kwargs)
         from ..imageio import encode_png
         return {"image/png": encode_png(self.render("full").rgba, background=self.state.settings.background)}
 

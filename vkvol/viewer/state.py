@@ -129,6 +129,12 @@ class ViewState:
             return str(choice)
         raise VkvolError(f"no {key} works with this scene")
 
+    def switch(self, key: str, choice) -> None:
+        """Show ``choice`` for ``key`` (``mode``, ``gradient``, ``tf``, ``lighting``, ``env``), as
+        the keys and controls do (a mode without iso values drops them, a TF preset replaces a
+        colour map); VkvolError if the scene does not take it."""
+        self.change(**self._keys_for(key, choice))
+
     def _keys_for(self, key: str, choice) -> dict:
         if key == "mode":
             takes_iso = RENDER_MODES[choice].takes_iso
