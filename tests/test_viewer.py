@@ -214,6 +214,13 @@ def test_scene_file_and_options(renderer, tmp_path):
         assert v.draw().shape == (16, 20, 4)
 
 
+def test_a_callers_canvas_sets_the_size(renderer):
+    """A canvas made by the caller: the view renders at its size, not the settings'."""
+    from rendercanvas.offscreen import RenderCanvas
+    with vkvol.Viewer(VOLUME, canvas=RenderCanvas(size=(24, 20)), renderer=renderer, size=(W, H)) as v:
+        assert v.draw().shape == (20, 24, 4) and "size = [24, 20]" in v.scene
+
+
 def test_in_memory_volume(renderer, tmp_path):
     """A Volume object views like a file; its scene names no volume and says so."""
     vol = vkvol.phantom("sphere", 16)
@@ -270,7 +277,7 @@ def test_vkvol_view_takes_negative_coordinates():
     assert proc.returncode == 2 and "DISPLAY" in proc.stderr and "argument" not in proc.stderr, proc.stderr
 
 
-def test_notebook_controls_change_the_scene(renderer):
+def test_notebook_controls_change_the_scene(renderer, tmp_path, monkeypatch):
     """On a jupyter_rfb canvas the viewer displays as a widget: dropdowns for the TF preset,
     mode, gradient and environment and a window range slider, each changing the scene the
     next frame renders; a value the scene cannot take leaves it as it was and says why."""
@@ -280,8 +287,8 @@ def test_notebook_controls_change_the_scene(renderer):
     with vkvol.Viewer(VOLUME, canvas=RenderCanvas(size=(W, H)), renderer=renderer) as v:
         widget = v.widget
         assert "application/vnd.jupyter.widget-view+json" in v._repr_mimebundle_()
-        (tf, mode), (gradient, env), window, canvas, status = (
-            widget.children[0].children, widget.children[1].children, *widget.children[2:])
+        (tf, mode), (gradient, env), (window, snapshot), canvas, status = (
+            *(row.children for row in widget.children[:3]), *widget.children[3:])
         assert canvas is v.canvas and tf.value == "default"
         tf.value = "hot"
         mode.value = "mip"
@@ -292,3 +299,17 @@ def test_notebook_controls_change_the_scene(renderer):
         assert v.settings.env is not None
         gradient.value = "directional-central"  # estimates no normal: environment light needs one
         assert v.settings.gradient == "central" and "not applied" in status.value
+        monkeypatch.chdir(tmp_path)
+        (tmp_path / "vkvol-view-001.png").write_bytes(b"")  # taken: the next free name is used
+        snapshot.click()
+        assert "vkvol-view-002.png" in status.value
+        assert read_metadata(tmp_path / "vkvol-view-002.png")["vkvol:scene"] == v.state.scene_json(v.camera, v.settings.size)
+
+
+def test_desktop_canvas_without_a_display_is_a_vkvol_error(renderer, monkeypatch):
+    """canvas='glfw' with no DISPLAY/WAYLAND_DISPLAY raises VkvolError before glfw is asked for
+    a window (libglfw would abort the process)."""
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(vkvol.VkvolError, match="needs a desktop|not available"):
+        vkvol.Viewer(VOLUME, canvas="glfw", renderer=renderer, size=(W, H))

@@ -28,12 +28,7 @@ def view_command(args, fields: dict, given: set) -> int:
         import rendercanvas  # noqa: F401
     except ImportError:
         raise VkvolError("vkvol view needs rendercanvas and glfw: pip install 'vkvol[view]'") from None
-    try:
-        viewer = Viewer(canvas=args.canvas, _state=state, title="vkvol view")
-    except VkvolError:
-        raise
-    except Exception as exc:  # the toolkit could not open a window (no display, no driver)
-        raise VkvolError(f"cannot open a {args.canvas} window: {type(exc).__name__}: {exc}") from None
+    viewer = Viewer(canvas=args.canvas, _state=state, title="vkvol view")
     print(f"vkvol view: {KEYS_HELP}", file=sys.stderr)
     try:
         viewer.show()

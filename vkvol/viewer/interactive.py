@@ -15,9 +15,10 @@ next draw renders the scene at full quality, which is ``vkvol render`` of :attr:
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 import math
+import os
+import sys
 import time
 
 import numpy as np
@@ -46,6 +47,17 @@ def _canvas_class(name: str):
         return importlib.import_module(f"rendercanvas.{name}").RenderCanvas
     except ImportError as exc:
         raise VkvolError(f"canvas {name!r} is not available: {exc}") from None
+
+
+def _check_display(cls) -> None:
+    """A desktop window needs a display; without one glfw aborts the process (an assertion in
+    libglfw), so say so first."""
+    module = cls.__module__.rsplit(".", 1)[-1]
+    windowless = module in ("offscreen", "jupyter", "anywidget", "stub", "http", "pyodide", "terminal")
+    if (not windowless and sys.platform.startswith("linux")
+            and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))):
+        raise VkvolError(f"a {module} window needs a desktop: neither DISPLAY nor WAYLAND_DISPLAY is set "
+                         "(use canvas='offscreen' without one)")
 
 
 def _is_widget(canvas) -> bool:
@@ -123,7 +135,16 @@ class Viewer:
         w, h = self.state.settings.size
         if isinstance(canvas, str):
             cls = _canvas_class(canvas)
-            canvas = cls(size=(w, h), title=self._title, update_mode="ondemand")
+            _check_display(cls)
+            try:
+                canvas = cls(size=(w, h), title=self._title, update_mode="ondemand")
+            except Exception as exc:  # the toolkit could not open a window (no display, no driver)
+                raise VkvolError(f"cannot open a {canvas} canvas: {type(exc).__name__}: {exc}") from None
+        elif not _is_widget(canvas):  # a window the caller made: the view takes its size (a
+            # notebook widget has none until the browser reports it, in a resize event)
+            pw, ph = canvas.get_physical_size()
+            if pw > 0 and ph > 0 and (pw, ph) != (w, h):
+                self.state.change(size=(int(pw), int(ph)))
         self.canvas = canvas
         self._context = canvas.get_context("bitmap")
         for handler, kinds in ((self._on_pointer_down, ("pointer_down",)), (self._on_pointer_move, ("pointer_move",)),
@@ -199,6 +220,11 @@ class Viewer:
             self.canvas.request_draw()
 
     def _snapshot_key(self) -> None:
+        self.stats["message"] = f"wrote {self.snapshot_next()}"
+
+    def snapshot_next(self):
+        """Write a snapshot to the first free ``vkvol-view-NNN.png`` in the current folder
+        (the ``s`` key, the notebook's button); returns its path."""
         from pathlib import Path
         while True:
             self._snapshots += 1
@@ -206,7 +232,7 @@ class Viewer:
             if not path.exists():
                 break
         self.snapshot(path)
-        self.stats["message"] = f"wrote {path}"
+        return path
 
     # -- drawing ---------------------------------------------------------------------------------
 

@@ -11,8 +11,9 @@ NO_ENV = "none"
 
 
 def viewer_widget(viewer):
-    """A VBox: a row of dropdowns (TF preset, mode, gradient, environment), the window range
-    slider, the canvas and a status line (frame size, quality, time, rate, or the last error)."""
+    """A VBox: dropdowns (TF preset, mode, gradient, environment), the window range slider and
+    a snapshot button, the canvas, and a status line (frame size, quality, time and rate, or why
+    the last choice was not applied)."""
     try:
         import ipywidgets as w
     except ImportError:
@@ -51,8 +52,17 @@ def viewer_widget(viewer):
                                         layout=w.Layout(width="420px")),
                      lambda r: viewer.set(range=tuple(r)))
 
+    snapshot = w.Button(description="snapshot", tooltip="write vkvol-view-NNN.png (with its scene) here")
+
+    def snap(_):
+        try:
+            status.value = f"wrote {viewer.snapshot_next()}"
+        except VkvolError as exc:
+            status.value = f"no snapshot: {exc}"
+    snapshot.on_click(snap)
+
     def on_frame(stats):
         status.value = stats.get("title", "")
     viewer.on_frame.append(on_frame)
-    rows = [w.HBox([tf, mode]), w.HBox([gradient, env]), window, viewer.canvas, status]
+    rows = [w.HBox([tf, mode]), w.HBox([gradient, env]), w.HBox([window, snapshot]), viewer.canvas, status]
     return w.VBox(rows)
