@@ -112,7 +112,8 @@ def expected(tmp_path, *flags) -> np.ndarray:
 
 def test_vkvol_view_window_shows_the_volume_and_keys_switch_mode(display, tmp_path):
     """The window shows `vkvol render` of the same flags; m switches to MIP; a drag renders
-    quarter-size frames, then the orbited view; q closes the window and the command exits 0."""
+    quarter-size frames, then the orbited view; a wheel notch zooms by 1.1 and refines when the
+    wheel rests; q closes the window and the command exits 0."""
     proc = subprocess.Popen([sys.executable, "-m", "vkvol.cli", "view", *SCENE, "--canvas", "glfw"],
                             env=display, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     try:
@@ -138,6 +139,14 @@ def test_vkvol_view_window_shows_the_volume_and_keys_switch_mode(display, tmp_pa
         wid, _ = wait_for_title(display, proc, "mip", "full")
         turned = expected(tmp_path, "--mode", "mip", "--camera-pos", orbited(48.0))
         assert wait_for_picture(display, wid, turned) <= 2
+
+        # One wheel notch up: the camera 1.1 times closer to the target; the refined frame comes
+        # by itself once the wheel has rested (a timer on the window's event loop).
+        xdotool(display, "click", "--window", wid, "4")
+        pos = np.asarray(TARGET) + (np.asarray([float(v) for v in orbited(48.0).split(",")]) - TARGET) / 1.1
+        zoomed = expected(tmp_path, "--mode", "mip", "--camera-pos", ",".join(repr(float(v)) for v in pos))
+        assert np.abs(zoomed - turned).max() > 30
+        assert wait_for_picture(display, wid, zoomed) <= 2
 
         xdotool(display, "key", "--window", wid, "q")
         out, err = proc.communicate(timeout=60)
