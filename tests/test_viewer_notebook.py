@@ -2,7 +2,8 @@
 Viewer of a phantom; headless Chromium (driven by selenium) shows its jupyter_rfb widget. The
 widget shows `vkvol render` of the notebook's scene (within 2 codes); a drag across it turns
 the picture as the orbit says (180 degrees per widget width: the render of that camera, which
-differs from the opposite turn's), and the TF control changes the picture to the preset's.
+differs from the opposite turn's), a wheel notch zooms by 1.1 and refines when the wheel
+rests, and the TF control changes the picture to the preset's.
 
 Needs Debian's chromium and chromium-driver and the jupyterlab, jupyter_rfb, ipywidgets,
 selenium and Pillow Python packages (tools/setup.sh installs them); each one absent skips with a
@@ -38,6 +39,7 @@ from PIL import Image  # noqa: E402
 from selenium import webdriver  # noqa: E402
 from selenium.webdriver.chrome.service import Service  # noqa: E402
 from selenium.webdriver.common.action_chains import ActionChains  # noqa: E402
+from selenium.webdriver.common.actions.wheel_input import ScrollOrigin  # noqa: E402
 from selenium.webdriver.common.by import By  # noqa: E402
 from selenium.webdriver.support.ui import Select, WebDriverWait  # noqa: E402
 
@@ -184,10 +186,20 @@ def test_notebook_widget_orbits_and_follows_the_tf_control(browser, tmp_path):
     d = settle(img, size, right)
     assert d <= 2, d
 
+    # One wheel notch toward the screen over the widget (Chromium: deltaY -100): 1.1 times
+    # closer; the refined frame comes from a timer on the kernel's event loop once the wheel rests.
+    ActionChains(driver).scroll_from_origin(ScrollOrigin.from_element(img), 0, -100).perform()
+    pos = np.asarray(TARGET) + (np.asarray([float(v) for v in orbited(48.0, w).split(",")]) - TARGET) / 1.1
+    closer = ",".join(repr(float(v)) for v in pos)
+    zoomed = expected(tmp_path, size, "--camera-pos", closer)
+    assert np.abs(zoomed - right).mean() > 5
+    d = settle(img, size, zoomed)
+    assert d <= 2, d
+
     # The TF control: the first dropdown of the widget.
     tf = driver.find_elements(By.CSS_SELECTOR, ".widget-dropdown select")[0]
     Select(tf).select_by_visible_text("hot")
-    hot = expected(tmp_path, size, "--camera-pos", orbited(48.0, w), "--tf", "hot")
-    assert np.abs(hot - right).mean() > 5
+    hot = expected(tmp_path, size, "--camera-pos", closer, "--tf", "hot")
+    assert np.abs(hot - zoomed).mean() > 5
     d = settle(img, size, hot)
     assert d <= 2, d
