@@ -165,3 +165,13 @@ def test_vkvol_view_without_a_display_is_one_line(tmp_path):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "DISPLAY" in lines[0], proc.stderr
+
+
+def test_vkvol_view_bad_volume_is_one_line(display, tmp_path):
+    """A missing volume file: one line on stderr, exit 2, and no window opened."""
+    proc = subprocess.run([sys.executable, "-m", "vkvol.cli", "view", str(tmp_path / "missing.nrrd"), "--canvas", "glfw"],
+                          env=display, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "missing.nrrd" in lines[0] and "Traceback" not in proc.stderr, proc.stderr
+    assert xdotool(display, "search", "--name", "^vkvol view") == ""
