@@ -79,6 +79,7 @@ class RenderModeInfo:
     needs_iso: bool    # at least one iso value is required
     skips: bool        # empty-space skipping applies
     doc: str
+    progressive: bool = False  # an image accumulates over many dispatches (the viewer leaves it out for now)
 
 
 RENDER_MODES: dict[str, RenderModeInfo] = {m.name: m for m in (
@@ -88,7 +89,7 @@ RENDER_MODES: dict[str, RenderModeInfo] = {m.name: m for m in (
     RenderModeInfo("average", RenderMode.AVERAGE, False, False, False, False, "mean value along the ray"),
     RenderModeInfo("iso", RenderMode.ISO, True, True, True, True, "isosurfaces only"),
     RenderModeInfo("pathtrace", RenderMode.PATHTRACE, False, False, False, False,
-                   "progressive Monte-Carlo path tracing of the TF's medium (multiple scattering)"),
+                   "progressive Monte-Carlo path tracing of the TF's medium (multiple scattering)", progressive=True),
 )}
 
 @dataclass(frozen=True)
@@ -111,6 +112,10 @@ SHADOW_RESOLUTIONS = {"full": 1, "half": 2, "quarter": 4}
 
 GRADIENT_OF = {"value": GradientOf.VALUE, "opacity": GradientOf.OPACITY}
 SPECULAR_MODELS = ("blinn", "phong")
+
+
+#: The modes a viewer switches between: one dispatch makes their image.
+INTERACTIVE_MODES = tuple(m for m, info in RENDER_MODES.items() if not info.progressive)
 
 
 def _lookup(table: dict, name, what: str):

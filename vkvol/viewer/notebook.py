@@ -36,7 +36,7 @@ def viewer_widget(viewer):
     tf = control(w.Dropdown(options=tf_names if current_tf else [("(scene's)", None)] + tf_names,
                             value=current_tf, description="TF"),
                  lambda name: name is not None and viewer.switch("tf", name))
-    modes = [m for m, info in RENDER_MODES.items() if not info.needs_iso or state.iso_given]
+    modes = [m for m, info in RENDER_MODES.items() if (not info.needs_iso or state.iso_given) and not info.progressive]
     mode = control(w.Dropdown(options=modes, value=args.mode, description="mode"),
                    lambda m: viewer.switch("mode", m))
     gradient = control(w.Dropdown(options=list(GRADIENTS), value=args.gradient, description="gradient"),

@@ -13,7 +13,7 @@ import copy
 
 from .. import commands, schema
 from ..errors import VkvolError
-from ..modes import GRADIENTS, RENDER_MODES
+from ..modes import GRADIENTS, INTERACTIVE_MODES, RENDER_MODES
 from ..presets import PRESETS
 from ..scene import Camera
 from ..scenefile import to_json, to_toml
@@ -149,7 +149,8 @@ class ViewState:
 
     # the switches the keys and controls use
     def next_mode(self) -> str:
-        return self.cycle("mode", RENDER_MODES, self.args.mode)
+        # the path tracer's accumulation over idle frames is not in the viewer yet
+        return self.cycle("mode", INTERACTIVE_MODES, self.args.mode)
 
     def next_gradient(self) -> str:
         return self.cycle("gradient", GRADIENTS, self.args.gradient)
