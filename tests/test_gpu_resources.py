@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from vkvol import layout
+from vkvol.skipping import decode_ordered, ordered_init
 
 gpu = pytest.importorskip("vkvol.gpu")
 
@@ -145,8 +146,8 @@ def test_shader_reads_parameters_from_an_uploaded_device_buffer(ctx, submitter):
         pbuf.upload(submitter, params)
         out = gpu.run_once(submitter, program, {}, {
             "BM_PARAMS": (pbuf,), "BM_VOLUME": (image, sampler),
-            "BM_OUT": np.zeros((grid[2], grid[1], grid[0], 2), np.float32)}, _groups(grid), read=["BM_OUT"])
-        np.testing.assert_array_equal(out["BM_OUT"], _numpy_brick_ranges(data))
+            "BM_OUT": ordered_init((grid[2], grid[1], grid[0]))}, _groups(grid), read=["BM_OUT"])
+        np.testing.assert_array_equal(decode_ordered(out["BM_OUT"]), _numpy_brick_ranges(data))
     finally:
         for r in (program, pbuf, sampler, image):
             r.destroy()
@@ -171,14 +172,14 @@ def test_updates_are_written_in_the_frames_own_command_buffer(ctx, submitter):
         want = _numpy_brick_ranges(data)
 
         def frame(p) -> np.ndarray:
-            out.write(np.full(2 * n, -7.0, np.float32))
+            out.write(ordered_init(want.shape[:-1]))
             gpu.run_to_host(submitter, program.pipeline({}), dset, _groups(grid), images=[], buffers=[out],
                             updates=[(pbuf, p.tobytes()[:-2])])  # odd length: padded to words
-            return out.read(np.float32, 2 * n).reshape(want.shape)
+            return out.read(np.uint32, 2 * n).reshape(want.shape)
 
-        np.testing.assert_array_equal(frame(params), want)
-        assert (frame(empty) == -7.0).all()
-        np.testing.assert_array_equal(frame(params), want)
+        np.testing.assert_array_equal(decode_ordered(frame(params)), want)
+        assert np.array_equal(frame(empty), ordered_init(want.shape[:-1]))  # untouched
+        np.testing.assert_array_equal(decode_ordered(frame(params)), want)
         with pytest.raises(ValueError, match="at most 65536"):
             gpu.run_to_host(submitter, program.pipeline({}), dset, (1, 1, 1), images=[],
                             updates=[(pbuf, bytes(65540))])
@@ -200,13 +201,13 @@ def test_run_once_matches_numpy_and_frees_its_temporaries(ctx, submitter, monkey
     timestamps = gpu.Timestamps(ctx, 2)
     shape = (grid[2], grid[1], grid[0], 2)
     bindings = {"BM_PARAMS": params.tobytes(), "BM_VOLUME": (image, sampler),
-                "BM_OUT": np.zeros(shape, np.float32)}
+                "BM_OUT": ordered_init(shape[:-1])}
     base = ctx.live_counts()
     try:
         got = gpu.run_once(submitter, program, {}, bindings, _groups(grid), read=["BM_OUT", "BM_PARAMS"],
                            timestamps=timestamps)
-        assert got["BM_OUT"].dtype == np.float32 and got["BM_OUT"].shape == shape
-        np.testing.assert_array_equal(got["BM_OUT"], _numpy_brick_ranges(data))
+        assert got["BM_OUT"].dtype == np.uint32 and got["BM_OUT"].shape == shape
+        np.testing.assert_array_equal(decode_ordered(got["BM_OUT"]), _numpy_brick_ranges(data))
         assert got["BM_PARAMS"] == params.tobytes()
         t = timestamps.read_ns()
         assert t[1] >= t[0]

@@ -499,7 +499,7 @@ LAYERS = {  # module -> the vkvol modules it may import (at any depth in the fil
     "presets": {"errors"},
     "paraview": {"atomic", "colorspace", "errors"},
     "transfer": {"colorspace", "errors", "paraview", "presets"},
-    "classification": {"errors", "imageio", "transfer"},
+    "classification": {"errors", "imageio", "slabs", "transfer"},
     "cli_parsers": {"classification", "errors", "presets", "transfer"},
 }
 

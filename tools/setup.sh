@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # All set-up for vkvol on Debian 12, idempotent: the Debian packages it needs (when missing),
-# a virtualenv in .venv/ and vkvol installed into it (editable, with the test extras).
+# a virtualenv in .venv/ and vkvol installed into it (editable, with the test and scale extras).
 # Used by the README's two commands and by .ci/run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,6 +29,7 @@ stamp=.venv/.vkvol-installed
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
     echo "setup: installing vkvol into .venv"
     .venv/bin/python -m pip install -q --disable-pip-version-check --upgrade pip >/dev/null
-    .venv/bin/python -m pip install -q --disable-pip-version-check -e ".[test]"
+    # test: the test tools and every optional reader; scale: zarr and dask sources (issue 16).
+    .venv/bin/python -m pip install -q --disable-pip-version-check -e ".[test,scale]"
     touch "$stamp"
 fi

@@ -18,6 +18,7 @@ import numpy as np
 
 from .errors import VkvolError
 from .transfer import TransferFunction
+from .slabs import is_lazy, iter_slabs, shared_mapping
 
 
 # At most this many voxels feed the histogram; a regular subsample keeps large scans fast.
@@ -45,21 +46,25 @@ def auto_window(data: np.ndarray, bins: int = 256) -> tuple[float, float]:
     """
     if int(bins) != bins or bins < 2:
         raise VkvolError(f"auto window needs at least 2 histogram bins, got {bins!r}")
-    values = np.ravel(np.asarray(data))
-    if values.dtype == np.bool_:
-        values = values.astype(np.uint8)
-    if values.dtype.kind not in "uif":
-        raise VkvolError(f"auto window needs numeric data, got dtype {values.dtype}")
-    if values.dtype.kind == "f":
-        values = values[np.isfinite(values)]
-    if values.size == 0:
-        raise VkvolError("auto window: the data has no finite values")
-    vmin, vmax = values.min(), values.max()
+    if is_lazy(data) or (isinstance(data, np.ndarray) and data.ndim == 3 and shared_mapping(data) is not None):
+        dtype, vmin, vmax, sample = _stream_stats(data)  # mapped or lazy: two passes, slab by slab
+    else:
+        values = np.ravel(np.asarray(data))
+        if values.dtype == np.bool_:
+            values = values.astype(np.uint8)
+        dtype = values.dtype
+        if dtype.kind not in "uif":
+            raise VkvolError(f"auto window needs numeric data, got dtype {values.dtype}")
+        if dtype.kind == "f":
+            values = values[np.isfinite(values)]
+        if values.size == 0:
+            raise VkvolError("auto window: the data has no finite values")
+        vmin, vmax = values.min(), values.max()
+        sample = values[::max(1, values.size // _AUTO_WINDOW_SAMPLES)]
     if vmin == vmax:
         raise VkvolError(f"auto window: the data is constant ({vmin}), so there is no surface "
                          "to find; give the window range explicitly")
-    sample = values[::max(1, values.size // _AUTO_WINDOW_SAMPLES)]
-    if values.dtype.kind in "ui" and int(vmax) - int(vmin) + 1 <= bins:
+    if dtype.kind in "ui" and int(vmax) - int(vmin) + 1 <= bins:
         edges = np.arange(int(vmin), int(vmax) + 2) - 0.5
     else:
         edges = np.linspace(float(vmin), float(vmax), int(bins) + 1)
@@ -75,6 +80,37 @@ def auto_window(data: np.ndarray, bins: int = 256) -> tuple[float, float]:
         between = np.where(denom > 0, (mu_t * w0 - mu_k) ** 2 / denom, -1.0)
     k = int(np.argmax(between))
     return float(edges[k + 1]), float(vmax)
+
+
+def _stream_stats(data):
+    """auto_window's dtype, min, max and subsample of a mapped or lazy 3D array, read slab by
+    slab: the same finite values, and the same every-k-th of them, as the in-memory path."""
+    dtype = np.dtype(np.uint8) if data.dtype == np.bool_ else np.dtype(data.dtype)
+    if dtype.kind not in "uif":
+        raise VkvolError(f"auto window needs numeric data, got dtype {data.dtype}")
+
+    def finite(slab):
+        f = np.ravel(slab).astype(dtype, copy=False)
+        return f[np.isfinite(f)] if dtype.kind == "f" else f
+
+    count, vmin, vmax = 0, None, None
+    for _, slab in iter_slabs(data):
+        f = finite(slab)
+        if f.size:
+            lo, hi = f.min(), f.max()
+            vmin = lo if vmin is None else min(vmin, lo)
+            vmax = hi if vmax is None else max(vmax, hi)
+        count += f.size
+    if count == 0:
+        raise VkvolError("auto window: the data has no finite values")
+    step, seen, parts = max(1, count // _AUTO_WINDOW_SAMPLES), 0, []
+    if vmin != vmax:  # constant data is refused by the caller; no need for a second pass
+        for _, slab in iter_slabs(data):
+            f = finite(slab)
+            parts.append(f[(-seen) % step::step].copy())
+            seen += f.size
+    sample = np.concatenate(parts) if parts else np.empty(0, dtype)
+    return dtype, vmin, vmax, sample
 
 
 # ----------------------------------------------------------------------------------------------

@@ -179,6 +179,8 @@ def build_parser(suppress: bool = False) -> argparse.ArgumentParser:
     i.add_argument("volume_file", nargs="?", default=None, metavar="FILE",
                    help="a volume file: also print its dimensions, spacing, world origin and axis codes")
     i.add_argument("--validate", action="store_true", help="load the Vulkan validation layer")
+    i.add_argument("--device", metavar="N", default=None,
+                   help="the Vulkan device to describe: an index listed here, or a name substring")
     _add_debug(i)
     ap.commands = {"render": r, "bench": b, "info": i}  # so that errors can name the command's --help
     return ap

@@ -262,7 +262,8 @@ def render_command(args, fields: dict, given: set) -> int:
     azimuth0 = DEFAULT_AZIMUTH if args.azimuth is None else args.azimuth
     t0 = time.perf_counter()
     try:
-        with Renderer(validation=True if args.validate else None, precision=args.precision) as r, \
+        with Renderer(validation=True if args.validate else None, device=args.device,
+                      precision=args.precision) as r, \
                 _progress(frames, args.progress) as bar:
             for k in range(frames):
                 frame_scene = scene
@@ -299,8 +300,11 @@ def info_command(args) -> int:
     # Read the file before printing anything, so a bad one gives just the error line (exit 2).
     description = None if volume_file is None else describe(volume_file)
     from .gpu import Context
-    with Context(validation=True if args.validate else None) as ctx:
+    with Context(validation=True if args.validate else None, device=args.device) as ctx:
         print(f"device:            {ctx.device_name} ({ctx.device_type})")
+        for i, (name, kind) in enumerate(ctx.devices):  # the indices --device and VKVOL_DEVICE take
+            print(f"{'devices:' if i == 0 else '':<19}{i}: {name} ({kind})"
+                  + ("  <- used" if i == ctx.device_index else ""))
         print(f"driver version:    {ctx.driver_version}  (Vulkan API {ctx.api_version})")
         print(f"driver:            {ctx.driver_info or 'unknown'}")
         print(f"max 3D image:      {ctx.max_image_dimension_3d} per axis")
@@ -310,7 +314,8 @@ def info_command(args) -> int:
         print(f"timestamps:        {ctx.timestamp_bits} valid bits, {ctx.timestamp_period_ns:g} ns per tick")
     print(f"vkvol:             {__version__}")
     print(f"python:            {platform.python_version()} ({sys.executable})")
-    for dist in ("numpy", "vulkan", "OpenImageIO", "pynrrd", "nibabel", "pydicom", "tifffile", "matplotlib"):
+    for dist in ("numpy", "vulkan", "OpenImageIO", "pynrrd", "nibabel", "pydicom", "tifffile", "matplotlib",
+                 "zarr", "dask"):
         print(f"{dist + ':':<19}{_version(dist)}")
     print("volume formats:")
     print(describe_formats())

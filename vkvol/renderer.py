@@ -25,7 +25,7 @@ from .errors import DeviceError, VkvolError
 from .passes import Pass, VolumeFacts, fill_volume, pack_frame
 from .scene import Camera
 from .settings import Environment, RenderSettings
-from .skipping import brick_values
+from .skipping import brick_values, decode_ordered, ordered_init
 from .upload import Upload
 from .volume import Volume
 
@@ -43,8 +43,8 @@ class _GpuVolume:
         ctx = renderer.ctx
         check_extent(volume)  # a box without thickness shows nothing: refuse it in words
         gpu.check_extent_3d(ctx, volume.dims)
-        upload = Upload.choose(volume.data, precision)
-        need = volume.data.size * {"r16": 2, "r16f": 2, "r32f": 4}[upload.fmt]
+        upload = Upload.choose(volume.data, precision, volume.value_range)
+        need = int(np.prod(volume.data.shape, dtype=np.int64)) * upload.texel_dtype.itemsize
         budget = ctx.device_local_heap_bytes() * VOLUME_BUDGET
         if need > budget:
             raise VkvolError(f"volume needs {need / 2**20:.0f} MiB of device memory, over the "
@@ -54,7 +54,8 @@ class _GpuVolume:
         self.facts = VolumeFacts.of(volume, upload)
         self.image = gpu.Image(ctx, volume.dims, upload.fmt, gpu.SAMPLED, view="3d")
         try:
-            self.image.upload(renderer.submitter, [upload.texels(volume.data)])
+            # Slab by slab: the host holds one slab of texels, never a full-size copy.
+            self.image.upload_slabs(renderer.submitter, *upload.slab_filler(volume.data))
         except Exception:
             self.image.destroy()
             raise
@@ -381,13 +382,13 @@ class Renderer:
         params = layout.BRICK_PARAMS.zeros()
         params["dims"][:3] = gv.facts.dims
         params["grid"][:3] = grid
-        out = np.zeros((grid[2], grid[1], grid[0], 2), np.float32)
+        out = ordered_init((grid[2], grid[1], grid[0]))  # merged into by atomics, decoded below
         got = self._gpu.run_once(self.submitter, program, {}, {
             "BM_PARAMS": params.tobytes(), "BM_VOLUME": (gv.image, self.sampler), "BM_OUT": out},
             [(g + 3) // 4 for g in grid], read=["BM_OUT"], timestamps=self.timestamps)
         t = self.timestamps.read_ns()
         gv.precompute_ms["bricks"] = (t[1] - t[0]) / 1e6
-        gv.brick_ranges = got["BM_OUT"]
+        gv.brick_ranges = decode_ordered(got["BM_OUT"])
         return {"brick_ranges": gv.brick_ranges}
 
     def _run_bricks(self, p: Pass, gv: _GpuVolume) -> dict:

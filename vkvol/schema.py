@@ -373,6 +373,8 @@ RENDER_FIELDS: tuple[Field, ...] = (
 
     # device
     Field("validate", "bool", "run with the Vulkan validation layer", scene=False, group="device"),
+    Field("device", "str", "Vulkan device: its index in `vkvol info`, or a name substring (default "
+          "VKVOL_DEVICE, else the best GPU)", scene=False, metavar="N", group="device"),
     Field("precision", "str", "half: float volumes as R16F (faster on a CPU, less precise)", default="auto",
           choices=("auto", "half"), group="device"),
 )

@@ -20,6 +20,22 @@ STORED_QUANTUM = {GradientMode.PRECOMPUTED: 2.0 / 255.0, GradientMode.PRECOMPUTE
 _BIG = 3.0e38  # "infinite" for the shader's float compares
 
 
+def ordered_init(shape) -> np.ndarray:
+    """The brick-range slots glsl/brick_minmax.comp merges into: ``(..., 2)`` uint32 holding the
+    ordered image of (+largest, -largest), i.e. (0xffffffff, 0), for atomicMin / atomicMax."""
+    out = np.zeros(tuple(shape) + (2,), np.uint32)
+    out[..., 0] = 0xFFFFFFFF
+    return out
+
+
+def decode_ordered(bits: np.ndarray) -> np.ndarray:
+    """Floats from the shader's order-preserving uint32 images (``u | sign`` for non-negative
+    floats, ``~u`` for negative ones): the exact float32 values, same shape."""
+    bits = np.asarray(bits, dtype=np.uint32)
+    neg = (bits & np.uint32(0x80000000)) == 0
+    return np.where(neg, ~bits, bits & np.uint32(0x7FFFFFFF)).view(np.float32)
+
+
 def visible_segments(alpha: np.ndarray) -> np.ndarray:
     """Which segments between neighbouring TF rows can classify to an opacity >= ALPHA_EPS.
 

@@ -7,7 +7,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .slabs import data_range, gather, read_slab, release_pages, shared_mapping, slab_depth
 from .volume import Volume
+
+
+# Texel bytes of one upload slab: small enough that the staging slab the host has just written
+# is still in cache when the driver copies it into the image (on lavapipe 16 MiB slabs upload
+# 1.5-3x faster than 64 MiB ones; docs/scaling.md).
+UPLOAD_SLAB_BYTES = 16 << 20
 
 
 @dataclass
@@ -22,7 +29,9 @@ class Upload:
     offset: float
 
     @staticmethod
-    def choose(data: np.ndarray, precision: str = "auto") -> "Upload":
+    def choose(data, precision: str = "auto", value_range: tuple[float, float] | None = None) -> "Upload":
+        """The storage of ``data`` (an array or array-like: only its dtype is read, and for 32-bit
+        integers its range, ``value_range`` when given, else computed slab by slab)."""
         dt = data.dtype
         # 8-bit data goes into R16 UNORM (v * 257, exact): lavapipe filters R8 to 8-bit results,
         # which makes gradients staircase, and samples R16 faster than R8 anyway.
@@ -35,20 +44,63 @@ class Upload:
         if dt == np.int16:  # CT in HU: shifted into UNORM, range kept exactly
             return Upload("r16", 65535.0, -32768.0)
         if dt.kind in "iu":
-            lo, hi = float(data.min()), float(data.max())
+            lo, hi = value_range if value_range is not None else data_range(data)
             if hi - lo <= 65535:  # 32-bit integers of 16-bit range: shift losslessly
                 return Upload("r16", 65535.0, lo)
             return Upload("r32f", 1.0, 0.0)
         return Upload("r16f" if precision == "half" else "r32f", 1.0, 0.0)
 
+    @property
+    def texel_dtype(self) -> np.dtype:
+        return np.dtype({"r16": np.uint16, "r16f": np.float16, "r32f": np.float32}[self.fmt])
+
     def texels(self, data: np.ndarray) -> np.ndarray:
-        if self.fmt == "r16":
-            if data.dtype == np.uint16:
-                return data
-            if data.dtype.itemsize == 1:  # 8-bit: t = (v - offset) * 257 / 65535 = (v - offset) / 255
-                return ((data.astype(np.int32) - int(self.offset)) * 257).astype(np.uint16)
-            return (data.astype(np.int64) - int(self.offset)).astype(np.uint16)
-        return data.astype(np.float16 if self.fmt == "r16f" else np.float32, copy=False)
+        """The texels of an in-memory array, whole (tests and small volumes; the renderer
+        streams through :meth:`texels_into`)."""
+        if self.fmt == "r16" and data.dtype == np.uint16:
+            return data
+        out = np.empty(data.shape, self.texel_dtype)
+        self.texels_into(np.asarray(data), out)
+        return out
+
+    def texels_into(self, data: np.ndarray, out: np.ndarray) -> None:
+        """Write the texels of ``data`` (one slab, numpy) into ``out`` (same shape, of
+        :attr:`texel_dtype`, e.g. mapped staging memory), with at most one slab-sized temporary.
+
+        R16: ``t = (v - offset) * 65535 / scale`` exactly: 8-bit ``(v - offset) * 257``, 16-bit
+        ``v - offset`` (int8/int16 shift by flipping the sign bit), 32-bit integers ``v - lo``.
+        Floats are rounded to the format as numpy's cast does.
+        """
+        if self.fmt != "r16":
+            np.copyto(out, data, casting="unsafe")
+            return
+        dt = data.dtype
+        if dt == np.uint8:
+            np.multiply(data, np.uint16(257), out=out, dtype=np.uint16)
+        elif dt == np.int8:  # v + 128 is the byte with its sign bit flipped
+            np.multiply(np.bitwise_xor(data.view(np.uint8), np.uint8(0x80)), np.uint16(257), out=out,
+                        dtype=np.uint16)
+        elif dt == np.uint16:
+            np.copyto(out, data)
+        elif dt == np.int16:  # v + 32768, likewise
+            np.bitwise_xor(data.view(np.uint16), np.uint16(0x8000), out=out)
+        else:
+            np.copyto(out, np.subtract(data, int(self.offset), dtype=np.int64), casting="unsafe")
+
+    def slab_filler(self, data):
+        """``(fill, depth)`` for ``Image.upload_slabs``: ``fill(z0, z1, out)`` reads slices
+        ``z0 .. z1 - 1`` of ``data`` (in memory, mapped or lazy) and writes their texels into
+        ``out``; a mapped source's pages are let go after each slab. ``depth`` keeps both the
+        source slab and its texels within SLAB_BYTES."""
+        mapped = shared_mapping(data)
+
+        def fill(z0: int, z1: int, out: np.ndarray) -> None:
+            self.texels_into(read_slab(data, z0, z1), out)
+            if mapped is not None:
+                release_pages(mapped)
+
+        return fill, slab_depth(data.shape, max(data.dtype.itemsize, self.texel_dtype.itemsize),
+                                UPLOAD_SLAB_BYTES)
 
     def texel_of(self, value: float) -> float:
         return (value - self.offset) / self.scale
@@ -61,16 +113,21 @@ def gradient_scale(volume: Volume, percentile: float = 99.0, max_samples: int = 
     d = volume.data
     nz, ny, nx = d.shape
     rng = np.random.default_rng(0)
-    n = min(max_samples, d.size)
+    n = min(max_samples, int(np.prod(d.shape)))
     idx = [rng.integers(0, s, n) for s in (nz, ny, nx)]
     scale = min(volume.spacing) / np.asarray(volume.spacing)[::-1]  # z, y, x order
-    comps = []
+    # The six neighbours of every sample, gathered in one pass (a mapped or lazy source is
+    # read slab by slab, once).
+    points = []
     for axis, s in enumerate((nz, ny, nx)):
         hi = [i.copy() for i in idx]
         lo = [i.copy() for i in idx]
         hi[axis] = np.minimum(hi[axis] + 1, s - 1)
         lo[axis] = np.maximum(lo[axis] - 1, 0)
-        comps.append((d[tuple(hi)].astype(np.float64) - d[tuple(lo)]) * 0.5 * scale[axis])
+        points += [hi, lo]
+    values = gather(d, *(np.concatenate([p[k] for p in points]) for k in range(3))).reshape(6, n)
+    comps = [(values[2 * axis].astype(np.float64) - values[2 * axis + 1]) * 0.5 * scale[axis]
+             for axis in range(3)]
     mag = np.sqrt(sum(c * c for c in comps))
     mag = mag[mag > 0]
     return float(np.percentile(mag, percentile)) if mag.size else 1.0

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import VkvolError
+from .slabs import data_range, is_lazy, iter_slabs
 
 # dtypes the GPU upload knows how to store without losing range (see gpu format choice in renderer).
 SUPPORTED_DTYPES = (np.uint8, np.int8, np.uint16, np.int16, np.float32, np.float64,
@@ -97,18 +98,20 @@ class Volume:
     orientation: Orientation | None = None
 
     def __post_init__(self):
-        data = np.asarray(self.data)
+        data = self.data if is_lazy(self.data) else np.asarray(self.data)
         if data.ndim != 3:
             raise VkvolError(f"volume '{self.name}' must be a 3D array, got shape {data.shape}")
         if min(data.shape) < 1:
             raise VkvolError(f"volume '{self.name}' is empty (shape {data.shape})")
+        if data.dtype == np.bool_ and is_lazy(data) and not hasattr(data, "compute"):
+            raise VkvolError(f"volume '{self.name}' is a bool zarr array; store it as uint8")
         if not any(data.dtype == np.dtype(t) for t in SUPPORTED_DTYPES):
             raise VkvolError(
                 f"volume '{self.name}' has unsupported dtype {data.dtype}; use uint8, int8, uint16, "
                 "int16, int32, uint32, float32 or float64")
         if data.dtype == np.bool_:
-            data = data.astype(np.uint8)
-        if data.dtype.kind == "f" and not np.all(np.isfinite(data)):
+            data = data.astype(np.uint8)  # lazy for a dask array
+        if data.dtype.kind == "f" and not all(np.all(np.isfinite(s)) for _, s in iter_slabs(data)):
             raise VkvolError(f"volume '{self.name}' contains NaN or Inf values; replace them "
                              "(e.g. numpy.nan_to_num) before rendering")
         self.data = data
@@ -137,8 +140,13 @@ class Volume:
     def value_range(self) -> tuple[float, float]:
         """``(min, max)`` of the data, cached."""
         if self._range is None:
-            self._range = (float(self.data.min()), float(self.data.max()))
+            self._range = data_range(self.data)
         return self._range
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the source voxels (whether in memory, mapped or lazy)."""
+        return int(np.prod(self.data.shape, dtype=np.int64)) * self.data.dtype.itemsize
 
     def index_to_world(self, index_xyz) -> np.ndarray:
         """Voxel index coordinates ``(..., 3)`` in x, y, z order to world positions."""

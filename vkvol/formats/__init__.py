@@ -35,8 +35,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import VkvolError
+from ..slabs import is_lazy
 from ..volume import Volume
-from . import dicom, nifti, npy, nrrd, raw, tiff, vti
+from . import dicom, nifti, npy, nrrd, raw, tiff, vti, zarrfolder
 from ._common import fail, one_line
 
 __all__ = ["SUPPORTED", "describe", "describe_formats", "load"]
@@ -50,6 +51,7 @@ _FORMATS = (
     ((".tif", ".tiff"), tiff, "TIFF stack: multi-page file or folder of slices", "tifffile", "tiff"),
     ((".raw", ".dat"), raw, "headerless voxels: needs shape=(X,Y,Z) and dtype", None, None),
     ((".vti",), vti, "VTK XML ImageData", None, None),
+    ((".zarr",), zarrfolder, "Zarr folder (array, or volume/data/0), read slab by slab", "zarr", "scale"),
 )
 
 SUPPORTED = "\n".join(f"  {', '.join(suffixes):<16} {what}" + (f"  [vkvol[{extra}]]" if extra else "")
@@ -125,7 +127,7 @@ def load(path, *, spacing=None, origin=None, shape=None, dtype=None, endian="lit
         data = loaded.data
         if data.ndim != 3:
             raise fail(path, f"holds an array of shape {data.shape}; vkvol needs a 3D volume")
-        if not data.dtype.isnative:
+        if not data.dtype.isnative and not is_lazy(data):
             data = data.astype(data.dtype.newbyteorder("="))  # GPU upload wants host byte order
     except VkvolError:
         raise
@@ -192,6 +194,8 @@ def _point(xyz) -> str:
 
 
 def _reader(path: Path):
+    if zarrfolder.is_zarr(path):
+        return zarrfolder
     if path.is_dir():
         files = [p for p in path.iterdir() if p.is_file()]
         if any(dicom.is_dicom(p) for p in files):

@@ -255,22 +255,25 @@ class Context:
                               "(lavapipe renders on the CPU)")
         props = [vk.vkGetPhysicalDeviceProperties(d) for d in devices]
         names = [p.deviceName for p in props]
+        # Every device by index, as --device N / VKVOL_DEVICE=N count them (vkvol info lists them).
+        self.devices = [(n, _device_type_name(p.deviceType)) for n, p in zip(names, props)]
         if wanted not in (None, ""):
             if str(wanted).isdigit():
                 index = int(wanted)
                 if index >= len(devices):
-                    raise DeviceError(f"VKVOL_DEVICE={wanted}: only {len(devices)} device(s): "
+                    raise DeviceError(f"device {wanted} (--device / VKVOL_DEVICE): only {len(devices)} device(s): "
                                       + ", ".join(f"{i}: {n}" for i, n in enumerate(names)))
             else:
                 matches = [i for i, n in enumerate(names) if str(wanted).lower() in n.lower()]
                 if not matches:
-                    raise DeviceError(f"VKVOL_DEVICE={wanted!r} matches no device; have: "
+                    raise DeviceError(f"device {wanted!r} (--device / VKVOL_DEVICE) matches no device; have: "
                                       + ", ".join(names))
                 index = matches[0]
         else:
             index = min(range(len(devices)),
                         key=lambda i: (_DEVICE_TYPE_RANK[_device_type_name(props[i].deviceType)], i))
         self.physical_device = devices[index]
+        self.device_index = index
         self.properties = props[index]
         self._limits = props[index].limits
         self.device_name = names[index]

@@ -151,6 +151,51 @@ class Image(Resource):
         finally:
             staging.destroy()
 
+    def upload_slabs(self, submitter: Submitter, fill, depth: int) -> None:
+        """Fill a single-mip 3D image slab by slab of ``depth`` z-slices through one staging
+        buffer of one slab's size, and leave it ready for sampling; the host never holds more
+        than one slab of texels.
+
+        ``fill(z0, z1, out)`` writes texels ``z0 .. z1 - 1`` into ``out``, an array of shape
+        ``(z1 - z0, h, w[, c])`` of the format's channel dtype that maps the staging memory
+        (write it in place; it is unmapped when ``fill`` returns). Two alternating staging
+        buffers, filled while the other is copied, measured no faster on lavapipe
+        (docs/scaling.md), so one submission per slab is waited on before the next fill.
+        """
+        if not self.is_3d or self.mips != 1:
+            raise ValueError("upload_slabs fills single-mip 3D images; use upload()")
+        w, h, d = self.extent
+        depth = max(1, min(int(depth), d))
+        texel_shape = (h, w) if self.channels == 1 else (h, w, self.channels)
+        staging = Buffer(self.ctx, depth * self.texel_bytes * w * h, vk.VK_BUFFER_USAGE_TRANSFER_SRC_BIT)
+        try:
+            for z0 in range(0, d, depth):
+                z1 = min(z0 + depth, d)
+                with staging.mapped(self.channel_dtype) as flat:
+                    fill(z0, z1, flat[:(z1 - z0) * h * w * self.channels].reshape((z1 - z0,) + texel_shape))
+                with submitter.record() as cmd:
+                    # host write -> transfer read is ordered by the submission itself; the previous
+                    # slab's copy finished (its fence was waited on) before the staging was rewritten.
+                    if z0 == 0:  # undefined -> transfer-dst once: every texel is written below
+                        self.layout = vk.VK_IMAGE_LAYOUT_UNDEFINED
+                        self.transition(cmd, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0,
+                                        vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT,
+                                        vk.VK_PIPELINE_STAGE_TRANSFER_BIT)
+                    layers = vk.VkImageSubresourceLayers(aspectMask=vk.VK_IMAGE_ASPECT_COLOR_BIT, mipLevel=0,
+                                                         baseArrayLayer=0, layerCount=1)
+                    region = vk.VkBufferImageCopy(bufferOffset=0, imageSubresource=layers,
+                                                  imageOffset=vk.VkOffset3D(x=0, y=0, z=z0),
+                                                  imageExtent=vk.VkExtent3D(width=w, height=h, depth=z1 - z0))
+                    regions = [region]
+                    vk.vkCmdCopyBufferToImage(cmd, staging.handle, self.handle,
+                                              vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, regions)
+                    if z1 == d:  # transfer write -> compute shader read
+                        self.transition(cmd, vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL,
+                                        vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_ACCESS_SHADER_READ_BIT,
+                                        vk.VK_PIPELINE_STAGE_TRANSFER_BIT, vk.VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT)
+        finally:
+            staging.destroy()
+
     def record_copy_to_buffer(self, cmd, buffer: Buffer) -> None:
         """Copy mip 0, layer 0 into ``buffer`` (tightly packed); the image must be TRANSFER_SRC."""
         w, h, d = self.extent

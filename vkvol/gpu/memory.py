@@ -8,6 +8,8 @@ own command buffer (:meth:`Buffer.record_update`, used by ``run_to_host(updates=
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import vulkan as vk
 
@@ -103,6 +105,19 @@ class Buffer(Resource):
         mapped = vk.vkMapMemory(self.ctx.device, self.memory, offset, raw.nbytes, 0)
         try:
             mapped[:] = raw
+        finally:
+            vk.vkUnmapMemory(self.ctx.device, self.memory)
+
+    @contextlib.contextmanager
+    def mapped(self, dtype=np.uint8):
+        """The whole host buffer mapped as a writable numpy array of ``dtype`` for the ``with``
+        block: data is written in place, without a host-side copy (staging uploads). The
+        array must not be used after the block, which unmaps it."""
+        self._require_host("mapped")
+        dtype = np.dtype(dtype)
+        raw = vk.vkMapMemory(self.ctx.device, self.memory, 0, self.size, 0)
+        try:
+            yield np.frombuffer(raw, dtype=dtype, count=self.size // dtype.itemsize)
         finally:
             vk.vkUnmapMemory(self.ctx.device, self.memory)
 

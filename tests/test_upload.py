@@ -1,0 +1,198 @@
+"""Streamed upload (issue 16): texels made slab by slab, the one-read brick pass, and the host
+memory a large upload takes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import vkvol
+from vkvol import layout, slabs, upload
+from vkvol.skipping import decode_ordered
+from vkvol.upload import Upload
+
+
+def _reference_texels(data: np.ndarray, u: Upload) -> np.ndarray:
+    """The texel contract in float64: R16 holds t = (v - offset) * 65535 / scale (an integer
+    for every integer dtype), float formats hold v rounded to the format."""
+    if u.fmt == "r16":
+        t = (data.astype(np.float64) - u.offset) * 65535.0 / u.scale
+        assert np.all(t == np.round(t)) and t.min() >= 0 and t.max() <= 65535
+        return t.astype(np.uint16)
+    return data.astype(np.float16 if u.fmt == "r16f" else np.float32)
+
+
+@pytest.mark.parametrize("dtype", ["uint8", "int8", "uint16", "int16", "int32", "uint32", "float32",
+                                   "float64"])
+def test_texels_into_writes_the_texel_contract_in_place(dtype):
+    """Upload.texels_into fills a given array (as mapped staging memory is) with exactly the
+    texels of the contract, for every dtype, including each dtype's extremes; a slab of a
+    non-contiguous view (a flipped axis) too."""
+    rng = np.random.default_rng(0)
+    dt = np.dtype(dtype)
+    if dt.kind in "iu":
+        info = np.iinfo(dt)
+        lo, hi = (info.min, info.max) if dt.itemsize <= 2 else (info.min + 5, info.min + 65540)
+        data = rng.integers(lo, hi, (6, 5, 7), endpoint=True).astype(dt)
+        data.flat[:2] = lo, hi
+    else:
+        data = (rng.normal(size=(6, 5, 7)) * 1e3).astype(dt)
+    for precision in ("auto", "half") if dt.kind == "f" else ("auto",):
+        u = Upload.choose(data, precision)
+        want = _reference_texels(data, u)
+        out = np.full(data.shape, 7, u.texel_dtype)
+        u.texels_into(data, out)
+        np.testing.assert_array_equal(out, want)
+        flipped = data[:, ::-1]
+        out2 = np.empty(data.shape, u.texel_dtype)
+        u.texels_into(flipped, out2)
+        np.testing.assert_array_equal(out2, want[:, ::-1])
+
+
+def test_32bit_integer_storage_uses_the_given_or_streamed_range():
+    """Upload.choose of 32-bit integers reads only the range: the one given, else one computed
+    slab by slab, which equals numpy's."""
+    data = np.arange(2 * 3 * 4, dtype=np.int32).reshape(2, 3, 4) * 1000 - 7
+    assert Upload.choose(data) == Upload("r16", 65535.0, -7.0)
+    assert Upload.choose(data, value_range=(-7.0, 1e6)) == Upload("r32f", 1.0, 0.0)
+    assert slabs.data_range(np.lib.stride_tricks.as_strided(data)) == (-7.0, 22993.0)
+
+
+def _ordered(v: np.ndarray) -> np.ndarray:
+    """brick_minmax.comp's ordered(), written out in numpy: the reference for the decode."""
+    u = np.asarray(v, np.float32).view(np.uint32)
+    return np.where(u & 0x80000000, ~u, u | 0x80000000).astype(np.uint32)
+
+
+def test_ordered_float_images_sort_like_the_floats_and_decode_exactly():
+    """The shader's order-preserving integer image of a float (atomicMin/Max on it pick the
+    float min/max) decodes back to the same float bits for negatives, zero, tiny and huge."""
+    v = np.array([-3.0e38, -1.5, -1e-40, 0.0, 1e-40, 2.0 ** -20, 1.0, 65535.0, 3.0e38], np.float32)
+    bits = _ordered(v)
+    assert np.all(np.diff(bits.astype(np.int64)) > 0)
+    np.testing.assert_array_equal(decode_ordered(bits).view(np.uint32), v.view(np.uint32))
+
+
+def _numpy_ranges(data: np.ndarray) -> np.ndarray:
+    """Per brick b and axis, min and max over voxels b*B - 1 .. b*B + B + 1 (clamped)."""
+    b = layout.BRICK_SIZE
+    grid = [-(-n // b) for n in data.shape]
+    out = np.zeros((*grid, 2), np.float32)
+    for idx in np.ndindex(*grid):
+        sl = tuple(slice(max(i * b - 1, 0), min(i * b + b + 2, n)) for i, n in zip(idx, data.shape))
+        out[idx] = data[sl].min(), data[sl].max()
+    return out
+
+
+@pytest.mark.parametrize("shape", [(9, 10, 17), (8, 16, 24), (3, 25, 2 * layout.BRICK_SIZE + 2)])
+def test_one_read_brick_pass_equals_the_apron_ranges(renderer, shape):
+    """The brick pass reads each voxel once and merges each brick's apron from its neighbours'
+    classes; the ranges equal numpy's apron min/max exactly, on grids whose last brick holds
+    1, 2 or a full brick of voxels, with negative, zero and positive values."""
+    rng = np.random.default_rng(sum(shape))
+    data = rng.normal(size=shape).astype(np.float32)
+    data.flat[::11] = 0.0
+    vol = vkvol.Volume(data)
+    gv = renderer.upload(vol)
+    renderer.render(vol, size=(4, 4))
+    np.testing.assert_array_equal(gv.brick_ranges, _numpy_ranges(data))
+    renderer.release(vol)
+
+
+@pytest.mark.parametrize("dtype", ["uint8", "int16", "float32"])
+def test_upload_in_many_slabs_renders_what_one_slab_renders(renderer, monkeypatch, dtype):
+    """An upload in slabs of one or three z-slices (the last one short) gives bit for bit the
+    image and brick ranges of an upload in a single slab."""
+    rng = np.random.default_rng(4)
+    base = vkvol.phantom("sphere", 20).data
+    lo, hi = float(base.min()), float(base.max())
+    scaled = (base - lo) / (hi - lo)
+    data = (scaled * 200 - (100 if dtype == "int16" else 0)).astype(dtype)
+    data += rng.integers(0, 3, data.shape).astype(dtype)
+
+    def render(slab_bytes):
+        monkeypatch.setattr(upload, "UPLOAD_SLAB_BYTES", slab_bytes)
+        vol = vkvol.Volume(data.copy())
+        result = renderer.render(vol, size=(40, 32), gradient="central")
+        ranges = renderer.upload(vol).brick_ranges.copy()
+        renderer.release(vol)
+        return result.rgba, ranges
+
+    slice_bytes = data.shape[1] * data.shape[2] * 4
+    whole = render(1 << 30)
+    for slab_bytes in (slice_bytes, 3 * slice_bytes):
+        got = render(slab_bytes)
+        np.testing.assert_array_equal(got[0], whole[0])
+        np.testing.assert_array_equal(got[1], whole[1])
+    assert whole[0][..., 3].max() > 0.1  # the scene shows something
+
+
+_RSS_CHILD = textwrap.dedent("""
+    import json, sys
+    import numpy as np
+    import vkvol
+    path, mode = sys.argv[1], sys.argv[2]
+    # VmHWM, not getrusage's ru_maxrss: Linux carries ru_maxrss across fork + exec, so the
+    # child would report the (large) test process's peak.
+    def rss(key="VmRSS:"):
+        with open("/proc/self/status") as fh:
+            return next(int(l.split()[1]) * 1024 for l in fh if l.startswith(key))
+    with vkvol.Renderer(validation=False) as r:
+        # The same pipeline variant compiled first: LLVM's compile (lavapipe) is not the upload.
+        r.render(vkvol.Volume(np.load(path, mmap_mode="r")[:16, :16, :16].copy()), size=(64, 64))
+        base = rss()
+        vol = vkvol.load(path) if mode == "mmap" else vkvol.Volume(np.load(path))
+        r.render(vol, size=(64, 64))
+        device = sum(r.memory_bytes(vol).values())
+        peak = rss("VmHWM:")
+        print(json.dumps({"base": base, "peak": peak, "device": device, "source": vol.nbytes}))
+""")
+
+
+def _peak_host_bytes(path, mode) -> dict:
+    proc = subprocess.run([sys.executable, "-c", _RSS_CHILD, str(path), mode], capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _write_npy(path, shape, dtype=np.uint8):
+    """A memmapped .npy of smooth non-trivial values, written slab by slab."""
+    out = np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
+    x = np.arange(shape[2], dtype=np.uint32)[None, :]
+    y = np.arange(shape[1], dtype=np.uint32)[:, None]
+    for z in range(0, shape[0], 16):
+        zz = np.arange(z, min(z + 16, shape[0]), dtype=np.uint32)[:, None, None]
+        out[z:z + 16] = ((x * 3 + y * 5 + zz * 7) // 16 % 251).astype(dtype)
+    out.flush()
+    del out
+
+
+@pytest.mark.slow
+def test_memmapped_upload_stays_within_512_mib_of_host_memory(tmp_path):
+    """Rendering a 600 MiB uint8 .npy read with mmap adds at most 512 MiB of host memory (peak
+    RSS of the process less its RSS before, less the renderer's device images, which lavapipe
+    keeps in host memory). Whole-volume temporaries (the old int32 texel pass: 2.4 GiB) or
+    keeping the mapped file's pages resident (600 MiB) would exceed it."""
+    path = tmp_path / "big.npy"
+    _write_npy(path, (600, 1024, 1024))
+    got = _peak_host_bytes(path, "mmap")
+    assert got["source"] == 600 << 20
+    overhead = got["peak"] - got["base"] - got["device"]
+    assert overhead <= 512 << 20, {k: v / 2**20 for k, v in got.items()}
+
+
+@pytest.mark.slow
+def test_in_memory_upload_stays_within_source_plus_256_mib(tmp_path):
+    """Rendering a 384 MiB uint8 volume held in memory adds at most its own bytes + 256 MiB of
+    host memory besides the device images (the old texel pass alone made 1.5 GiB of int32)."""
+    path = tmp_path / "ram.npy"
+    _write_npy(path, (384, 1024, 1024))
+    got = _peak_host_bytes(path, "ram")
+    overhead = got["peak"] - got["base"] - got["device"]
+    assert overhead <= got["source"] + (256 << 20), {k: v / 2**20 for k, v in got.items()}

@@ -1,0 +1,133 @@
+"""Peak host RSS and upload + first-frame time of large volumes (issue 16's table), each in a
+fresh subprocess so that one volume's pages never count towards the next.
+
+    python tools/scale_bench.py --dir /tmp/vkvol-scale [--source mmap|ram|zarr] [--json out.json]
+
+Volumes are written once as .npy files (memory-mappable) in --dir: 768^3 uint16,
+1024x1024x512 uint8, 1024x1024x880 uint8 (a smooth blob field with a gradient, so skipping has
+work to do). Each child loads one (``mmap``: ``vkvol.load`` maps the .npy; ``ram``: read whole
+into memory first, ``zarr``: a zarr copy in --dir), opens a Renderer, uploads and renders one
+256x256 frame, then renders a second. Reported per volume: source MiB, device MiB (the
+renderer's images: on lavapipe device memory is host memory, so it is in RSS too), peak RSS,
+peak RSS less device memory less the baseline RSS before the volume was touched ("host
+overhead", the figure the issue bounds), upload s (image filled), first frame s (upload + brick
+pass + frame), upload GB/s of source voxels, later frame s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+VOLUMES = {"768^3_u16": ((768, 768, 768), np.uint16),
+           "1024x1024x512_u8": ((512, 1024, 1024), np.uint8),
+           "1024x1024x880_u8": ((880, 1024, 1024), np.uint8)}
+
+
+def make(path: Path, shape, dtype) -> None:
+    """A smooth field of blobs, written slab by slab into a .npy memmap."""
+    if path.exists():
+        return
+    tmp = path.with_suffix(".tmp.npy")
+    out = np.lib.format.open_memmap(tmp, mode="w+", dtype=dtype, shape=shape)
+    nz, ny, nx = shape
+    top = np.iinfo(dtype).max
+    y = np.linspace(-1, 1, ny, dtype=np.float32)[:, None]
+    x = np.linspace(-1, 1, nx, dtype=np.float32)[None, :]
+    for z0 in range(0, nz, 32):
+        z = np.linspace(-1, 1, nz, dtype=np.float32)[z0:z0 + 32, None, None]
+        f = np.cos(5 * x) * np.cos(5 * y) * np.cos(5 * z) - (x * x + y * y + z * z) * 0.5
+        out[z0:z0 + 32] = (np.clip(f + 0.5, 0, 1) * top).astype(dtype)
+    out.flush()
+    del out
+    tmp.rename(path)
+
+
+def rss_mib(key: str = "VmRSS:") -> float:
+    """This process's RSS (or with ``VmHWM:`` its peak; getrusage's ru_maxrss would include the
+    parent's RSS, which Linux carries across fork + exec)."""
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith(key):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def child(path: str, source: str, size: int) -> dict:
+    import vkvol
+    r = vkvol.Renderer()
+    base = rss_mib()
+    t0 = time.perf_counter()
+    if source == "ram":
+        vol = vkvol.Volume(np.load(path), name=Path(path).name)
+    elif source == "zarr":
+        import zarr
+        vol = vkvol.Volume(zarr.open(str(Path(path).with_suffix(".zarr")), mode="r"), name=Path(path).name)
+    else:
+        vol = vkvol.load(path)
+    t_load = time.perf_counter()
+    r.upload(vol)
+    t_up = time.perf_counter()
+    r.render(vol, size=(size, size))
+    t_first = time.perf_counter()
+    r.render(vol, size=(size, size))
+    t_second = time.perf_counter()
+    device = sum(r.memory_bytes(vol).values()) / 2**20
+    peak = rss_mib("VmHWM:")
+    src = vol.data.size * vol.data.dtype.itemsize / 2**20
+    out = {"source_mib": round(src), "device_mib": round(device), "base_rss_mib": round(base),
+           "peak_rss_mib": round(peak), "host_overhead_mib": round(peak - base - device),
+           "load_s": round(t_load - t0, 3), "upload_s": round(t_up - t0, 3),
+           "upload_gb_s": round(src * 2**20 / 1e9 / max(t_up - t0, 1e-9), 2),
+           "first_frame_s": round(t_first - t0, 3), "later_frame_s": round(t_second - t_first, 3)}
+    r.close()
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dir", default="/tmp/vkvol-scale")
+    ap.add_argument("--source", choices=("mmap", "ram", "zarr"), default="mmap")
+    ap.add_argument("--only", action="append", choices=tuple(VOLUMES), help="volumes to run (default all)")
+    ap.add_argument("--size", type=int, default=256)
+    ap.add_argument("--json")
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        print(json.dumps(child(args.child, args.source, args.size)))
+        return 0
+    d = Path(args.dir)
+    d.mkdir(parents=True, exist_ok=True)
+    results = {}
+    for name in args.only or VOLUMES:
+        shape, dtype = VOLUMES[name]
+        path = d / f"{name}.npy"
+        make(path, shape, dtype)
+        if args.source == "zarr" and not path.with_suffix(".zarr").exists():
+            import zarr
+            src = np.load(path, mmap_mode="r")
+            z = zarr.open(str(path.with_suffix(".zarr")), mode="w", shape=src.shape, dtype=src.dtype,
+                          chunks=(64,) + src.shape[1:])
+            for z0 in range(0, src.shape[0], 64):
+                z[z0:z0 + 64] = src[z0:z0 + 64]
+        proc = subprocess.run([sys.executable, __file__, "--child", str(path), "--source", args.source,
+                               "--size", str(args.size)], capture_output=True, text=True)
+        if proc.returncode:
+            results[name] = {"error": proc.stderr.strip().splitlines()[-1:]}
+        else:
+            results[name] = json.loads(proc.stdout.strip().splitlines()[-1])
+        print(name, json.dumps(results[name]), flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps({"source": args.source, "volumes": results}, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
