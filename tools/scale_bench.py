@@ -91,6 +91,32 @@ def child(path: str, source: str, size: int) -> dict:
     return out
 
 
+def warm_upload(path: str, reps: int = 6) -> dict:
+    """Upload throughput into an image whose memory was touched once already (no first-touch
+    page faults), per slab size: best of ``reps``."""
+    import vkvol
+    from vkvol import gpu
+    from vkvol.upload import Upload
+    m = np.load(path, mmap_mode="r")
+    u = Upload.choose(m)
+    fill, _ = u.slab_filler(m)
+    nz, ny, nx = m.shape
+    best = {}
+    with vkvol.Renderer() as r:
+        img = gpu.Image(r.ctx, (nx, ny, nz), u.fmt, gpu.SAMPLED, view="3d")
+        try:
+            img.upload_slabs(r.submitter, fill, 8)
+            for _ in range(reps):
+                for mib in (4, 16, 64):
+                    depth = max(1, (mib << 20) // (nx * ny * u.texel_dtype.itemsize))
+                    t = time.perf_counter()
+                    img.upload_slabs(r.submitter, fill, depth)
+                    best[mib] = min(best.get(mib, np.inf), time.perf_counter() - t)
+        finally:
+            img.destroy()
+    return {f"{mib}MiB_slabs_gb_s": round(m.nbytes / 1e9 / s, 2) for mib, s in best.items()}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dir", default="/tmp/vkvol-scale")
@@ -98,10 +124,13 @@ def main(argv=None) -> int:
     ap.add_argument("--only", action="append", choices=tuple(VOLUMES), help="volumes to run (default all)")
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--json")
+    ap.add_argument("--warm-upload", action="store_true",
+                    help="instead: upload throughput into an already-touched image, per slab size")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
-        print(json.dumps(child(args.child, args.source, args.size)))
+        out = warm_upload(args.child) if args.warm_upload else child(args.child, args.source, args.size)
+        print(json.dumps(out))
         return 0
     d = Path(args.dir)
     d.mkdir(parents=True, exist_ok=True)
@@ -118,7 +147,8 @@ def main(argv=None) -> int:
             for z0 in range(0, src.shape[0], 64):
                 z[z0:z0 + 64] = src[z0:z0 + 64]
         proc = subprocess.run([sys.executable, __file__, "--child", str(path), "--source", args.source,
-                               "--size", str(args.size)], capture_output=True, text=True)
+                               "--size", str(args.size)] + ["--warm-upload"] * args.warm_upload,
+                              capture_output=True, text=True)
         if proc.returncode:
             results[name] = {"error": proc.stderr.strip().splitlines()[-1:]}
         else:

@@ -14,7 +14,9 @@ from ._common import Loaded, check_size, fail, patient_frame, require, rescale
 def read(path, frame: int) -> Loaded:
     """Read volume ``frame`` of a NIfTI image, scaled by scl_slope / scl_inter."""
     nib = require("nibabel", "nibabel", ".nii", "nifti")
-    img = nib.load(path)
+    # mmap 'r' (nibabel's default is copy-on-write): a read-only map whose pages the upload may
+    # drop after each slab (vkvol.slabs), so a large .nii never stays resident whole.
+    img = nib.load(path, mmap="r")
     if not isinstance(img, (nib.Nifti1Image, nib.Nifti2Image)):
         raise fail(path, f"is a {type(img).__name__}, not a NIfTI image")
     shape = tuple(int(n) for n in img.shape)
