@@ -1,7 +1,9 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
-// One slice of a light volume: the transmittance from each light voxel toward a directional
-// light, swept slice by slice away from the light along the grid axis closest to its direction.
+// One slice of a light volume: the transmittance from each light voxel toward a light, swept
+// slice by slice away from it along a grid axis: the one closest to a directional light's
+// direction, or one along which a point light lies outside the volume (each voxel then follows
+// its own direction toward the light).
 // A light voxel x reads the previous slice (one slice toward the light) bilinearly at the point
 // where the ray from x toward the light crosses it, and multiplies it by what the segment
 // between lets through. The cost is a few fetches per light voxel, not one per voxel and step.
@@ -70,14 +72,22 @@ void main()
     ivec3 here = grid_at(axis, ab, c);
     float trans = 1.0;
     if (s > 0) {
-        vec3 toward = L.toward.xyz;
         float voxel = L.toward.w;                          // light voxel size in volume voxels
-        vec3 to_prev = toward / abs(toward[axis]);          // one slice toward the light, grid units
         vec3 x = vec3(here) * voxel;                        // volume index space
-        vec3 x_prev = x + to_prev * voxel;
-        trans = previous_at(axis, from_top ? c + 1 : c - 1, plane, in_plane(axis, vec3(here) + to_prev));
-        int n_sub = int(L.segment.y);
-        float len = L.segment.x / float(n_sub);
+        // Toward the light: one direction, or (a point light, L.toward.xyz its index position)
+        // this voxel's own; the light lies beyond the first slice along the axis either way.
+        bool point = L.segment.w > 0.5;
+        vec3 toward = point ? normalize(L.toward.xyz - x) : L.toward.xyz;
+        vec3 to_prev = toward / abs(toward[axis]);          // one slice toward the light, grid units
+        // Read back L.lookback slices at once (fewer near the first): each bilinear read of a
+        // slice blurs the light sideways, and reading every k-th slice blurs it k times less; the
+        // path between is sampled along its straight line.
+        int back = min(L.lookback, s);
+        vec3 x_prev = x + to_prev * (voxel * float(back));
+        trans = previous_at(axis, from_top ? c + back : c - back, plane, in_plane(axis, vec3(here) + to_prev * float(back)));
+        float seg = (point ? voxel / abs(toward[axis]) : L.segment.x) * float(back);
+        int n_sub = max(int(ceil(seg / L.segment.y - 1e-6)), 1);
+        float len = seg / float(n_sub);
         if (TF_OPACITY) {
             for (int k = 0; k < n_sub; ++k) {
                 vec3 q = mix(x, x_prev, (float(k) + 0.5) / float(n_sub));
@@ -85,9 +95,17 @@ void main()
                     trans *= segment_transmittance(classify(tf_tex, exact_value_at(volume_tex, L.volume, q)).a, len);
             }
         }
-        if (ISO_COUNT > 0 && inside_volume(L.volume, x) && inside_volume(L.volume, x_prev))
-            trans *= iso_transmittance(L.iso, ISO_COUNT, exact_value_at(volume_tex, L.volume, x),
-                                       exact_value_at(volume_tex, L.volume, x_prev));
+        if (ISO_COUNT > 0) {
+            // crossings between consecutive points of the path, its ends included
+            float u_prev = 0.0;
+            for (int k = 0; k <= n_sub; ++k) {
+                vec3 q = mix(x, x_prev, float(k) / float(n_sub));
+                bool in_box = inside_volume(L.volume, q);
+                float u = in_box ? exact_value_at(volume_tex, L.volume, q) : u_prev;
+                if (k > 0 && in_box) trans *= iso_transmittance(L.iso, ISO_COUNT, u_prev, u);
+                u_prev = u;
+            }
+        }
     }
     imageStore(light_image, here, vec4(trans));
 }

@@ -167,11 +167,12 @@ def test_translucent_iso_ball_umbra_rays(renderer):
 
 
 def test_translucent_iso_ball_umbra_light_volume(renderer):
-    """The sweep resamples each slice bilinearly, which blurs a hard shadow the further it travels
-    (here 36 slices at half a light voxel sideways each: docs/shadows.md); the umbra's centre
-    still comes within 0.05 of (1 - alpha)^2, and full light never reaches it."""
+    """The sweep resamples a slice bilinearly every LIGHT_LOOKBACK slices, which blurs a hard
+    shadow the further it travels (here 36 slices at half a light voxel sideways each:
+    docs/shadows.md); reading back four slices at a time keeps the umbra's centre at
+    (1 - alpha)^2 (reading every slice left it at 0.29 to 0.46)."""
     ratio = _iso_umbra(renderer, "volume")
-    assert abs(ratio.min() - 0.25) < 0.05 and ratio.max() < 0.5
+    assert np.abs(ratio - 0.25).max() < 0.01
 
 
 # --- what runs, and what is refused ---------------------------------------------------------
@@ -181,17 +182,43 @@ def _facts(volume):
     return VolumeFacts.of(volume, Upload.choose(volume.data))
 
 
-def test_volume_mode_gives_point_lights_rays():
-    v = vkvol.phantom("sphere", 16)
-    lights = (Light("directional", vector=(0, 0, 1)), Light("point", vector=(30, 0, 0)), Light("headlight"))
+def test_volume_mode_gives_point_lights_inside_the_box_rays():
+    v = vkvol.phantom("sphere", 16)  # the box of voxel centres is [0, 15]^3
+    lights = (Light("directional", vector=(0, 0, 1)), Light("point", vector=(30, 0, 0)),
+              Light("point", vector=(5, 6, 7)), Light("headlight"))
     s = RenderSettings(size=(8, 8), shadows="volume", lights=lights)
     frame = pack_frame(s, _facts(v), vkvol.default_camera(v))
-    assert frame.constants[layout.spec_id("SHADOW_VOLUMES")] == 0b101
-    assert frame.constants[layout.spec_id("SHADOW_RAYS")] == 0b010
-    assert [p.writes for p in frame.passes if p.name == "light_volume"] == [("light_volume0",), ("light_volume2",)]
+    assert frame.constants[layout.spec_id("SHADOW_VOLUMES")] == 0b1011
+    assert frame.constants[layout.spec_id("SHADOW_RAYS")] == 0b0100
+    assert [p.writes for p in frame.passes if p.name == "light_volume"] == [
+        ("light_volume0",), ("light_volume1",), ("light_volume3",)]
     rays = pack_frame(s.replace(shadows="rays"), _facts(v), vkvol.default_camera(v))
-    assert rays.constants[layout.spec_id("SHADOW_RAYS")] == 0b111
+    assert rays.constants[layout.spec_id("SHADOW_RAYS")] == 0b1111
     assert not [p for p in rays.passes if p.name == "light_volume"]
+
+
+def test_point_light_volume_matches_shadow_rays(renderer):
+    """A point light above and beside the ball: its light volume follows each voxel's own direction
+    toward the light, and casts the shadow rays' shadow (the same pixels, to a penumbra's width)."""
+    light = Light("point", vector=(-20.0, 32.0, 70.0))
+    masks = {}
+    for shadows in ("rays", "volume"):
+        lit = renderer.render(_ball_field(), BALL_CAMERA, size=(128, 128), lights=[light], shading=DIFFUSE,
+                              tf=STEP_TF, value_range=(0, 1), jitter=False, step=0.25, ert=1.0,
+                              shadows=shadows).rgba[..., 0]
+        floor_only = renderer.render(_ball_field(ball_max=0.0), BALL_CAMERA, size=(128, 128), lights=[light],
+                                     shading=DIFFUSE, tf=STEP_TF, value_range=(0, 1), jitter=False, step=0.25,
+                                     ert=1.0).rgba[..., 0]
+        xw, yw = _pixels_to_world(lit.shape)
+        floor_px = (xw - BALL[0]) ** 2 + (yw - BALL[1]) ** 2 > (R + 1.5) ** 2
+        masks[shadows] = (lit < 0.5 * floor_only) & floor_px
+    a, b = masks["rays"], masks["volume"]
+    assert a.sum() > 300
+    assert (a & b).sum() / (a | b).sum() > 0.93
+    # the shadow lies where the light's ray through the ball's centre meets the floor, or near it
+    t = (light.vector[2] - FLOOR_Z) / (light.vector[2] - BALL[2])
+    cx = light.vector[0] + t * (BALL[0] - light.vector[0])
+    assert abs(xw[a].mean() - cx) < 2.0
 
 
 def test_light_volume_is_kept_until_its_inputs_change(renderer):

@@ -249,10 +249,13 @@ LIGHT_SWEEP_PARAMS = Struct("LightSweepParams", [
     Field("volume", VOLUME_PARAMS),
     Field("iso", ISO_PARAMS),
     Field("grid", "ivec4", doc="light-volume voxel counts x, y, z; w: the sweep axis (0, 1, 2)"),
-    Field("toward", "vec4", doc="xyz: unit index-space direction toward the light; w: light voxel size in voxels"),
-    Field("segment", "vec4", doc="x: segment length in voxels between slices; y: samples per segment; "
-                                 "z: 1 when the light lies toward +axis (the sweep starts at the last slice)"),
-], doc="light_volume.comp: one slice of a light volume's sweep away from a directional light.")
+    Field("toward", "vec4", doc="xyz: unit index-space direction toward the light (a point light: its "
+                                "index-space position); w: light voxel size in voxels"),
+    Field("segment", "vec4", doc="x: segment length in voxels between slices (directional); y: the longest "
+                                 "sampling interval along a path, voxels; z: 1 when the light lies "
+                                 "toward +axis (the sweep starts at the last slice); w: 1 for a point light"),
+    Field("lookback", "int", doc="slices toward the light a voxel reads back over (fewer near the first)"),
+], doc="light_volume.comp: one slice of a light volume's sweep away from a light.")
 
 PROBE_PARAMS = Struct("ProbeParams", [
     Field("dims", "ivec4", doc="voxel counts of the probed image; w = fetches per invocation"),

@@ -182,6 +182,10 @@ def _fill_env(e, env) -> None:
     e["background"] = 1 if env.background else 0
 
 
+#: Slices a light-volume voxel reads back over (LightSweepParams.lookback): the sweep's sideways
+#: blur falls with it (docs/shadows.md), its fetches grow with it.
+LIGHT_LOOKBACK = 4
+
 #: Voxels toward the light before material attenuates it (ShadowParams.bias).
 SHADOW_BIAS = 1.0
 
@@ -192,19 +196,48 @@ def light_grid(dims, voxel: int) -> tuple[int, int, int]:
     return tuple(-(-(int(d) - 1) // voxel) + 1 for d in dims)
 
 
-def _light_sweep(s: RenderSettings, facts: VolumeFacts, vol_rec, iso_rec, toward_world, voxel: int,
-                 grid, tf_rows) -> dict:
-    """The light_volume.comp parameters and constants of one directional light's sweep."""
-    toward = np.asarray(toward_world, np.float64) / np.asarray(facts.spacing, np.float64)
-    toward /= np.linalg.norm(toward)
-    axis = int(np.argmax(np.abs(toward)))
-    seg = voxel / abs(toward[axis])  # voxels between consecutive slices along the light
+def _point_sweep_axis(position_index, dims) -> int | None:
+    """The grid axis along which a point light (index-space position) lies outside the volume's
+    box by the largest share of the box's extent, or None when it is inside the slab of every
+    axis (no slice order then runs away from it)."""
+    p = np.asarray(position_index, np.float64)
+    hi = np.asarray(dims, np.float64) - 1
+    outside = np.maximum(-p, p - hi) / np.maximum(hi, 1.0)  # > 0 beyond a face, as a share of the extent
+    axis = int(np.argmax(outside))
+    return axis if outside[axis] > 0 else None
+
+
+def _light_sweep(s: RenderSettings, facts: VolumeFacts, vol_rec, iso_rec, vec_world, is_point: bool, voxel: int,
+                 grid, tf_rows) -> dict | None:
+    """The light_volume.comp parameters and constants of one light's sweep: a directional light
+    (``vec_world`` toward it), or a point light (``vec_world`` its position) outside the box along
+    some axis, swept away from it with each voxel's own direction toward it. None: a point light
+    with no such axis (shadow rays then)."""
+    spacing = np.asarray(facts.spacing, np.float64)
     rec = layout.LIGHT_SWEEP_PARAMS.zeros()
+    if is_point:
+        position = (np.asarray(vec_world, np.float64) - np.asarray(facts.origin, np.float64)) / spacing
+        axis = _point_sweep_axis(position, facts.dims)
+        if axis is None:
+            return None
+        rec["toward"][:3] = position  # the shader takes each voxel's direction toward it
+        from_top = position[axis] > 0
+        seg = float(voxel)  # the longest sampling interval is set per voxel from its direction
+    else:
+        toward = np.asarray(vec_world, np.float64) / spacing
+        toward /= np.linalg.norm(toward)
+        axis = int(np.argmax(np.abs(toward)))
+        rec["toward"][:3] = toward
+        from_top = toward[axis] > 0
+        seg = voxel / abs(toward[axis])  # voxels between consecutive slices along the light
     rec["volume"] = vol_rec
     rec["iso"] = iso_rec
     rec["grid"][:3], rec["grid"][3] = grid, axis
-    rec["toward"][:3], rec["toward"][3] = toward, voxel
-    rec["segment"][:3] = seg, max(int(np.ceil(seg / s.shadow_step - 1e-9)), 1), 1.0 if toward[axis] > 0 else 0.0
+    rec["toward"][3] = voxel
+    # x: the segment between slices (directional); y: the longest sampling interval; z: the sweep
+    # starts at the last slice; w: 1 for a point light (its segments are per voxel).
+    rec["segment"] = (seg, s.shadow_step, 1.0 if from_top else 0.0, 1.0 if is_point else 0.0)
+    rec["lookback"] = LIGHT_LOOKBACK
     constants = {layout.spec_id("ISO_COUNT"): len(s.iso),
                  layout.spec_id("TF_OPACITY"): 1 if s.mode == "dvr" else 0}
     plane = [g for k, g in enumerate(grid) if k != axis]
@@ -217,8 +250,9 @@ def _light_sweep(s: RenderSettings, facts: VolumeFacts, vol_rec, iso_rec, toward
 
 def _fill_shadows(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, tf_rows) -> tuple[int, int, list]:
     """ShadowParams; the SHADOW_RAYS and SHADOW_VOLUMES masks and the light-volume passes.
-    ``volume`` gives each directional light among the first MAX_SHADOW_VOLUMES a light volume;
-    point lights (a sweep follows one direction) and later lights get shadow rays."""
+    ``volume`` gives each of the first MAX_SHADOW_VOLUMES lights a light volume: directional
+    lights, and point lights outside the volume's box along some axis (swept away from them);
+    point lights inside every axis's slab and later lights get shadow rays."""
     sh = p["shadow"]
     sh["bias"] = SHADOW_BIAS  # ambient occlusion's rays start there too
     if s.shadows == "none":
@@ -242,9 +276,11 @@ def _fill_shadows(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, tf_r
     passes = []
     for i, light in enumerate(s.lights):
         vec, is_point = light.world_vector(camera)
-        if s.shadows == "volume" and not is_point and i < layout.MAX_SHADOW_VOLUMES:
+        args = None
+        if s.shadows == "volume" and i < layout.MAX_SHADOW_VOLUMES:
+            args = _light_sweep(s, facts, p["volume"], p["iso"], vec, is_point, voxel, grid, tf_rows)
+        if args is not None:
             volumes |= 1 << i
-            args = _light_sweep(s, facts, p["volume"], p["iso"], vec, voxel, grid, tf_rows)
             passes.append(Pass("light_volume", reads=("volume", "tf"), writes=(f"light_volume{i}",),
                                args={"slot": i, **args}))
         else:

@@ -272,13 +272,14 @@ struct BrickParams {
     ivec4 grid;  // offset 16  // brick counts x, y, z
 };
 
-// light_volume.comp: one slice of a light volume's sweep away from a directional light.
+// light_volume.comp: one slice of a light volume's sweep away from a light.
 struct LightSweepParams {
     VolumeParams volume;  // offset 0
     IsoParams iso;  // offset 80
     ivec4 grid;  // offset 240  // light-volume voxel counts x, y, z; w: the sweep axis (0, 1, 2)
-    vec4 toward;  // offset 256  // xyz: unit index-space direction toward the light; w: light voxel size in voxels
-    vec4 segment;  // offset 272  // x: segment length in voxels between slices; y: samples per segment; z: 1 when the light lies toward +axis (the sweep starts at the last slice)
+    vec4 toward;  // offset 256  // xyz: unit index-space direction toward the light (a point light: its index-space position); w: light voxel size in voxels
+    vec4 segment;  // offset 272  // x: segment length in voxels between slices (directional); y: the longest sampling interval along a path, voxels; z: 1 when the light lies toward +axis (the sweep starts at the last slice); w: 1 for a point light
+    int lookback;  // offset 288  // slices toward the light a voxel reads back over (fewer near the first)
 };
 
 // fetch_probe.comp: raw trilinear fetch throughput.
