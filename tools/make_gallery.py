@@ -26,6 +26,20 @@ OUT = ROOT / "docs" / "images"
 SHARED = ROOT.parent / "shared" / "data"
 
 
+def _cloud(n: int):
+    """A smoke-like cloud: smoothed noise inside a ball, fading to zero toward its edge."""
+    import numpy as np
+    rng = np.random.default_rng(5)
+    noise = rng.random((n, n, n))
+    for axis in range(3):  # a few box blurs along each axis make it smooth
+        for _ in range(3):
+            noise = (np.roll(noise, 1, axis) + noise + np.roll(noise, -1, axis)) / 3
+    z, y, x = np.meshgrid(*(np.linspace(-1, 1, n),) * 3, indexing="ij")
+    ball = np.clip(1.2 - 1.5 * np.sqrt(x * x + y * y + z * z), 0, 1)
+    d = (noise - noise.min()) / (noise.max() - noise.min()) * ball
+    return (d / d.max()).astype(np.float32)
+
+
 def main() -> int:
     OUT.mkdir(parents=True, exist_ok=True)
     tf = vkvol.TransferFunction.preset
@@ -55,6 +69,19 @@ def main() -> int:
                 head, head_cam, tf("default"), (256, 256), lights=side, shadows=s))
         jobs["ml-shadows.png"] = lambda: r.render(ml, ml_cam, tf("iso-like"), (256, 256), mode="iso",
                                                   iso=[vkvol.Iso(0.5)], lights=side, shadows="volume")
+        jobs["head-shadows-ao.png"] = lambda: r.render(head, head_cam, tf("default"), (256, 256), lights=side,
+                                                       shadows="volume", ao=True, shading=vkvol.Shading(ka=0.3))
+        if (SHARED / "courtyard.exr").exists():
+            court_bg = Environment(load_environment(str(SHARED / "courtyard.exr"), 128), background=True)
+            jobs["ml-pathtrace-courtyard.png"] = lambda: r.render(
+                ml, ml_cam, tf("iso-like"), (256, 256), mode="pathtrace", spp=256, bounces=8, lights=[],
+                env=court_bg, albedo=(0.9, 0.9, 0.9))
+            cloud = vkvol.Volume(_cloud(64))
+            jobs["cloud-pathtrace-courtyard.png"] = lambda: r.render(
+                cloud, default_camera(cloud, zoom=1.2), vkvol.TransferFunction([[0, 1, 1, 1], [1, 1, 1, 1]],
+                                                                               [[0, 0], [0.3, 0], [1, 0.25]]),
+                (256, 256), mode="pathtrace", spp=256, bounces=16, lights=[vkvol.Light("directional", vector=(0.3, -0.5, 0.8))],
+                env=court_bg, albedo=(0.95, 0.95, 0.95), phase=0.5, value_range=(0, 1))
         for mode in GRADIENTS:
             jobs[f"gradient-{mode}.png"] = (lambda m=mode: r.render(
                 ml, ml_cam, tf("iso-like"), (160, 160), mode="iso", iso=[vkvol.Iso(0.5)], gradient=m, jitter=False))
