@@ -169,13 +169,13 @@ def test_snapshot_round_trips_through_vkvol_render(viewer, tmp_path):
 
 
 def test_keys_switch_mode_gradient_tf_lights_and_reset(viewer):
-    """m, g, t, l step through render modes (iso skipped without iso values), gradient modes,
-    TF presets and lightings; r returns to the first camera exactly."""
+    """m, g, t, l step through render modes (iso skipped without iso values, the path tracer
+    included), gradient modes, TF presets and lightings; r returns to the first camera exactly."""
     seen = set()
     for _ in range(5):
         viewer.key("m")
         seen.add(viewer.settings.mode)
-    assert seen == {"dvr", "mip", "minip", "average"}
+    assert seen == {"dvr", "mip", "minip", "average", "pathtrace"}
     viewer.key("g")
     assert viewer.settings.gradient != "central"
     tf0 = viewer.state.args.tf
@@ -196,7 +196,7 @@ def test_iso_mode_keeps_its_values_across_mode_switches(renderer):
     """A scene with iso values visits iso mode; the values leave with MIP and come back."""
     with vkvol.Viewer(VOLUME, canvas="offscreen", size=(W, H), renderer=renderer, mode="iso", iso=["0.5"]) as v:
         modes = []
-        for _ in range(5):
+        for _ in range(6):
             v.key("m")
             modes.append(v.settings.mode)
             assert bool(v.settings.iso) == (v.settings.mode in ("dvr", "iso"))
@@ -287,9 +287,15 @@ def test_notebook_controls_change_the_scene(renderer, tmp_path, monkeypatch):
     with vkvol.Viewer(VOLUME, canvas=RenderCanvas(size=(W, H)), renderer=renderer) as v:
         widget = v.widget
         assert "application/vnd.jupyter.widget-view+json" in v._repr_mimebundle_()
-        (tf, mode), (gradient, env), (window, snapshot), canvas, status = (
-            *(row.children for row in widget.children[:3]), *widget.children[3:])
+        (tf, mode), (gradient, env), (window, snapshot), (shadows, ao), canvas, status = (
+            *(row.children for row in widget.children[:4]), *widget.children[4:])
         assert canvas is v.canvas and tf.value == "default"
+        assert "pathtrace" in mode.options and list(shadows.options) == ["none", "volume", "rays"]
+        shadows.value = "volume"
+        ao.value = True
+        assert (v.settings.shadows, v.settings.ao) == ("volume", True)
+        shadows.value = "none"
+        ao.value = False
         tf.value = "hot"
         mode.value = "mip"
         window.value = (0.1, 0.5)
@@ -313,3 +319,163 @@ def test_desktop_canvas_without_a_display_is_a_vkvol_error(renderer, monkeypatch
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.raises(vkvol.VkvolError, match="needs a desktop|not available"):
         vkvol.Viewer(VOLUME, canvas="glfw", renderer=renderer, size=(W, H))
+
+
+def test_shadow_and_ao_keys_refine_to_vkvol_render(viewer, tmp_path):
+    """h steps the shadows none -> volume -> rays -> none and o turns ambient occlusion on and
+    off; after each, the refined frame equals (to 1e-6) `vkvol render --scene` of
+    viewer.scene in another process, and differs from the unshadowed frame."""
+    viewer.drag((0, 0), (W / 4, H / 8))
+    plain = viewer.draw().copy()
+    viewer.key("h")
+    assert viewer.settings.shadows == "volume"
+    shadowed = viewer.draw()
+    assert viewer.stats["quality"] == "full"
+    again = _render_scene(viewer.scene, tmp_path, "volume")
+    assert np.abs(again - shadowed).max() <= 1e-6
+    assert np.abs(shadowed - plain).max() > 1e-3  # the key changed the picture
+    viewer.key("h")
+    viewer.key("o")
+    assert (viewer.settings.shadows, viewer.settings.ao) == ("rays", True)
+    frame = viewer.draw()
+    again = _render_scene(viewer.scene, tmp_path, "rays-ao")
+    assert np.abs(again - frame).max() <= 1e-6
+    viewer.key("h")
+    viewer.key("o")
+    assert (viewer.settings.shadows, viewer.settings.ao) == ("none", False)
+    assert np.abs(viewer.draw() - plain).max() <= 1e-6
+
+
+def _render_scene(text, tmp_path, name):
+    scene = tmp_path / f"{name}.toml"
+    scene.write_text(text)
+    out = tmp_path / f"{name}.exr"
+    proc = cli("render", "--scene", scene, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    return read_image(out)
+
+
+def test_shadows_and_ao_wait_aside_for_projections(viewer):
+    """Projections and the path tracer take no shadows or AO: switching to them sets the
+    scene's shadows and AO aside, and dvr brings them back; h in a projection changes nothing
+    and says why."""
+    viewer.key("h")
+    viewer.key("o")
+    viewer.key("m")
+    assert (viewer.settings.mode, viewer.settings.shadows, viewer.settings.ao) == ("mip", "none", False)
+    viewer.key("h")
+    assert viewer.settings.shadows == "none" and "shaded render mode" in viewer.stats["message"]
+    for _ in range(4):  # minip, average, pathtrace, dvr
+        viewer.key("m")
+    assert (viewer.settings.mode, viewer.settings.shadows, viewer.settings.ao) == ("dvr", "volume", True)
+
+
+def _pathtracer(renderer, **kwargs):
+    return vkvol.Viewer(VOLUME, canvas="offscreen", size=(W, H), renderer=renderer, idle=0.05,
+                        mode="pathtrace", **kwargs)
+
+
+def test_path_tracer_accumulates_to_its_render_while_idle(renderer):
+    """In pathtrace mode each idle draw adds one batch of `every` samples and shows the mean so
+    far (viewer.stats: spp of spp_target); after spp samples the frame equals
+    Renderer.render(mode="pathtrace", spp=N) of the same scene to 1e-6 (the same samples,
+    added in the same order), and later draws show it unchanged without rendering."""
+    with _pathtracer(renderer, spp=7, every=3) as v:
+        seen = []
+        for _ in range(4):
+            frame = v.draw()
+            seen.append((v.stats["spp"], v.stats["spp_target"], v.stats["quality"]))
+        assert seen == [(3, 7, "full"), (6, 7, "full"), (7, 7, "full"), (7, 7, "full")]
+        assert v.stats["samples_per_s"] > 0 and "7/7 spp" in v.stats["title"]
+        expect = renderer.render(v.state.volume, v.camera, v.settings.replace(spp=7)).rgba
+        assert v.settings.mode == "pathtrace" and frame.shape == (H, W, 4)
+        assert np.abs(frame - expect).max() <= 1e-6 and frame[..., 3].max() > 0.1
+        three = renderer.render(v.state.volume, v.camera, v.settings.replace(spp=3)).rgba
+        assert np.abs(three - expect).max() > 1e-4  # the partial mean is not the whole
+        assert v.draw() is frame or np.array_equal(v.draw(), frame)
+
+
+def test_input_restarts_the_path_tracers_accumulation(renderer):
+    """A drag during accumulation: while the button is held the frame is the interaction one
+    (1 sample per pixel at 1/4 size, equal to Renderer.render of those settings); on release
+    the accumulation starts again from zero at the new camera and ends at its render. A key
+    (a TF preset) restarts it too."""
+    with _pathtracer(renderer, spp=6, every=2) as v:
+        v.draw()
+        v.draw()
+        assert v.stats["spp"] == 4
+        v.drag((0, 0), (W / 3, 0), release=False)
+        coarse = v.draw()
+        assert coarse.shape == (H // 4, W // 4, 4) and v.stats["quality"] == "interaction" and v.stats["spp"] == 1
+        small = v.settings.replace(size=(W // 4, H // 4), step=2 * v.settings.step, spp=1)
+        assert np.abs(coarse - renderer.render(v.state.volume, v.camera, small).rgba).max() <= 1e-6
+        v.drag((W / 3, 0), (W / 3, 0))
+        counts = []
+        for _ in range(3):
+            frame = v.draw()
+            counts.append(v.stats["spp"])
+        assert counts == [2, 4, 6]
+        assert np.abs(frame - renderer.render(v.state.volume, v.camera, v.settings).rgba).max() <= 1e-6
+        v.key("t")
+        v.draw()
+        assert v.stats["spp"] == 2
+        for _ in range(2):
+            frame = v.draw()
+        assert np.abs(frame - renderer.render(v.state.volume, v.camera, v.settings).rgba).max() <= 1e-6
+
+
+@pytest.mark.parametrize("batch_s, second", [(1e-9, 2), (1e9, 9)])
+def test_path_tracing_batches_follow_the_time_per_batch(renderer, batch_s, second):
+    """With no `every` given, the first idle draw path-traces one sample to measure its cost,
+    then batches take batch_s / (cost of a sample) samples, from 1 to the scene's spp: a tiny
+    batch_s adds one sample a draw (2 after the second), a huge one all 9 at once (started
+    again after the measuring sample); the frame still ends at Renderer.render's."""
+    with _pathtracer(renderer, spp=9, batch_s=batch_s) as v:
+        v.draw()
+        assert v.stats["spp"] == 1
+        v.draw()
+        assert v.stats["spp"] == second
+        for _ in range(9):
+            frame = v.draw()
+        assert v.stats["spp"] == 9
+        assert np.abs(frame - renderer.render(v.state.volume, v.camera, v.settings).rgba).max() <= 1e-6
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"interaction_spp": 0}, "interaction spp"),
+    ({"batch_s": 0.0}, "batch seconds"),
+    ({"every": 0}, "every must be"),
+])
+def test_bad_path_tracing_options_are_vkvol_errors(renderer, kwargs, words):
+    with pytest.raises(vkvol.VkvolError, match=words):
+        _pathtracer(renderer, **kwargs)
+
+
+def test_interaction_frames_sweep_a_headlights_light_volume_coarser(renderer):
+    """With volume shadows a headlight's light volume is swept again at every view, so
+    interaction frames sweep it at quarter resolution: the frame equals Renderer.render of the
+    small, coarse scene with shadow_resolution quarter; the refined frame is full resolution."""
+    with vkvol.Viewer(VOLUME, canvas="offscreen", size=(W, H), renderer=renderer, shadows="volume") as v:
+        assert v.settings.shadow_resolution == "full" and v.settings.lights[0].kind == "headlight"
+        v.drag((0, 0), (W / 3, 0), release=False)
+        coarse = v.draw()
+        small = v.settings.replace(size=(W // 4, H // 4), step=2 * v.settings.step, shadow_resolution="quarter")
+        assert np.abs(coarse - renderer.render(v.state.volume, v.camera, small).rgba).max() <= 1e-6
+        v.drag((W / 3, 0), (W / 3, 0))
+        frame = v.draw()
+        assert np.abs(frame - renderer.render(v.state.volume, v.camera, v.settings).rgba).max() <= 1e-6
+
+
+def test_a_world_fixed_lights_volume_is_swept_once_for_a_drag(renderer):
+    """A world-fixed directional light keeps its full-resolution light volume through a drag
+    and the refined frame after it: no sweep after the first frame."""
+    with vkvol.Viewer(VOLUME, canvas="offscreen", size=(W, H), renderer=renderer, shadows="volume",
+                      light=["directional:1,0,1"]) as v:
+        v.draw()
+        sweeps = renderer.light_volume_sweeps
+        v.drag((0, 0), (W / 3, 0), release=False)
+        v.draw()
+        v.drag((W / 3, 0), (W / 2, 0))
+        frame = v.draw()
+        assert renderer.light_volume_sweeps == sweeps
+        assert np.abs(frame - renderer.render(v.state.volume, v.camera, v.settings).rgba).max() <= 1e-6

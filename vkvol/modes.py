@@ -79,7 +79,7 @@ class RenderModeInfo:
     needs_iso: bool    # at least one iso value is required
     skips: bool        # empty-space skipping applies
     doc: str
-    progressive: bool = False  # an image accumulates over many dispatches (the viewer leaves it out for now)
+    progressive: bool = False  # an image accumulates over many dispatches (the viewer adds batches while idle)
 
 
 RENDER_MODES: dict[str, RenderModeInfo] = {m.name: m for m in (
@@ -112,10 +112,6 @@ SHADOW_RESOLUTIONS = {"full": 1, "half": 2, "quarter": 4}
 
 GRADIENT_OF = {"value": GradientOf.VALUE, "opacity": GradientOf.OPACITY}
 SPECULAR_MODELS = ("blinn", "phong")
-
-
-#: The modes a viewer switches between: one dispatch makes their image.
-INTERACTIVE_MODES = tuple(m for m, info in RENDER_MODES.items() if not info.progressive)
 
 
 def _lookup(table: dict, name, what: str):

@@ -11,6 +11,14 @@ Refinement: while a button is held, or for ``idle`` seconds after a wheel step, 
 rendered at 1/``interaction_scale`` of the canvas size with the ray step multiplied by
 ``interaction_step`` (the canvas stretches the small bitmap); once the input is idle the
 next draw renders the scene at full quality, which is ``vkvol render`` of :attr:`Viewer.scene`.
+
+The path tracer (``mode="pathtrace"``) refines by accumulating: interaction frames take
+``interaction_spp`` samples per pixel at the reduced size; once idle, each draw adds one batch of
+samples (:meth:`vkvol.Renderer.render_progressive`, ``every`` samples a batch, chosen from the
+measured cost so that a batch takes about ``batch_s`` seconds), presents the mean so far and asks
+for the next draw, until the scene's ``spp``. The result is ``vkvol render`` of the scene, since
+samples are numbered and added in the same order whatever the batching. Input between two
+batches is dispatched before the next draw, which restarts the accumulation.
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ import time
 import numpy as np
 
 from ..errors import VkvolError
+from ..modes import RENDER_MODES, SHADOW_RESOLUTIONS
 from ..settings import STEP_RANGE
 from .orbit import WHEEL_UNITS_PER_STEP, Orbit
 from .state import ViewState
@@ -33,7 +42,11 @@ LEFT, RIGHT, MIDDLE = 1, 2, 3
 BUTTONS = {"left": LEFT, "right": RIGHT, "middle": MIDDLE}
 CANVASES = ("auto", "offscreen", "glfw", "qt", "jupyter", "pyside6", "pyqt6", "pyqt5", "pyside2", "wx")
 KEYS_HELP = ("drag: orbit, right/middle drag: pan, wheel: zoom, r: reset, m: mode, g: gradient, "
-             "t: TF preset, l: lights, e: environment, s: snapshot, q/Esc: close")
+             "t: TF preset, l: lights, e: environment, h: shadows, o: ambient occlusion, s: snapshot, "
+             "q/Esc: close")
+#: A path-tracing batch's seconds when no ``batch_s`` is given (short enough to answer input,
+#: long enough that the per-batch readback is a small part of it).
+BATCH_S = 0.2
 
 
 def _canvas_class(name: str):
@@ -60,6 +73,18 @@ def _check_display(cls) -> None:
                          "(use canvas='offscreen' without one)")
 
 
+def _progressive(settings) -> bool:
+    """Whether the mode's image accumulates over batches of samples (the path tracer)."""
+    return RENDER_MODES[settings.mode].progressive
+
+
+def _sweeps_every_view(settings) -> bool:
+    """Whether a light volume is swept again whenever the camera moves: volume shadows and a
+    directional light in camera space (a headlight)."""
+    return settings.shadows == "volume" and any(
+        light.kind != "point" and light.space == "camera" for light in settings.lights)
+
+
 def _is_widget(canvas) -> bool:
     return hasattr(canvas, "_repr_mimebundle_") and hasattr(canvas, "send_frame")
 
@@ -82,6 +107,13 @@ class Viewer:
         Seconds without wheel input after which the view refines.
     interaction_scale, interaction_step : int, float
         While interacting: render 1/scale of the size, with the ray step times ``step``.
+    interaction_spp : int
+        While interacting in ``pathtrace`` mode: samples per pixel (at most the scene's ``spp``).
+    batch_s : float
+        Path tracing while idle: seconds one batch of samples should take; the batch size is
+        chosen from the cost measured so far.
+    every : int, optional
+        Path tracing while idle: samples per batch, fixed (instead of chosen from ``batch_s``).
     renderer : Renderer, optional
         Use this renderer (not closed by the viewer) instead of a new one.
     **options
@@ -94,16 +126,29 @@ class Viewer:
     """
 
     def __init__(self, volume=None, *, canvas="auto", scene=None, idle: float = 0.3,
-                 interaction_scale: int = 4, interaction_step: float = 2.0, renderer=None,
+                 interaction_scale: int = 4, interaction_step: float = 2.0, interaction_spp: int = 1,
+                 batch_s: float = BATCH_S, every: int | None = None, renderer=None,
                  title: str = "vkvol", _state: ViewState | None = None, **options):
         if not (isinstance(interaction_scale, int) and interaction_scale >= 1):
             raise VkvolError(f"interaction scale must be an integer >= 1, got {interaction_scale!r}")
         if not (math.isfinite(interaction_step) and interaction_step > 0):
             raise VkvolError(f"interaction step must be a positive number, got {interaction_step!r}")
+        if isinstance(interaction_spp, bool) or not (isinstance(interaction_spp, int) and interaction_spp >= 1):
+            raise VkvolError(f"interaction spp must be an integer >= 1, got {interaction_spp!r}")
+        if not (isinstance(batch_s, (int, float)) and math.isfinite(batch_s) and batch_s > 0):
+            raise VkvolError(f"batch seconds must be a positive number, got {batch_s!r}")
+        if every is not None and (isinstance(every, bool) or not (isinstance(every, int) and every >= 1)):
+            raise VkvolError(f"every must be an integer >= 1 or None, got {every!r}")
         self.state = _state if _state is not None else ViewState(volume, scene, options)
         self.idle = float(idle)
         self.interaction_scale = interaction_scale
         self.interaction_step = float(interaction_step)
+        self.interaction_spp = interaction_spp
+        self.batch_s = float(batch_s)
+        self.every = every
+        self._accum = None  # the path tracer's accumulation while idle (see _Accumulation)
+        self._sample_cost: float | None = None  # seconds per sample per pixel, last measured
+        self.samples_traced = 0  #: samples per pixel the idle path tracing has traced (all views)
         self._home = self.state.camera
         self._camera = self._home
         self._orbit: Orbit | None = None  # made on the first turn: until then the camera is exact
@@ -166,8 +211,15 @@ class Viewer:
             self._orbit = Orbit.of(self._camera)
         return self._orbit
 
+    def _restart(self) -> None:
+        """Input arrived: the path tracer's accumulation (if any) starts again."""
+        accum, self._accum = self._accum, None
+        if accum is not None:
+            accum.close()
+
     def _on_pointer_down(self, event) -> None:
         if event.get("button") in (LEFT, RIGHT, MIDDLE):
+            self._restart()
             self._drag = (event["button"], float(event["x"]), float(event["y"]), self._current_orbit())
             self.canvas.request_draw()
 
@@ -179,6 +231,7 @@ class Viewer:
         w, h = self._canvas_size()
         # From the press, not the last move: merged moves and dropped frames change nothing.
         self._set_orbit(start.rotated(dx, dy, w, h) if button == LEFT else start.panned(dx, dy, h))
+        self._restart()
         self.canvas.request_draw()
 
     def _on_pointer_up(self, event) -> None:
@@ -197,16 +250,20 @@ class Viewer:
         if base is not None:  # zooming mid-drag: the drag continues from the zoomed view
             self._drag = (*self._drag[:3], base.zoomed(steps))
         self._wheel_until = time.perf_counter() + self.idle
+        self._restart()
         self.canvas.request_draw()
 
     def _on_key(self, event) -> None:
         key = str(event.get("key", "")).lower()
         actions = {"r": self.reset, "m": self.state.next_mode, "g": self.state.next_gradient,
                    "t": self.state.next_tf, "l": self.state.next_lighting, "e": self.state.next_env,
+                   "h": self.state.next_shadows, "o": self.state.toggle_ao,
                    "s": self._snapshot_key, "q": self.canvas.close, "escape": self.canvas.close}
         action = actions.get(key)
         if action is None:
             return
+        if key != "s":
+            self._restart()
         try:
             action()
         except VkvolError as exc:
@@ -217,6 +274,7 @@ class Viewer:
         pw, ph = self.canvas.get_physical_size()
         if (pw, ph) != tuple(self.state.settings.size) and pw > 0 and ph > 0:
             self.state.change(size=(int(pw), int(ph)))
+            self._restart()
             self.canvas.request_draw()
 
     def _snapshot_key(self) -> None:
@@ -248,7 +306,13 @@ class Viewer:
         w, h = settings.size
         s = self.interaction_scale
         step = min(settings.step * self.interaction_step, STEP_RANGE[1])
-        return settings.replace(size=(max(1, -(-w // s)), max(1, -(-h // s))), step=step)
+        extra = {"spp": min(self.interaction_spp, settings.spp)} if _progressive(settings) else {}
+        if _sweeps_every_view(settings):
+            # a light that turns with the camera has its light volume swept again at every view:
+            # while interacting, sweep it at quarter resolution (about 1/4 of the frame, against
+            # 9/10 at full); a world-fixed light's volume is swept once and kept, so it stays full
+            extra["shadow_resolution"] = max(("quarter", settings.shadow_resolution), key=SHADOW_RESOLUTIONS.get)
+        return settings.replace(size=(max(1, -(-w // s)), max(1, -(-h // s))), step=step, **extra)
 
     def render(self, quality: str = "full"):
         """Render the current view (``"full"`` or ``"interaction"`` quality) and return the
@@ -261,7 +325,13 @@ class Viewer:
         try:
             quality = "interaction" if self.interacting else "full"
             t0 = time.perf_counter()
-            result = self.render(quality)
+            if quality == "full" and _progressive(self.state.settings):
+                result = self._accumulate()
+            else:
+                self._restart()
+                result = self.render(quality)
+                if _progressive(self.state.settings):
+                    self._measured(result, float(result.metadata.get("vkvol:spp", 1)), time.perf_counter() - t0)
             from ..imageio import display_pixels
             rgb = display_pixels(result.rgba, background=result.background)
             bitmap = np.empty(rgb.shape[:2] + (4,), np.uint8)
@@ -271,6 +341,8 @@ class Viewer:
             self._count_frame(t0, result, quality)
             if quality == "interaction" and self._drag is None:
                 self._refine_later()
+            if self._accum is not None and not self._accum.finished:
+                self._accumulate_later()
         except BaseException as exc:  # rendercanvas logs and swallows draw errors: keep it for draw()
             self._error = exc
             raise
@@ -285,6 +357,15 @@ class Viewer:
         title = f"{self._title}  {self.state.args.mode}  {w}x{h} {quality}  {ms:.0f} ms"
         if fps:
             title += f"  {fps:.1f} fps"
+        if "vkvol:spp" in result.metadata:
+            spp = int(result.metadata["vkvol:spp"])
+            target = self._accum.spp if quality == "full" and self._accum is not None else spp
+            self.stats.update(spp=spp, spp_target=target,
+                              samples_per_s=self._accum.samples_per_s if quality == "full" and self._accum else None)
+            title += f"  {spp}/{target} spp"
+        else:
+            for k in ("spp", "spp_target", "samples_per_s"):
+                self.stats.pop(k, None)
         self.stats["title"] = title
         try:
             self.canvas.set_title(title)
@@ -300,6 +381,64 @@ class Viewer:
         delay = max(self._wheel_until - time.perf_counter(), 0.0) + 1e-3
         if loop is not None:
             loop.call_later(delay, self._refine_if_idle)
+
+    # -- the path tracer's accumulation --------------------------------------------------------------
+
+    def _measured(self, result, samples: float, seconds: float) -> None:
+        h, w = result.rgba.shape[:2]
+        if samples > 0 and seconds > 0:
+            self._sample_cost = seconds / (samples * w * h)
+
+    def _batch_size(self, settings) -> int | None:
+        """Samples per batch for ``settings``: ``every`` if given, else ``batch_s`` over the
+        measured cost of a sample (None: no cost measured yet)."""
+        if self.every is not None:
+            return min(self.every, settings.spp)
+        if self._sample_cost is None:
+            return None
+        w, h = settings.size
+        return int(min(max(round(self.batch_s / (self._sample_cost * w * h)), 1), settings.spp))
+
+    def _accumulate(self):
+        """One idle draw in pathtrace mode: the next batch of the view's accumulation (started
+        anew when the camera or the settings changed), or its finished image again."""
+        settings, camera = self.state.settings, self._camera
+        accum = self._accum
+        if accum is not None and not accum.matches(camera, settings):
+            self._restart()
+            accum = None
+        if accum is None:
+            every = self._batch_size(settings)
+            # with no cost known yet, one sample measures it and the batch size is chosen after
+            accum = self._accum = _Accumulation(self.renderer, self.state.volume, camera, settings,
+                                                every or 1, calibrating=every is None)
+        if accum.finished:
+            return accum.result
+        t0 = time.perf_counter()
+        try:
+            result = accum.step()
+        except BaseException:
+            self._restart()
+            raise
+        self._measured(result, accum.last_batch, time.perf_counter() - t0)
+        self.samples_traced += accum.last_batch
+        if accum.calibrating and not accum.finished:
+            every = self._batch_size(settings)
+            if every > 1:  # restart with batches of the right size (this image is still shown)
+                accum.close()
+                self._accum = _Accumulation(self.renderer, self.state.volume, camera, settings, every)
+        return result
+
+    def _accumulate_later(self) -> None:
+        """Ask for the next batch's draw once this frame is presented (events first)."""
+        group = getattr(self.canvas, "_rc_canvas_group", None)
+        loop = group.get_loop() if group is not None else None
+        if loop is not None:
+            loop.call_later(0.0, self._accumulate_if_idle)
+
+    def _accumulate_if_idle(self) -> None:
+        if self._accum is not None and not self._accum.finished and not self.interacting:
+            self.canvas.request_draw()
 
     def _refine_if_idle(self) -> None:
         if self._last is not None and self._last[1] == "interaction" and not self.interacting:
@@ -381,6 +520,7 @@ class Viewer:
         if not isinstance(camera, Camera):
             raise VkvolError(f"camera must be a vkvol Camera, got {type(camera).__name__}")
         self._camera, self._orbit = camera, None
+        self._restart()
         self.canvas.request_draw()
 
     @property
@@ -395,8 +535,8 @@ class Viewer:
         scratch = default_args()
         apply_options(scratch, options)  # checks each value by the schema
         self.state.change(**{k: getattr(scratch, k) for k in options})
-        if "iso" in options:
-            self.state.iso_given = self.state.args.iso
+        self.state.remember(options)
+        self._restart()
         self.canvas.request_draw()
 
     def switch(self, key: str, choice) -> None:
@@ -404,11 +544,13 @@ class Viewer:
         (see :data:`vkvol.viewer.state.LIGHTINGS`) or ``env`` (None or a built-in); a mode that
         takes no iso values sets them aside until one that does comes back."""
         self.state.switch(key, choice)
+        self._restart()
         self.canvas.request_draw()
 
     def reset(self) -> None:
         """Back to the initial camera."""
         self._camera, self._orbit = self._home, None
+        self._restart()
         self.canvas.request_draw()
 
     @property
@@ -453,6 +595,8 @@ class Viewer:
         loop.run()
 
     def close(self) -> None:
+        if getattr(self, "_accum", None) is not None:
+            self._restart()  # its images go back to the renderer before the renderer closes
         canvas = getattr(self, "canvas", None)
         if canvas is not None:
             try:
@@ -468,3 +612,49 @@ class Viewer:
 
     def __exit__(self, *exc):
         self.close()
+
+
+class _Accumulation:
+    """One view's path-traced samples, added batch by batch while the input is idle.
+
+    Wraps :meth:`vkvol.Renderer.render_progressive` for one camera and settings; :meth:`close`
+    gives its images back to the renderer.
+    """
+
+    def __init__(self, renderer, volume, camera, settings, every: int, calibrating: bool = False):
+        self.camera, self.settings, self.every = camera, settings, int(every)
+        self.spp = settings.spp
+        self.calibrating = calibrating  # a first batch of one sample, to measure its cost
+        self._steps = renderer.render_progressive(volume, camera, settings, every=self.every)
+        self.result = None
+        self.done = 0
+        self.last_batch = 0
+        self.seconds = 0.0  # wall time of the batches so far
+
+    def matches(self, camera, settings) -> bool:
+        # identity: every change of the view makes a new camera or settings object
+        return camera is self.camera and settings is self.settings
+
+    @property
+    def finished(self) -> bool:
+        return self.done >= self.spp
+
+    @property
+    def samples_per_s(self) -> float | None:
+        """Samples per pixel per second over the batches so far."""
+        return self.done / self.seconds if self.seconds > 0 else None
+
+    def step(self):
+        t0 = time.perf_counter()
+        result = next(self._steps)
+        self.seconds += time.perf_counter() - t0
+        done = int(result.metadata["vkvol:spp"])
+        self.last_batch, self.done, self.result = done - self.done, done, result
+        if self.finished:
+            self.close()
+        return result
+
+    def close(self) -> None:
+        steps, self._steps = self._steps, None
+        if steps is not None:
+            steps.close()

@@ -6,14 +6,16 @@ from ..envmap import BUILTINS
 from ..errors import VkvolError
 from ..modes import GRADIENTS, RENDER_MODES
 from ..presets import PRESETS
+from .state import SHADOW_CYCLE
 
 NO_ENV = "none"
 
 
 def viewer_widget(viewer):
     """A VBox: dropdowns (TF preset, mode, gradient, environment), the window range slider and
-    a snapshot button, the canvas, and a status line (frame size, quality, time and rate, or why
-    the last choice was not applied)."""
+    a snapshot button, a shadows dropdown and an ambient-occlusion checkbox, the canvas, and a
+    status line (frame size, quality, time and rate, samples, or why the last choice was not
+    applied)."""
     try:
         import ipywidgets as w
     except ImportError:
@@ -36,7 +38,7 @@ def viewer_widget(viewer):
     tf = control(w.Dropdown(options=tf_names if current_tf else [("(scene's)", None)] + tf_names,
                             value=current_tf, description="TF"),
                  lambda name: name is not None and viewer.switch("tf", name))
-    modes = [m for m, info in RENDER_MODES.items() if (not info.needs_iso or state.iso_given) and not info.progressive]
+    modes = [m for m, info in RENDER_MODES.items() if not info.needs_iso or state.iso_given]
     mode = control(w.Dropdown(options=modes, value=args.mode, description="mode"),
                    lambda m: viewer.switch("mode", m))
     gradient = control(w.Dropdown(options=list(GRADIENTS), value=args.gradient, description="gradient"),
@@ -44,6 +46,10 @@ def viewer_widget(viewer):
     envs = [NO_ENV, *BUILTINS] + ([args.env] if args.env and args.env not in BUILTINS else [])
     env = control(w.Dropdown(options=envs, value=args.env or NO_ENV, description="environment"),
                   lambda e: viewer.switch("env", None if e == NO_ENV else e))
+    shadows = control(w.Dropdown(options=list(SHADOW_CYCLE), value=args.shadows, description="shadows"),
+                      lambda m: viewer.switch("shadows", m))
+    ao = control(w.Checkbox(value=bool(args.ao), description="ambient occlusion", indent=False),
+                 lambda on: viewer.switch("ao", bool(on)))
     lo, hi = (float(v) for v in state.volume.value_range)
     win = state.settings.classification.window((lo, hi))
     lo, hi = min(lo, win[0]), max(hi, win[1])
@@ -64,5 +70,6 @@ def viewer_widget(viewer):
     def on_frame(stats):
         status.value = stats.get("title", "")
     viewer.on_frame.append(on_frame)
-    rows = [w.HBox([tf, mode]), w.HBox([gradient, env]), w.HBox([window, snapshot]), viewer.canvas, status]
+    rows = [w.HBox([tf, mode]), w.HBox([gradient, env]), w.HBox([window, snapshot]), w.HBox([shadows, ao]),
+            viewer.canvas, status]
     return w.VBox(rows)

@@ -13,7 +13,7 @@ import copy
 
 from .. import commands, schema
 from ..errors import VkvolError
-from ..modes import GRADIENTS, INTERACTIVE_MODES, RENDER_MODES
+from ..modes import GRADIENTS, RENDER_MODES
 from ..presets import PRESETS
 from ..scene import Camera
 from ..scenefile import to_json, to_toml
@@ -30,6 +30,11 @@ LIGHTINGS = (
 )
 #: Environments the ``e`` key steps through (None: none).
 ENVIRONMENTS = (None, "sky", "studio", "white")
+#: Shadow methods the ``h`` key steps through: cheap to exact.
+SHADOW_CYCLE = ("none", "volume", "rays")
+#: Keys that only shaded (compositing) modes take, with the value a projection or the path
+#: tracer gets instead; the scene's own values are kept aside and come back with dvr or iso.
+SHADED_KEYS = {"shadows": "none", "ao": False, "scattering_blend": None, "phase": None}
 
 
 def default_args():
@@ -91,6 +96,7 @@ class ViewState:
             self.volume = commands.load_volume(args)
         self.args = args
         self.iso_given = args.iso  # kept while a mode that takes no iso values is shown
+        self.shaded_given = {k: getattr(args, k) for k in SHADED_KEYS}  # kept likewise
         self.settings = self.build(args)
         self.camera = commands.make_camera(args, self.volume)
 
@@ -129,16 +135,33 @@ class ViewState:
             return str(choice)
         raise VkvolError(f"no {key} works with this scene")
 
+    def remember(self, keys) -> None:
+        """Take the current values of ``keys`` as the scene's own (after the user set them), so
+        that a mode switch sets them aside and brings them back."""
+        if "iso" in keys:
+            self.iso_given = self.args.iso
+        for k in SHADED_KEYS:
+            if k in keys:
+                self.shaded_given[k] = getattr(self.args, k)
+
     def switch(self, key: str, choice) -> None:
         """Show ``choice`` for ``key`` (``mode``, ``gradient``, ``tf``, ``lighting``, ``env``), as
         the keys and controls do (a mode without iso values drops them, a TF preset replaces a
         colour map); VkvolError if the scene does not take it."""
-        self.change(**self._keys_for(key, choice))
+        keys = self._keys_for(key, choice)
+        self.change(**keys)
+        if key != "mode":
+            self.remember(keys)
 
     def _keys_for(self, key: str, choice) -> dict:
         if key == "mode":
-            takes_iso = RENDER_MODES[choice].takes_iso
-            return {"mode": choice, "iso": self.iso_given if takes_iso else None}
+            info = RENDER_MODES[choice]
+            keys = {"mode": choice, "iso": self.iso_given if info.takes_iso else None}
+            for k, off in SHADED_KEYS.items():
+                # the path tracer takes a phase function (its medium's), not the rest
+                takes = info.composites or (k == "phase" and choice == "pathtrace")
+                keys[k] = self.shaded_given[k] if takes else off
+            return keys
         if key == "tf":
             return {"tf": choice, "cmap": None}
         if key == "lighting":
@@ -149,8 +172,7 @@ class ViewState:
 
     # the switches the keys and controls use
     def next_mode(self) -> str:
-        # the path tracer's accumulation over idle frames is not in the viewer yet
-        return self.cycle("mode", INTERACTIVE_MODES, self.args.mode)
+        return self.cycle("mode", RENDER_MODES, self.args.mode)
 
     def next_gradient(self) -> str:
         return self.cycle("gradient", GRADIENTS, self.args.gradient)
@@ -165,6 +187,20 @@ class ViewState:
 
     def next_env(self) -> str:
         return self.cycle("env", ENVIRONMENTS, self.args.env)
+
+    def next_shadows(self) -> str:
+        """Shadows none -> volume -> rays -> none; VkvolError (the settings' words) when the
+        scene takes none of them (a projection, the path tracer, a 2D TF)."""
+        choices = list(SHADOW_CYCLE)
+        current = self.args.shadows if self.args.shadows in choices else "none"
+        choice = choices[(choices.index(current) + 1) % len(choices)]
+        self.switch("shadows", choice)
+        return choice
+
+    def toggle_ao(self) -> bool:
+        """Ambient occlusion on/off; VkvolError when the scene cannot take it."""
+        self.switch("ao", not self.args.ao)
+        return bool(self.args.ao)
 
     # scene text
     def scene(self, camera: Camera, size) -> dict:
