@@ -479,3 +479,20 @@ def test_a_world_fixed_lights_volume_is_swept_once_for_a_drag(renderer):
         frame = v.draw()
         assert renderer.light_volume_sweeps == sweeps
         assert np.abs(frame - renderer.render(v.state.volume, v.camera, v.settings).rgba).max() <= 1e-6
+
+
+def test_snapshot_of_a_finished_accumulation_renders_nothing_again(renderer, tmp_path, monkeypatch):
+    """Once the path tracer has reached spp, viewer.snapshot writes the accumulated image (it is
+    Renderer.render's) without tracing the samples again."""
+    with _pathtracer(renderer, spp=4, every=2) as v:
+        v.draw()
+        frame = v.draw()
+        assert v.stats["spp"] == 4
+        expect = renderer.render(v.state.volume, v.camera, v.settings).rgba
+
+        def no_render(*args, **kwargs):
+            raise AssertionError("rendered again")
+        monkeypatch.setattr(renderer, "render", no_render)
+        snap = tmp_path / "snap.exr"
+        v.snapshot(snap)
+        assert np.abs(read_image(snap) - expect).max() <= 1e-6 and np.array_equal(frame, v.render("full").rgba)

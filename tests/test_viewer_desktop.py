@@ -1,6 +1,7 @@
 """`vkvol view` in a real desktop window under Xvfb: the window shows what `vkvol render` makes
 of the same flags (screenshot pixels against the render's display codes), a key press
-switches the render mode and the picture follows, q closes it with exit status 0.
+switches the render mode and the picture follows, the path tracer accumulates on the window's
+event loop, q closes it with exit status 0.
 
 Needs Debian's xvfb and xdotool, and the glfw and mss Python packages (tools/setup.sh installs
 them); each one absent skips the test with a line naming it.
@@ -148,6 +149,27 @@ def test_vkvol_view_window_shows_the_volume_and_keys_switch_mode(display, tmp_pa
         assert np.abs(zoomed - turned).max() > 30
         assert wait_for_picture(display, wid, zoomed) <= 2
 
+        xdotool(display, "key", "--window", wid, "q")
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 0, err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
+def test_vkvol_view_path_traces_to_the_render_by_itself(display, tmp_path):
+    """`vkvol view --mode pathtrace --spp 6`: with no input the window's event loop draws batch
+    after batch until the title says 6/6 spp, and the window then shows `vkvol render` of the
+    same flags (the same samples)."""
+    flags = ["--mode", "pathtrace", "--spp", "6"]
+    proc = subprocess.Popen([sys.executable, "-m", "vkvol.cli", "view", *SCENE, *flags, "--canvas", "glfw"],
+                            env=display, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        wid, _ = wait_for_title(display, proc, "pathtrace", "full", "6/6")
+        traced = expected(tmp_path, *flags)
+        assert traced.max() > 50  # the lit medium is in the picture
+        assert wait_for_picture(display, wid, traced) <= 2
         xdotool(display, "key", "--window", wid, "q")
         out, err = proc.communicate(timeout=60)
         assert proc.returncode == 0, err

@@ -319,6 +319,10 @@ class Viewer:
         :class:`~vkvol.RenderResult`, without presenting it."""
         if quality not in ("full", "interaction"):
             raise VkvolError(f"quality must be full or interaction, got {quality!r}")
+        accum = self._accum
+        if (quality == "full" and accum is not None and accum.finished
+                and accum.matches(self._camera, self.state.settings)):
+            return accum.result  # the path tracer's finished accumulation: render()'s image
         return self.renderer.render(self.state.volume, self._camera, self._frame_settings(quality))
 
     def _draw_frame(self) -> None:
