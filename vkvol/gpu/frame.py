@@ -113,31 +113,38 @@ def run_to_image(submitter: Submitter, pipeline, dset: DescriptorSet, groups, ta
         _buffers_to_host(cmd, buffers)
 
 
+def _record_layers(cmd, pipeline, dset: DescriptorSet, groups, first: int, count: int,
+                   timestamps: Timestamps | None) -> None:
+    """Dispatch layers ``first .. first + count - 1`` of ``groups`` (x, y) workgroups in order,
+    layer k as workgroup z = k (vkCmdDispatchBase: the shader knows its layer without a
+    parameter per dispatch; the program made with ``dispatch_base=True``), each after the
+    previous layer's shader writes, between timestamps 0 and 1 when a pool is given."""
+    gx, gy = (int(g) for g in groups[:2])
+    dset.bind(cmd)
+    vk.vkCmdBindPipeline(cmd, vk.VK_PIPELINE_BIND_POINT_COMPUTE, pipeline)
+    if timestamps is not None:
+        timestamps.write(cmd, 0)
+    for k in range(int(first), int(first) + int(count)):
+        if k > first:
+            # layer k - 1's writes -> layer k's reads (and writes) of them
+            memory_barrier(cmd, vk.VK_ACCESS_SHADER_WRITE_BIT,
+                           vk.VK_ACCESS_SHADER_READ_BIT | vk.VK_ACCESS_SHADER_WRITE_BIT, _COMPUTE, _COMPUTE)
+        vk.vkCmdDispatchBase(cmd, 0, 0, k, gx, gy, 1)
+    if timestamps is not None:
+        timestamps.write(cmd, 1)
+
+
 def run_sweep(submitter: Submitter, pipeline, dset: DescriptorSet, plane_groups, slices: int, target: Image,
               timestamps: Timestamps | None = None) -> None:
-    """Dispatch ``slices`` layers of ``plane_groups`` (x, y) workgroups in order, each after the
-    previous layer's writes to ``target`` (a storage image the pass reads and writes), and leave
-    ``target`` ready for sampling. Layer s runs as workgroup z = s (vkCmdDispatchBase), so the
-    shader knows its slice without a parameter per dispatch; the program must be made with
-    ``dispatch_base=True``."""
-    gx, gy = (int(g) for g in plane_groups[:2])
+    """Dispatch ``slices`` layers of ``plane_groups`` (x, y) workgroups in order (see
+    _record_layers), each after the previous layer's writes to ``target`` (a storage image the
+    pass reads and writes), and leave ``target`` ready for sampling."""
     with submitter.record() as cmd:
         if timestamps is not None:
             timestamps.reset(cmd)
         target.transition(cmd, _GENERAL, 0, vk.VK_ACCESS_SHADER_WRITE_BIT,
                           vk.VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, _COMPUTE)
-        dset.bind(cmd)
-        vk.vkCmdBindPipeline(cmd, vk.VK_PIPELINE_BIND_POINT_COMPUTE, pipeline)
-        if timestamps is not None:
-            timestamps.write(cmd, 0)
-        for s in range(int(slices)):
-            if s:
-                # slice s - 1's writes -> slice s's reads of them
-                memory_barrier(cmd, vk.VK_ACCESS_SHADER_WRITE_BIT,
-                               vk.VK_ACCESS_SHADER_READ_BIT | vk.VK_ACCESS_SHADER_WRITE_BIT, _COMPUTE, _COMPUTE)
-            vk.vkCmdDispatchBase(cmd, 0, 0, s, gx, gy, 1)
-        if timestamps is not None:
-            timestamps.write(cmd, 1)
+        _record_layers(cmd, pipeline, dset, plane_groups, 0, slices, timestamps)
         # the sweep's writes -> later passes' sampled reads
         target.transition(cmd, vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, vk.VK_ACCESS_SHADER_WRITE_BIT,
                           vk.VK_ACCESS_SHADER_READ_BIT, _COMPUTE, _COMPUTE)
@@ -147,11 +154,9 @@ def run_accumulate(submitter: Submitter, pipeline, dset: DescriptorSet, groups, 
                    image: Image, readback: Buffer, clear: bool, timestamps: Timestamps | None = None,
                    updates: list[tuple[Buffer, bytes]] = ()) -> None:
     """Dispatch samples ``first .. first + count - 1`` of a pass that adds into ``image`` (a
-    storage image), each as workgroup z = its index (vkCmdDispatchBase; the program made with
-    ``dispatch_base=True``) after the previous one's writes; then copy ``image`` into
+    storage image), each a layer of workgroups (see _record_layers); then copy ``image`` into
     ``readback``. ``clear`` zeroes the image first; otherwise it keeps what the previous call
     left, so that samples can be added and read in batches."""
-    gx, gy = (int(g) for g in groups[:2])
     with submitter.record() as cmd:
         if timestamps is not None:
             timestamps.reset(cmd)
@@ -168,18 +173,7 @@ def run_accumulate(submitter: Submitter, pipeline, dset: DescriptorSet, groups, 
         # clear or previous copy -> the samples' reads and writes; the contents are kept
         image.transition(cmd, _GENERAL, src_access, vk.VK_ACCESS_SHADER_READ_BIT | vk.VK_ACCESS_SHADER_WRITE_BIT,
                          _TRANSFER, _COMPUTE)
-        dset.bind(cmd)
-        vk.vkCmdBindPipeline(cmd, vk.VK_PIPELINE_BIND_POINT_COMPUTE, pipeline)
-        if timestamps is not None:
-            timestamps.write(cmd, 0)
-        for k in range(int(first), int(first) + int(count)):
-            if k > first:
-                # sample k - 1's writes -> sample k's read-modify-write of the same pixels
-                memory_barrier(cmd, vk.VK_ACCESS_SHADER_WRITE_BIT,
-                               vk.VK_ACCESS_SHADER_READ_BIT | vk.VK_ACCESS_SHADER_WRITE_BIT, _COMPUTE, _COMPUTE)
-            vk.vkCmdDispatchBase(cmd, 0, 0, k, gx, gy, 1)
-        if timestamps is not None:
-            timestamps.write(cmd, 1)
+        _record_layers(cmd, pipeline, dset, groups, first, count, timestamps)
         # shader writes -> the copy out
         image.transition(cmd, vk.VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, vk.VK_ACCESS_SHADER_WRITE_BIT,
                          vk.VK_ACCESS_TRANSFER_READ_BIT, _COMPUTE, _TRANSFER)
