@@ -399,25 +399,11 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
         validation_on = bool(r.ctx.validation)
         probes = _run_probes(r, bar, probe_params)
         for spec in scenes:
-            bar.set_postfix_str(f"{spec.name} reference")
-            volume, kwargs = _scene_setup(spec, volume_size)
-            ref_step = step / REFERENCE_STEP_DIVISOR
-            ref = r.render(volume, size=size, step=ref_step, gradient=REFERENCE_GRADIENT,
-                           aov=volume.analytic is not None, **kwargs)
-            bar.update()
-            fmt = Upload.choose(volume.data, r.precision).fmt
-            scene_info[spec.name] = _scene_info(spec, volume, kwargs, fmt, ref, ref_step)
+            scene_info[spec.name], rows, images = _bench_scene(r, bar, spec, modes, volume_size, size, step,
+                                                               repeat, probes, march_repeat)
+            results.extend(rows)
             if keep_frames:
-                frames[spec.name] = {"reference": ref.rgba}
-            for mode in modes:
-                bar.set_postfix_str(f"{spec.name} {mode}")
-                row, rgba = _bench_mode(r, volume, kwargs, mode, size, step, repeat, ref.rgba, probes, fmt,
-                                        march_repeat)
-                results.append({"scene": spec.name, **row})
-                if keep_frames:
-                    frames[spec.name][mode] = rgba
-                bar.update()
-            r.release(volume)
+                frames[spec.name] = images
         device = {"name": r.ctx.device_name, "driver_version": str(r.ctx.driver_version),
                   "driver": r.ctx.driver_info,
                   "api_version": str(r.ctx.api_version)}
@@ -433,6 +419,29 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
     report = _report(device, settings, probes, scene_info, results)
     report["env_irradiance"] = json_safe(env_irradiance_times(env_sizes)) if env_sizes else None
     return report, frames
+
+
+def _bench_scene(r, bar, spec: SceneSpec, modes, volume_size: int, size, step: float, repeat: int, probes: dict,
+                 march_repeat: int):
+    """One scene of :func:`run_benchmark`: its reference, then every mode against it. Returns the
+    scene's info, its result rows and its images by name ("reference" and each mode)."""
+    bar.set_postfix_str(f"{spec.name} reference")
+    volume, kwargs = _scene_setup(spec, volume_size)
+    ref_step = step / REFERENCE_STEP_DIVISOR
+    ref = r.render(volume, size=size, step=ref_step, gradient=REFERENCE_GRADIENT,
+                   aov=volume.analytic is not None, **kwargs)
+    bar.update()
+    fmt = Upload.choose(volume.data, r.precision).fmt
+    info = _scene_info(spec, volume, kwargs, fmt, ref, ref_step)
+    rows, images = [], {"reference": ref.rgba}
+    for mode in modes:
+        bar.set_postfix_str(f"{spec.name} {mode}")
+        row, images[mode] = _bench_mode(r, volume, kwargs, mode, size, step, repeat, ref.rgba, probes, fmt,
+                                        march_repeat)
+        rows.append({"scene": spec.name, **row})
+        bar.update()
+    r.release(volume)
+    return info, rows, images
 
 
 def _report(device: dict, settings: dict, probes: dict, scene_info: dict, results: list) -> dict:
