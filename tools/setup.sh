@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # All set-up for vkvol on Debian 12, idempotent: the Debian packages it needs (when missing),
-# a virtualenv in .venv/ and vkvol installed into it (editable, with the test extras).
+# a virtualenv in .venv/ and vkvol installed into it (editable, with the test extras; they
+# include every peer the tests compare with, e.g. mitsuba for tests/test_mitsuba.py).
 # Used by the README's two commands and by .ci/run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
