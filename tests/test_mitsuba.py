@@ -7,7 +7,7 @@ directional irradiance E in both).
 - A smoke-like noise cloud and the Marschner-Lobb field, each lit by one directional light and
   seen through an orthographic camera: vkvol's image is within 2 % mean relative error of
   Mitsuba's (pixels above 5 % of the maximum). At the sample counts used, the noise of the two
-  runs alone accounts for about 1 % (measured: it falls as spp^-1/2), so 2 % leaves room for
+  runs alone accounts for about 1.0-1.4 % (measured: it falls as spp^-1/2), so 2 % leaves room for
   noise but not for a wrong convention: the same comparison with one bounce fewer or the phase
   function's sign flipped is far outside it (checked below, so the test can fail).
 - vkvol's RMSE against its own long run falls as spp^-1/2 over four sample counts.
