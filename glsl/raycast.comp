@@ -22,6 +22,8 @@ layout(constant_id = SPEC_TF2D) const bool TF2D = false;
 layout(constant_id = SPEC_EVENT_COUNT) const int EVENT_COUNT = 4;
 // The step is 2^-OPACITY_ROOTS voxels (0..3), or any other length (-1); see correct_opacity.
 layout(constant_id = SPEC_OPACITY_ROOTS) const int OPACITY_ROOTS = -1;
+// MIP of napari's attenuated values (march_project). CLIP_COUNT and CROP are clip.glsl's.
+layout(constant_id = SPEC_ATTENUATED_MIP) const bool ATTENUATED_MIP = false;
 
 layout(std140, set = SET_MAIN, binding = BINDING_PARAMS) readonly buffer ParamsBlock { RenderParams P; };
 layout(set = SET_MAIN, binding = BINDING_VOLUME) uniform sampler3D volume_tex;
@@ -65,6 +67,7 @@ uint n_shaded_fetch = 0u;
 #include "bricks.glsl"
 #include "shadows.glsl"
 #include "scattering.glsl"
+#include "clip.glsl"
 
 // Private copies of the parameter groups the loops read, made once per invocation by
 // load_params() at the top of main(): reading a storage buffer inside the loops costs lavapipe
@@ -77,6 +80,7 @@ LightingParams S;  // P.lighting, the first LIGHT_COUNT lights
 EnvParams E;       // P.env (ENV_LIGHTING only)
 ShadowParams Sh;   // P.shadow (SHADOWS or AO only)
 ScatterParams Sc;  // P.scatter
+ClipParams C;      // P.clip (CLIP_COUNT > 0 or CROP only)
 mat3 env_to_env;   // its rotation, world -> environment
 
 void load_params()
@@ -99,6 +103,7 @@ void load_params()
     }
     if (SHADOWS || AO_SAMPLES > 0) Sh = P.shadow;
     if (SCATTERING != SCATTER_SURFACE || AO_SAMPLES > 0) Sc = P.scatter;
+    if (CLIP_COUNT > 0 || CROP != CROP_NONE) C = P.clip;
 }
 
 // This shader's images bound to the includes' arguments.
@@ -130,6 +135,17 @@ vec3 normal_for_aov(vec3 p, vec4 s, vec3 g, bool have_g)
     return m > 0.0 ? -g / m : vec3(0.0);
 }
 
+// The AOVs of a surface at index point p with world unit normal n.
+void record_aov_at(vec3 p, vec3 n)
+{
+    aov_done = true;
+    aov_normal = n;
+    aov_position = index_to_world(p);
+    aov_depth = length(aov_position - P.camera.eye);
+    if (P.camera.orthographic != 0)  // distance from the image plane
+        aov_depth = dot(aov_position - P.camera.eye, P.camera.forward);
+}
+
 void record_aov(vec3 p, vec4 s, vec3 g, bool have_g)
 {
     if (!AOV || aov_done) return;
@@ -159,6 +175,7 @@ float transmittance(int i, vec3 p, vec3 l_world, bool surface)
         float t_max = Sh.reach;
         if ((POINT_LIGHTS & (1 << i)) != 0)
             t_max = min(t_max, length((S.lights[i].position - V.origin) / V.spacing - p));
+        if (CLIP_COUNT > 0 || CROP == CROP_BOX) t_max = min(t_max, kept_exit(C, p, l));
         return shadow_ray(volume_tex, tf_tex, V, P.iso, ISO_COUNT, RENDER_MODE == RENDER_DVR, Sh.step, Sh.bias, p, l, t_max);
     }
     return 1.0;
@@ -411,9 +428,9 @@ bool may_be_visible(float u)
 // lanes, taken or not, so classifying and shading inside the fetch loop would be paid on every
 // sample; here they are paid once per event. With SKIP the inner loop also jumps over bricks in
 // which no sample can contribute.
-vec4 march_composite(vec3 ro, vec3 rd, float t0, float t_end, float step, vec3 v)
+// acc: what the ray holds already (a cap, or an earlier interval of an inverted crop).
+vec4 march_composite(vec4 acc, vec3 ro, vec3 rd, float t0, float t_end, float step, vec3 v)
 {
-    vec4 acc = vec4(0.0);
     float ert = M.ert;
     BrickWalk walk = brick_walk(ro, rd, M.bricks, t0, step, t_end);
     uint iso_hits = 0u;
@@ -488,24 +505,80 @@ vec4 march_composite(vec3 ro, vec3 rd, float t0, float t_end, float step, vec3 v
 
 // MIP, MinIP and average: every sample counts, so nothing terminates early or is skipped.
 // (Skipping bricks that cannot beat the running maximum is exact, but measured slower on lavapipe
-// for MIP: see docs/performance.md.)
-vec4 march_project(vec3 ro, vec3 rd, float t0, float t_end, float step)
+// for MIP: see docs/performance.md.) Adds the samples of [t0, t_end] to a projection that may
+// span several intervals (an inverted crop): u_acc the running max / min / sum, n_ray its
+// samples, t_best where the max / min lies, sum the attenuated MIP's sum of clamped u.
+// Attenuated MIP is napari's: each u is scaled by exp(-K (sum - 1) / step), sum counting the
+// samples so far (this one included) clamped to the window, and the scaling is of the data
+// value, not of u: u' = (u + w) f - w with w = M.attenuation_origin (the u of data value 0).
+void march_project(vec3 ro, vec3 rd, float t0, float t_end, float step,
+                   inout float u_acc, inout uint n_ray, inout float t_best, inout float sum)
 {
-    float u_acc = RENDER_MODE == RENDER_MINIP ? 3.0e38 : (RENDER_MODE == RENDER_MIP ? -3.0e38 : 0.0);
-    uint n_ray = 0u;
     for (uint k = 0u; ; ++k) {
         float t = t0 + float(k) * step;
         if (t > t_end) break;
         float u = sample_at(ro + t * rd).w;
         n_samples += 1u;
         n_ray += 1u;
-        if (RENDER_MODE == RENDER_MIP) u_acc = max(u_acc, u);
-        else if (RENDER_MODE == RENDER_MINIP) u_acc = min(u_acc, u);
-        else u_acc += u;
+        if (RENDER_MODE == RENDER_MIP && ATTENUATED_MIP) {
+            sum += clamp(u, 0.0, 1.0);
+            float w = M.attenuation_origin;
+            u = (u + w) * exp(-M.attenuation * (sum - 1.0) / step) - w;
+        }
+        if (RENDER_MODE == RENDER_MIP) {
+            if (AOV && u > u_acc) t_best = t;
+            u_acc = max(u_acc, u);
+        } else if (RENDER_MODE == RENDER_MINIP) {
+            if (AOV && u < u_acc) t_best = t;
+            u_acc = min(u_acc, u);
+        } else {
+            u_acc += u;
+        }
     }
+}
+
+float projection_start()
+{
+    return RENDER_MODE == RENDER_MINIP ? 3.0e38 : (RENDER_MODE == RENDER_MIP ? -3.0e38 : 0.0);
+}
+
+// The projection's colour; MIP and MinIP record the depth and position of their sample (no
+// normal: a projection has no surface).
+vec4 projection_color(vec3 ro, vec3 rd, float u_acc, uint n_ray, float t_best)
+{
     if (n_ray == 0u) return vec4(0.0);
+    if (AOV && RENDER_MODE != RENDER_AVERAGE) record_aov_at(ro + t_best * rd, vec3(uintBitsToFloat(0x7fc00000u)));
     vec4 c = classify(tf_tex, RENDER_MODE == RENDER_AVERAGE ? u_acc / float(n_ray) : u_acc);
     return vec4(c.rgb * c.a, c.a);
+}
+
+// Capping (clip.glsl): where the kept interval starts on plane k (entry >= 0) in visible
+// material, the cut face is a surface: the sample there is shaded with the face's normal (out
+// of the kept side, -n) and composited with its classified opacity for one voxel length (a face
+// is as opaque as a voxel of its material, the step does not thin it), and it makes the AOVs.
+// With iso values the face takes the colour and opacity of the most opaque one whose surface
+// encloses it (u >= that value), or the TF's (DVR) where that is more opaque.
+vec4 cap_face(vec3 ro, vec3 rd, float t, int k, vec3 v)
+{
+    vec3 p = ro + t * rd;
+    vec4 s = sample_at(p);
+    vec4 c = vec4(0.0);
+    if (RENDER_MODE == RENDER_DVR && !TF2D) c = classify(tf_tex, s.w);
+    for (int i = ISO_COUNT - 1; i >= 0; --i)
+        if (s.w >= iso_value(i) && P.iso.color[i].a > c.a) c = P.iso.color[i];
+    if (c.a < ALPHA_EPS) return vec4(0.0);
+    vec3 n = clip_face_normal(C, V.spacing, k);
+    vec3 rgb = c.rgb;
+    if (LIGHTING || ENV_LIGHTING) {
+        n_shaded += 1u;
+        vec3 pw = index_to_world(p);
+        rgb = LIGHTING ? shade_lit(c.rgb, n, p, pw, v, true, 1.0) : vec3(0.0);
+        if (ENV_LIGHTING) rgb += env_light(env_irradiance, env_reflection, E, env_to_env, S, c.rgb, n, v);
+    }
+    if (AOV) record_aov_at(p, n);
+    vec4 acc = vec4(0.0);
+    composite(acc, rgb, c.a);
+    return acc;
 }
 
 void main()
@@ -536,19 +609,36 @@ void main()
     vec3 rd = normalize(rd_w / V.spacing);
     vec2 tb = intersect_box(ro, rd, vec3(0.0), vec3(V.dims - 1));
     tb.x = max(tb.x, 0.0);
+    // Clipping planes and the crop box cut the interval analytically (clip.glsl): what they
+    // remove is never sampled. span1 is empty but for an inverted crop.
+    int entry = -1;
+    if (CLIP_COUNT > 0) tb = clip_to_planes(C, ro, rd, tb, entry);
+    vec2 span0, span1;
+    crop_intervals(C, ro, rd, tb, span0, span1);
+    // A cap lies on the plane only where the crop keeps the ray's start.
+    if (CROP != CROP_NONE && span0.x != tb.x) entry = -1;
 
     vec4 acc = vec4(0.0);
-    bool hit_box = tb.x <= tb.y;
+    bool hit_box = span0.x <= span0.y || span1.x <= span1.y;
     if (hit_box) {
         float step = M.step;
         // Sample k stands for the segment [k, k + 1) * step; without jitter it sits at the segment's
         // middle, so a path of L voxels gets L / step samples and alpha 1 - (1 - a)^L.
         float jitter = P.image.jitter != 0 ? jitter01(uvec2(pix), uint(P.image.size.x), uint(P.image.seed)) : 0.5;
-        float t0 = tb.x + jitter * step;
-        if (RENDER_COMPOSITES(RENDER_MODE))
-            acc = march_composite(ro, rd, t0, tb.y, step, v);
-        else
-            acc = march_project(ro, rd, t0, tb.y, step);
+        if (RENDER_COMPOSITES(RENDER_MODE)) {
+            if (CLIP_COUNT > 0 && C.cap != 0 && entry >= 0 && span0.x <= span0.y)
+                acc = cap_face(ro, rd, span0.x, entry, v);
+            if (span0.x <= span0.y) acc = march_composite(acc, ro, rd, span0.x + jitter * step, span0.y, step, v);
+            if (CROP == CROP_INVERT && span1.x <= span1.y && acc.a < M.ert)
+                acc = march_composite(acc, ro, rd, span1.x + jitter * step, span1.y, step, v);
+        } else {
+            float u_acc = projection_start(), t_best = 0.0, sum = 0.0;
+            uint n_ray = 0u;
+            march_project(ro, rd, span0.x + jitter * step, span0.y, step, u_acc, n_ray, t_best, sum);
+            if (CROP == CROP_INVERT)
+                march_project(ro, rd, span1.x + jitter * step, span1.y, step, u_acc, n_ray, t_best, sum);
+            acc = projection_color(ro, rd, u_acc, n_ray, t_best);
+        }
     }
     if (ENV_LIGHTING && E.background != 0) {  // the environment behind the volume
         vec3 bg = textureLod(env_reflection, env_to_env * rd_w, 0.0).rgb * E.intensity;

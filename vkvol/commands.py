@@ -16,7 +16,7 @@ from .errors import VkvolError
 from .phantoms import NAMES as PHANTOM_NAMES
 from .phantoms import phantom
 from .renderer import Renderer, default_camera
-from .scene import Camera, Iso, Light, Shading
+from .scene import Camera, Iso, Light, Plane, Shading, parse_crop
 from .settings import Environment, RenderSettings
 from .volume import Volume
 
@@ -161,7 +161,10 @@ def render_settings(args, volume: Volume, aov: bool = False) -> RenderSettings:
                           shadow_reach=args.shadow_reach, shadow_step=args.shadow_step,
                           shadow_resolution=args.shadow_resolution, phase=args.phase,
                           scattering_blend=args.scattering_blend, ao=args.ao, ao_radius=args.ao_radius,
-                          ao_samples=args.ao_samples, spp=args.spp, bounces=args.bounces, albedo=args.albedo)
+                          ao_samples=args.ao_samples, spp=args.spp, bounces=args.bounces, albedo=args.albedo,
+                          clip=[Plane.parse(t) for t in args.clip or []], clip_cap=args.clip_cap,
+                          crop=parse_crop(args.crop) if args.crop else None, crop_world=args.crop_world,
+                          crop_invert=args.crop_invert, attenuation=args.attenuation)
 
 
 def _is_path(key: str, value: str) -> bool:

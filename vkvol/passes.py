@@ -305,6 +305,34 @@ def classify_tables(s: RenderSettings, facts: VolumeFacts, a: float):
     return table, tf_rows, table2d, alpha, grad_max, m_max
 
 
+def fill_clip(c, s: RenderSettings, facts: VolumeFacts) -> dict:
+    """ClipParams: the planes and the crop box in index space (q, with world = origin + spacing q),
+    and the CLIP_COUNT / CROP constants.
+
+    A world plane n.x + d >= 0 is (n * spacing).q + (n.origin + d) >= 0 in index space (a
+    normal is a covector), scaled there to a unit normal. An index crop x0:x1 keeps the voxels
+    x0 .. x1 - 1, whose cells span [x0 - 0.5, x1 - 0.5].
+    """
+    spacing = np.asarray(facts.spacing, np.float64)
+    origin = np.asarray(facts.origin, np.float64)
+    for k, plane in enumerate(s.clip):
+        n = np.asarray(plane.normal, np.float64)
+        ni, di = n * spacing, float(np.dot(n, origin) + plane.d)
+        m = float(np.linalg.norm(ni))
+        c["planes"][k] = (*(ni / m), di / m)
+    c["cap"] = 1 if s.clip_cap else 0
+    crop = layout.Crop.NONE
+    if s.crop is not None:
+        lo, hi = np.array(s.crop, np.float64).T  # per axis x, y, z
+        if s.crop_world:
+            lo, hi = (lo - origin) / spacing, (hi - origin) / spacing
+        else:
+            lo, hi = lo - 0.5, hi - 0.5
+        c["crop_lo"], c["crop_hi"] = lo, hi
+        crop = layout.Crop.INVERT if s.crop_invert else layout.Crop.BOX
+    return {layout.spec_id("CLIP_COUNT"): len(s.clip), layout.spec_id("CROP"): int(crop)}
+
+
 def _dispatch(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, workgroup, cpu_device: bool):
     """The pixel rectangle and workgroup counts of the ray-casting dispatch."""
     w, h = s.size
@@ -343,6 +371,8 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     iso_u = _fill_iso(p["iso"], s, table, lo, a)
     march = p["march"]
     march["step"], march["ert"] = s.step, s.ert
+    if s.attenuation is not None:
+        march["attenuation"], march["attenuation_origin"] = s.attenuation, lo * a
     march["event_lo"], march["event_hi"] = event_intervals(alpha, layout.MAX_EVENTS)
     if s.env is not None:
         _fill_env(p["env"], s.env)
@@ -375,6 +405,8 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     constants[layout.spec_id("SHADOW_RAYS")] = shadow_rays
     constants[layout.spec_id("SHADOW_VOLUMES")] = shadow_volumes
     constants.update(_fill_scatter(p["scatter"], s))
+    constants.update(fill_clip(p["clip"], s, facts))
+    constants[layout.spec_id("ATTENUATED_MIP")] = 1 if s.attenuation is not None else 0
     outputs = ("rgba",) + (("aov",) if s.aov else ()) + (("counters",) if s.count else ())
     passes.append(Pass("pathtrace" if tracing else "raycast", reads=tuple(sorted({r for q in passes for r in q.writes})),
                        writes=outputs, args={"groups": groups, "rect": rect, "spp": s.spp}))

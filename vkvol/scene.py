@@ -262,3 +262,60 @@ class Iso:
             if not np.isfinite(iso.value) or not (0 <= iso.opacity <= 1):
                 raise VkvolError(f"--iso {text!r}: values must be finite, opacity in [0, 1]")
         return out
+
+
+@dataclass(frozen=True, init=False)
+class Plane:
+    """A clipping plane in world space: the points p with ``dot(normal, p) + d >= 0`` are kept
+    (the side the normal points to).
+
+    ``Plane(normal, d)`` or ``Plane(normal=..., point=...)`` (a point on the plane); the normal
+    need not be a unit vector (the kept side does not depend on its length).
+    """
+
+    normal: tuple
+    d: float
+
+    def __init__(self, normal, d: float | None = None, *, point=None):
+        n = _vec3("clipping plane normal", normal)
+        if not any(n):
+            raise VkvolError("clipping plane normal must not be zero")
+        if point is not None and d is not None:
+            raise VkvolError("give a clipping plane either d or a point, not both")
+        if point is not None:
+            d = -float(np.dot(n, _vec3("clipping plane point", point)))
+        try:
+            d = float(0.0 if d is None else d)
+        except (TypeError, ValueError):
+            raise VkvolError(f"clipping plane d must be a number, got {d!r}") from None
+        if not np.isfinite(d):
+            raise VkvolError(f"clipping plane d must be finite, got {d}")
+        object.__setattr__(self, "normal", n)
+        object.__setattr__(self, "d", d)
+
+    @classmethod
+    def parse(cls, text: str) -> "Plane":
+        """``nx,ny,nz,d`` (the CLI's --clip and the scene key ``clip``)."""
+        try:
+            v = [float(x) for x in str(text).split(",")]
+        except ValueError:
+            v = []
+        if len(v) != 4:
+            raise VkvolError(f"clipping plane must be nx,ny,nz,d (four numbers), got {text!r}")
+        return cls(v[:3], v[3])
+
+    def text(self) -> str:
+        """The ``nx,ny,nz,d`` form :meth:`parse` reads."""
+        return ",".join(f"{x!r}" for x in (*self.normal, self.d))
+
+
+def parse_crop(text: str) -> tuple:
+    """``x0:x1,y0:y1,z0:z1`` as ((x0, x1), (y0, y1), (z0, z1)) floats, each lo < hi."""
+    parts = str(text).split(",")
+    try:
+        box = tuple(tuple(float(v) for v in p.split(":")) for p in parts)
+    except ValueError:
+        box = ()
+    if len(box) != 3 or any(len(r) != 2 for r in box):
+        raise VkvolError(f"crop box must be x0:x1,y0:y1,z0:z1, got {text!r}")
+    return box

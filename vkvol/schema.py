@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .modes import GRADIENT_OF, GRADIENTS, RENDER_MODES, SHADOW_RESOLUTIONS, SHADOWS, SPECULAR_MODELS
+from .layout import MAX_CLIP_PLANES
 from .settings import MAX_AO_SAMPLES, MAX_BOUNCES, MAX_IMAGE_SIDE, MAX_SPP, STEP_RANGE, Environment  # the library's limits, written once
 
 #: A field's kinds: a switch, one number or string, a fixed-length tuple of numbers
@@ -312,8 +313,22 @@ RENDER_FIELDS: tuple[Field, ...] = (
     Field("ert", "float", "early ray termination alpha, > 0 and <= 1 (default 0.99)",
           default=0.99, range=Range(0, 1, lo_open=True), group="classification"),
     Field("seed", "int", "jitter seed (default 0)", default=0, group="classification"),
+    Field("attenuation", "float", "--mode mip: napari's attenuated MIP with attenuation K >= 0 (each value "
+          "is scaled by exp(-K (sum - 1) / step), sum the clamped window values met so far)", metavar="K",
+          range=NON_NEGATIVE, group="classification"),
     Field("no_jitter", "bool", "no ray-start jitter: each ray's samples sit at the middle of each step "
           "segment (j = 0.5) instead of at a random offset per pixel", group="classification"),
+
+    # clipping
+    Field("clip", "strings", f"repeatable, up to {MAX_CLIP_PLANES}: a world clipping plane keeping the points p with "
+          "n.p + d >= 0 (the side the normal points to)", metavar="NX,NY,NZ,D", signed=True, group="clipping"),
+    Field("clip_cap", "bool", "shade the faces the clipping planes cut out of visible material with the plane's "
+          "normal (DVR, iso)", group="clipping"),
+    Field("crop", "str", "crop box: index ranges x0:x1,y0:y1,z0:z1 keep the voxels x0..x1-1 (as data[z0:z1, "
+          "y0:y1, x0:x1]); with --crop-world a box in world coordinates", metavar="X0:X1,Y0:Y1,Z0:Z1",
+          signed=True, group="clipping"),
+    Field("crop_world", "bool", "the --crop box is in world coordinates", group="clipping"),
+    Field("crop_invert", "bool", "keep everything but the --crop box", group="clipping"),
 
     # camera
     Field("azimuth", "float", "orbit azimuth in degrees (default 60)", metavar="DEG", group="camera"),

@@ -18,7 +18,7 @@ import numpy as np
 from . import layout, modes
 from .classification import Classification
 from .errors import VkvolError
-from .scene import Iso, Light, Shading
+from .scene import Iso, Light, Plane, Shading
 
 MAX_IMAGE_SIDE = 16384
 MAX_AO_SAMPLES = 32
@@ -151,6 +151,20 @@ class RenderSettings:
         single-scattering albedo (3 floats in [0, 1]; default the TF colour). The medium's
         extinction is ``-ln(1 - a)`` per voxel length for the TF's opacity ``a``; ``phase`` is
         its Henyey-Greenstein anisotropy (default 0).
+    clip : sequence of Plane
+        Up to ``layout.MAX_CLIP_PLANES`` world-space clipping planes; the points on the side each
+        normal points to are kept. Rays are cut to the kept interval before they are marched.
+    clip_cap : bool
+        Shade the cut face where a plane cuts visible material, with the plane's normal
+        (docs/clipping.md gives the rule); DVR and iso.
+    crop : ((x0, x1), (y0, y1), (z0, z1)), optional
+        A crop box. In index coordinates (the default) it keeps the voxels ``x0 .. x1 - 1`` (as
+        ``data[z0:z1, y0:y1, x0:x1]``), i.e. their cells ``[x0 - 0.5, x1 - 0.5]``; with
+        ``crop_world`` it is the world box ``[x0, x1] x [y0, y1] x [z0, z1]``.
+    crop_world, crop_invert : bool
+        The box is in world coordinates; keep everything but the box.
+    attenuation : float, optional
+        ``mode="mip"``: napari's attenuated MIP with attenuation K >= 0 (docs/clipping.md).
     """
 
     size: tuple = (256, 256)
@@ -182,6 +196,12 @@ class RenderSettings:
     spp: int = 64
     bounces: int = 8
     albedo: tuple | None = None
+    clip: tuple = ()
+    clip_cap: bool = False
+    crop: tuple | None = None
+    crop_world: bool = False
+    crop_invert: bool = False
+    attenuation: float | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__.__get__(self)  # frozen: normalize through the base setter
@@ -201,6 +221,7 @@ class RenderSettings:
             raise VkvolError(f"early ray termination alpha must be in (0, 1], got {self.ert}")
         set_("background", tuple(float(v) for v in self.background))
         self._check_shadows(set_)
+        self._check_clip(set_)
         self._check_types()
         self._check_combinations()
 
@@ -240,6 +261,39 @@ class RenderSettings:
                              f"got {self.ao_samples!r}")
         set_("ao_samples", int(self.ao_samples))
         self._check_path(set_)
+
+    def _check_clip(self, set_) -> None:
+        clip = tuple(self.clip) if not isinstance(self.clip, Plane) else (self.clip,)
+        if any(not isinstance(x, Plane) for x in clip):
+            raise VkvolError("clipping planes must be vkvol.Plane objects")
+        if len(clip) > layout.MAX_CLIP_PLANES:
+            raise VkvolError(f"at most {layout.MAX_CLIP_PLANES} clipping planes, got {len(clip)}")
+        set_("clip", clip)
+        for name in ("clip_cap", "crop_world", "crop_invert"):
+            set_(name, bool(getattr(self, name)))
+        if self.clip_cap and not clip:
+            raise VkvolError("capping needs at least one clipping plane")
+        if self.crop is not None:
+            try:
+                box = tuple((float(lo), float(hi)) for lo, hi in self.crop)
+            except (TypeError, ValueError):
+                raise VkvolError(f"crop box must be three (lo, hi) pairs, got {self.crop!r}") from None
+            if len(box) != 3 or not all(np.isfinite(v) for r in box for v in r):
+                raise VkvolError(f"crop box must be three (lo, hi) pairs of finite numbers, got {self.crop!r}")
+            if any(lo >= hi for lo, hi in box):
+                raise VkvolError(f"crop box must have lo < hi on every axis, got {self.crop!r}")
+            set_("crop", box)
+        elif self.crop_world or self.crop_invert:
+            raise VkvolError("crop world / crop invert need a crop box")
+        if self.attenuation is not None:
+            k = _finite(self.attenuation, "attenuation")
+            if k < 0:
+                raise VkvolError(f"attenuation must be >= 0, got {k}")
+            if self.mode != "mip":
+                raise VkvolError(f"attenuation works with render mode mip, not {self.mode}")
+            set_("attenuation", k)
+        if (clip or self.crop is not None) and self.mode == "pathtrace":
+            raise VkvolError("the path tracer does not clip or crop yet; drop the clipping planes and the crop box")
 
     def _check_path(self, set_) -> None:
         for name, hi in (("spp", MAX_SPP), ("bounces", MAX_BOUNCES)):

@@ -7,6 +7,7 @@
 #define MAX_ISO 8
 #define MAX_SHADOW_VOLUMES 4
 #define MAX_EVENTS 4
+#define MAX_CLIP_PLANES 6
 #define TF_WIDTH 256
 #define TF_ROWS 2
 #define TF2D_WIDTH 256
@@ -86,6 +87,9 @@
 #define SPEC_TF_OPACITY 20
 #define SPEC_SCATTERING 21
 #define SPEC_AO_SAMPLES 22
+#define SPEC_CLIP_COUNT 23
+#define SPEC_CROP 24
+#define SPEC_ATTENUATED_MIP 25
 
 #define RENDER_DVR 0
 #define RENDER_MIP 1
@@ -120,6 +124,10 @@
 #define COUNTER_SHADED 2
 #define COUNTER_FETCHES 3
 #define COUNTER_SHADED_FETCHES 4
+
+#define CROP_NONE 0
+#define CROP_BOX 1
+#define CROP_INVERT 2
 
 // One light in world space (the host resolves headlights and camera-space lights).
 struct Light {
@@ -168,6 +176,8 @@ struct MarchParams {
     ivec3 bricks;  // offset 32  // brick-grid counts x, y, z (empty-space skipping)
     float step;  // offset 44  // ray step in voxels
     float ert;  // offset 48  // early ray termination at this accumulated alpha
+    float attenuation;  // offset 52  // attenuated MIP (ATTENUATED_MIP): napari's attenuation K
+    float attenuation_origin;  // offset 56  // lo / (hi - lo) of the window: u + it is the data value over the window's width (napari attenuates the value, not u)
 };
 
 // Gradient estimation and what reads the gradient's magnitude.
@@ -237,6 +247,14 @@ struct PathParams {
     int bounces;  // offset 28  // scattering events after the first that a path may have
 };
 
+// Clipping planes and the crop box: every ray is cut to the kept interval(s) before it is marched.
+struct ClipParams {
+    vec4 planes[6];  // offset 0  // index space (n, d): the kept points p have dot(n, p) + d >= 0; n is a unit vector there
+    vec3 crop_lo;  // offset 96  // crop box (CROP), index space: its low corner
+    int cap;  // offset 108  // 1: where a ray enters the kept set through a plane inside visible material, that face is shaded with the plane's normal (clip.glsl)
+    vec3 crop_hi;  // offset 112  // its high corner
+};
+
 // Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
 struct RenderParams {
     CameraParams camera;  // offset 0
@@ -250,6 +268,7 @@ struct RenderParams {
     ShadowParams shadow;  // offset 976
     ScatterParams scatter;  // offset 1024
     PathParams path;  // offset 1040
+    ClipParams clip;  // offset 1072
 };
 
 // gradient_probe.comp: the gradient estimators at given points.
