@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vkvol import layout
+from vkvol import layout, reference
 from vkvol.skipping import decode_ordered, ordered_init
 
 gpu = pytest.importorskip("vkvol.gpu")
@@ -43,18 +43,6 @@ def _brick_params(dims_xyz) -> tuple[np.ndarray, tuple[int, int, int]]:
     params["dims"][:3] = dims_xyz
     params["grid"][:3] = grid
     return params, grid
-
-
-def _numpy_brick_ranges(data: np.ndarray) -> np.ndarray:
-    """brick_minmax.comp's contract: per brick b, min and max of voxels [b*B - 1, b*B + B + 1]
-    per axis, clamped to the volume; shape (grid z, grid y, grid x, 2)."""
-    b = layout.BRICK_SIZE
-    grid = [-(-n // b) for n in data.shape]
-    out = np.zeros((*grid, 2), np.float32)
-    for idx in np.ndindex(*grid):
-        sl = tuple(slice(max(i * b - 1, 0), min(i * b + b + 2, n)) for i, n in zip(idx, data.shape))
-        out[idx] = data[sl].min(), data[sl].max()
-    return out
 
 
 def _groups(grid):
@@ -147,7 +135,7 @@ def test_shader_reads_parameters_from_an_uploaded_device_buffer(ctx, submitter):
         out = gpu.run_once(submitter, program, {}, {
             "BM_PARAMS": (pbuf,), "BM_VOLUME": (image, sampler),
             "BM_OUT": ordered_init((grid[2], grid[1], grid[0]))}, _groups(grid), read=["BM_OUT"])
-        np.testing.assert_array_equal(decode_ordered(out["BM_OUT"]), _numpy_brick_ranges(data))
+        np.testing.assert_array_equal(decode_ordered(out["BM_OUT"]), reference.brick_ranges(data))
     finally:
         for r in (program, pbuf, sampler, image):
             r.destroy()
@@ -169,7 +157,7 @@ def test_updates_are_written_in_the_frames_own_command_buffer(ctx, submitter):
     try:
         pbuf.upload(submitter, empty)
         dset.update({"BM_PARAMS": (pbuf,), "BM_VOLUME": (image, sampler), "BM_OUT": (out,)})
-        want = _numpy_brick_ranges(data)
+        want = reference.brick_ranges(data)
 
         def frame(p) -> np.ndarray:
             out.write(ordered_init(want.shape[:-1]))
@@ -207,7 +195,7 @@ def test_run_once_matches_numpy_and_frees_its_temporaries(ctx, submitter, monkey
         got = gpu.run_once(submitter, program, {}, bindings, _groups(grid), read=["BM_OUT", "BM_PARAMS"],
                            timestamps=timestamps)
         assert got["BM_OUT"].dtype == np.uint32 and got["BM_OUT"].shape == shape
-        np.testing.assert_array_equal(decode_ordered(got["BM_OUT"]), _numpy_brick_ranges(data))
+        np.testing.assert_array_equal(decode_ordered(got["BM_OUT"]), reference.brick_ranges(data))
         assert got["BM_PARAMS"] == params.tobytes()
         t = timestamps.read_ns()
         assert t[1] >= t[0]

@@ -16,12 +16,12 @@ directional irradiance E in both).
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from tool_modules import load_tool
 
 ROOT = Path(__file__).resolve().parent.parent
 VOXELS = 40
@@ -32,14 +32,11 @@ MITSUBA_SPP = 16384
 
 @pytest.fixture(scope="module")
 def compare():
-    spec = importlib.util.spec_from_file_location("vkvol_mitsuba_compare", ROOT / "tools" / "mitsuba_compare.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
+    module = load_tool("mitsuba_compare")
     try:
-        spec.loader.exec_module(module)
         yield module
     finally:
-        sys.modules.pop(spec.name, None)
+        sys.modules.pop(module.__name__, None)
 
 
 @pytest.fixture(scope="module")

@@ -5,12 +5,12 @@ what happened."""
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from tool_modules import load_tool
 
 ROOT = Path(__file__).resolve().parent.parent
 SLAB_TEST = "tests/test_pinned.py::test_slab_alpha_counts_the_samples_at_any_step[0.1-0.3]"
@@ -18,14 +18,11 @@ SLAB_TEST = "tests/test_pinned.py::test_slab_alpha_counts_the_samples_at_any_ste
 
 @pytest.fixture(scope="module")
 def mutate():
-    spec = importlib.util.spec_from_file_location("vkvol_mutate_tool", ROOT / "tools" / "mutate.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
+    module = load_tool("mutate")
     try:
-        spec.loader.exec_module(module)
         yield module
     finally:
-        sys.modules.pop(spec.name, None)
+        sys.modules.pop(module.__name__, None)
 
 
 def test_every_mutation_text_occurs_once_in_glsl(mutate):

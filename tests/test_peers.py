@@ -14,27 +14,16 @@ fail, not skip, when the peers are missing. Small scene: 64^3 field, 64x64 image
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from tool_modules import load_tool
 
-TOOLS = Path(__file__).resolve().parent.parent / "tools"
 FIELD, IMAGE, FRAMES = 64, (64, 64), 2
 
 
-def _load_peers():
-    spec = importlib.util.spec_from_file_location("vkvol_tools_peers", TOOLS / "peers.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up while it runs
-    spec.loader.exec_module(module)
-    return module
-
-
-peers = _load_peers()
+peers = load_tool("peers")
 
 
 @pytest.fixture(scope="module")

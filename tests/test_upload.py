@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import vkvol
-from vkvol import layout, slabs, upload
+from vkvol import layout, reference, slabs, upload
 from vkvol.skipping import decode_ordered
 from vkvol.upload import Upload
 
@@ -78,17 +78,6 @@ def test_ordered_float_images_sort_like_the_floats_and_decode_exactly():
     np.testing.assert_array_equal(decode_ordered(bits).view(np.uint32), v.view(np.uint32))
 
 
-def _numpy_ranges(data: np.ndarray) -> np.ndarray:
-    """Per brick b and axis, min and max over voxels b*B - 1 .. b*B + B + 1 (clamped)."""
-    b = layout.BRICK_SIZE
-    grid = [-(-n // b) for n in data.shape]
-    out = np.zeros((*grid, 2), np.float32)
-    for idx in np.ndindex(*grid):
-        sl = tuple(slice(max(i * b - 1, 0), min(i * b + b + 2, n)) for i, n in zip(idx, data.shape))
-        out[idx] = data[sl].min(), data[sl].max()
-    return out
-
-
 @pytest.mark.parametrize("shape", [(9, 10, 17), (8, 16, 24), (3, 25, 2 * layout.BRICK_SIZE + 2)])
 def test_one_read_brick_pass_equals_the_apron_ranges(renderer, shape):
     """The brick pass reads each voxel once and merges each brick's apron from its neighbours'
@@ -100,7 +89,7 @@ def test_one_read_brick_pass_equals_the_apron_ranges(renderer, shape):
     vol = vkvol.Volume(data)
     gv = renderer.upload(vol)
     renderer.render(vol, size=(4, 4))
-    np.testing.assert_array_equal(gv.brick_ranges, _numpy_ranges(data))
+    np.testing.assert_array_equal(gv.brick_ranges, reference.brick_ranges(data))
     renderer.release(vol)
 
 

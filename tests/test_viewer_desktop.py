@@ -9,6 +9,7 @@ them); each one absent skips the test with a line naming it.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import subprocess
@@ -111,13 +112,32 @@ def expected(tmp_path, *flags) -> np.ndarray:
     return display_pixels(read_image(out)).astype(int)
 
 
+@contextlib.contextmanager
+def view_window(display, tmp_path, *flags):
+    """`vkvol view` of SCENE with ``flags`` in a glfw window; killed on the way out if it is
+    still running (a test that passes closes it with quit_window)."""
+    proc = subprocess.Popen([sys.executable, "-m", "vkvol.cli", "view", *SCENE, *flags, "--canvas", "glfw"],
+                            env=display, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
+def quit_window(display, wid, proc) -> None:
+    """q closes the window, and the command exits 0."""
+    xdotool(display, "key", "--window", wid, "q")
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+
+
 def test_vkvol_view_window_shows_the_volume_and_keys_switch_mode(display, tmp_path):
     """The window shows `vkvol render` of the same flags; m switches to MIP; a drag renders
     quarter-size frames, then the orbited view; a wheel notch zooms by 1.1 and refines when the
     wheel rests; q closes the window and the command exits 0."""
-    proc = subprocess.Popen([sys.executable, "-m", "vkvol.cli", "view", *SCENE, "--canvas", "glfw"],
-                            env=display, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-    try:
+    with view_window(display, tmp_path) as proc:
         wid, _ = wait_for_title(display, proc, "dvr", "full")
         dvr = expected(tmp_path)
         assert dvr.max() > 100  # the shaded sphere is in the picture, on black
@@ -148,14 +168,7 @@ def test_vkvol_view_window_shows_the_volume_and_keys_switch_mode(display, tmp_pa
         zoomed = expected(tmp_path, "--mode", "mip", "--camera-pos", ",".join(repr(float(v)) for v in pos))
         assert np.abs(zoomed - turned).max() > 30
         assert wait_for_picture(display, wid, zoomed) <= 2
-
-        xdotool(display, "key", "--window", wid, "q")
-        out, err = proc.communicate(timeout=60)
-        assert proc.returncode == 0, err
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+        quit_window(display, wid, proc)
 
 
 def test_vkvol_view_path_traces_to_the_render_by_itself(display, tmp_path):
@@ -163,20 +176,12 @@ def test_vkvol_view_path_traces_to_the_render_by_itself(display, tmp_path):
     after batch until the title says 6/6 spp, and the window then shows `vkvol render` of the
     same flags (the same samples)."""
     flags = ["--mode", "pathtrace", "--spp", "6"]
-    proc = subprocess.Popen([sys.executable, "-m", "vkvol.cli", "view", *SCENE, *flags, "--canvas", "glfw"],
-                            env=display, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-    try:
+    with view_window(display, tmp_path, *flags) as proc:
         wid, _ = wait_for_title(display, proc, "pathtrace", "full", "6/6")
         traced = expected(tmp_path, *flags)
         assert traced.max() > 50  # the lit medium is in the picture
         assert wait_for_picture(display, wid, traced) <= 2
-        xdotool(display, "key", "--window", wid, "q")
-        out, err = proc.communicate(timeout=60)
-        assert proc.returncode == 0, err
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+        quit_window(display, wid, proc)
 
 
 def test_vkvol_view_without_a_display_is_one_line(tmp_path):

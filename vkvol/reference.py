@@ -61,6 +61,19 @@ def trilinear(data: np.ndarray, p: np.ndarray) -> np.ndarray:
     return out
 
 
+def brick_ranges(data: np.ndarray, brick: int | None = None) -> np.ndarray:
+    """brick_minmax.comp's contract: per brick b, the min and max of voxels b*B - 1 .. b*B + B + 1
+    on each axis (clamped to the volume), shape (grid z, grid y, grid x, 2)."""
+    from .layout import BRICK_SIZE
+    b = BRICK_SIZE if brick is None else brick
+    grid = [-(-n // b) for n in data.shape]
+    out = np.zeros((*grid, 2), np.float32)
+    for idx in np.ndindex(*grid):
+        sl = tuple(slice(max(i * b - 1, 0), min(i * b + b + 2, n)) for i, n in zip(idx, data.shape))
+        out[idx] = data[sl].min(), data[sl].max()
+    return out
+
+
 def classify(table: np.ndarray, u: np.ndarray) -> np.ndarray:
     """RGBA from the TF table (rows at u = i / (n - 1)), linearly interpolated, u clamped."""
     n = table.shape[0]
