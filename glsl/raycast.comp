@@ -40,6 +40,8 @@ layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME0) uniform sampler3D light_
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME1) uniform sampler3D light_volume1;
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME2) uniform sampler3D light_volume2;
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME3) uniform sampler3D light_volume3;
+layout(set = SET_MAIN, binding = BINDING_LABEL_TABLE) uniform sampler2D label_table;
+layout(set = SET_MAIN, binding = BINDING_OVERLAY) uniform sampler3D overlay_tex;
 
 // Halvings of an iso crossing's bracket before its final linear interpolation (refine_crossing).
 const int ISO_BISECTIONS = 5;
@@ -68,6 +70,7 @@ uint n_shaded_fetch = 0u;
 #include "shadows.glsl"
 #include "scattering.glsl"
 #include "clip.glsl"
+#include "labels.glsl"
 
 // Private copies of the parameter groups the loops read, made once per invocation by
 // load_params() at the top of main(): reading a storage buffer inside the loops costs lavapipe
@@ -81,6 +84,7 @@ EnvParams E;       // P.env (ENV_LIGHTING only)
 ShadowParams Sh;   // P.shadow (SHADOWS or AO only)
 ScatterParams Sc;  // P.scatter
 ClipParams C;      // P.clip (CLIP_COUNT > 0 or CROP only)
+LabelParams L;     // P.labels (LABELS only)
 mat3 env_to_env;   // its rotation, world -> environment
 
 void load_params()
@@ -104,11 +108,13 @@ void load_params()
     if (SHADOWS || AO_SAMPLES > 0) Sh = P.shadow;
     if (SCATTERING != SCATTER_SURFACE || AO_SAMPLES > 0) Sc = P.scatter;
     if (CLIP_COUNT > 0 || CROP != CROP_NONE) C = P.clip;
+    if (LABELS != LABELS_NONE) L = P.labels;
 }
 
 // This shader's images bound to the includes' arguments.
 vec4 sample_at(vec3 p)
 {
+    if (NEAREST) return fetch_nearest(volume_tex, gradient_tex, V, p);
     return fetch_sample(volume_tex, gradient_tex, V, p);
 }
 
@@ -270,6 +276,29 @@ vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, i
     }
     n_shaded_fetch += n_fetch - fetch_before;
     return color;
+}
+
+// Label maps (labels.glsl): the colour and opacity of a sample from the label table (LABELS_VOLUME:
+// the volume's label; LABELS_OVERLAY: the overlay's label `lab` over the intensity sample's c), and
+// where it will be lit the normal of the smoothed visible-label mask in g (have_g), which shade()
+// then uses; with an overlay, the layer that makes most of the opacity gives the normal.
+vec4 classify_labels(vec4 c, vec3 p, vec4 s, float lab, inout vec3 g, inout bool have_g)
+{
+    bool lit = (LIGHTING || ENV_LIGHTING) && GRADIENT_MODE != GRADIENT_NONE;
+    if (LABELS == LABELS_VOLUME) {
+        c = label_color(label_table, L, s.w);
+        if (lit && c.a >= ALPHA_EPS) {
+            g = label_gradient(volume_tex, label_table, L, V, p);
+            have_g = true;
+        }
+        return c;
+    }
+    vec4 l = label_color(label_table, L, lab);
+    if (lit && L.overlay_opacity * l.a > c.a) {
+        g = label_gradient(overlay_tex, label_table, L, V, p);
+        have_g = true;
+    }
+    return overlay_over(c, l, L.overlay_opacity);
 }
 
 // Opacity of one voxel length corrected for the march's step: 1 - (1 - a)^step. The host sets
@@ -437,6 +466,7 @@ vec4 march_composite(vec4 acc, vec3 ro, vec3 rd, float t0, float t_end, float st
     vec4 live0, live1;
     if (ISO) live_iso(iso_hits, live0, live1);
     float u_prev = 0.0;
+    float lab = 0.0;  // the overlay's label at p (LABELS_OVERLAY)
     // t from an integer count, not a running sum, so sample positions carry no drift.
     for (uint k = 0u; ; ++k) {
         float t;
@@ -460,7 +490,9 @@ vec4 march_composite(vec4 acc, vec3 ro, vec3 rd, float t0, float t_end, float st
             }
             s = sample_at(p);
             n_samples += 1u;
-            bool visible = RENDER_MODE == RENDER_DVR && may_be_visible(s.w);
+            if (LABELS == LABELS_OVERLAY) lab = label_at(overlay_tex, L, V, p);
+            bool visible = RENDER_MODE == RENDER_DVR
+                           && (may_be_visible(s.w) || (LABELS == LABELS_OVERLAY && label_may_be_visible(L, lab)));
             bool crossing = ISO && k > 0u && crosses_iso(u_prev, s.w, live0, live1);
             if (visible || crossing) {
                 event = true;
@@ -489,8 +521,9 @@ vec4 march_composite(vec4 acc, vec3 ro, vec3 rd, float t0, float t_end, float st
                 n_shaded_fetch += n_fetch - fetch_before;
                 c = classify2d(tf2d_tex, G.tf2d_max, s.w, length(g));
             } else {
-                c = classify(tf_tex, s.w);
+                c = LABELS == LABELS_VOLUME ? vec4(0.0) : classify(tf_tex, s.w);
             }
+            if (LABELS != LABELS_NONE) c = classify_labels(c, p, s, lab, g, have_g);
             float a = c.a;
             if (a >= ALPHA_EPS) {
                 vec3 rgb = shade(c.rgb, a, p, s, v, g, have_g, false);

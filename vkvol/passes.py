@@ -369,6 +369,46 @@ def fill_clip(c, s: RenderSettings, facts: VolumeFacts) -> dict:
     return {layout.spec_id("CLIP_COUNT"): len(s.clip), layout.spec_id("CROP"): int(crop)}
 
 
+def fill_labels(lp, s: RenderSettings, facts: VolumeFacts):
+    """LabelParams for a label volume or an overlay (docs/labels.md); returns the label table image
+    and each label's table opacity, or (None, None) without labels.
+
+    The shader reads label k's straight RGBA at texel (k % LABEL_TABLE_WIDTH, k // width) and maps
+    a label texel t back to round(t * texel_scale + texel_offset), exact for the R16 texels of
+    8- and 16-bit data (upload.Upload).
+    """
+    from .errors import VkvolError
+    from .labels import check_label_range
+    source = s.label_source
+    if source == "none":
+        return None, None
+    if source == "overlay":
+        lf = VolumeFacts.of(s.overlay, Upload.choose(s.overlay.data, "auto", s.overlay.value_range))
+        if tuple(lf.dims) != tuple(facts.dims):
+            raise VkvolError(f"the overlay's grid {'x'.join(map(str, lf.dims))} differs from the volume's "
+                             f"{'x'.join(map(str, facts.dims))}: an overlay is sampled at the same voxel indices")
+        what = "the overlay"
+    else:
+        lf, what = facts, "the label volume"
+    _, top = check_label_range(lf.value_range, what)
+    image = s.label_table.image(top)
+    count = image.shape[0] * image.shape[1]
+    lp["texel_scale"], lp["texel_offset"] = lf.upload.scale, lf.upload.offset
+    lp["count"] = count
+    lp["overlay_opacity"] = s.overlay_opacity
+    return image, image.reshape(count, 4)[:, 3]
+
+
+def label_events(alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The label intervals outside which no label is visible: event_intervals over the labels as
+    TF rows (row k at u = k / (count - 1)), scaled back to label values."""
+    lo, hi = (x.astype(np.float64) for x in event_intervals(alpha, layout.MAX_EVENTS))
+    rows = len(alpha) - 1
+    lo = np.where(np.abs(lo) >= 1e38, lo, lo * rows)
+    hi = np.where(np.abs(hi) >= 1e38, hi, hi * rows)
+    return lo.astype(np.float32), hi.astype(np.float32)
+
+
 def _dispatch(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, workgroup, cpu_device: bool):
     """The pixel rectangle and workgroup counts of the ray-casting dispatch."""
     w, h = s.size
@@ -394,6 +434,8 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     s = settings
     rmode, g = modes.render_mode(s.mode), modes.gradient(s.gradient)
     lo, hi = s.classification.window(facts.value_range)
+    if s.label_source == "volume":
+        lo, hi = 0.0, 1.0  # u is the label value itself (labels.glsl rounds it)
     a = 1.0 / (hi - lo)  # u = (v - lo) * a
     table, tf_rows, table2d, alpha, grad_max, m_max = classify_tables(s, facts, a)
     p = layout.render_params()
@@ -410,9 +452,15 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     if s.attenuation is not None:
         march["attenuation"], march["attenuation_origin"] = s.attenuation, lo * a
     march["event_lo"], march["event_hi"] = event_intervals(alpha, layout.MAX_EVENTS)
+    label_image, label_alpha = fill_labels(p["labels"], s, facts)
+    if s.label_source == "volume":  # the events are of label values, and so are the bricks' rows
+        march["event_lo"], march["event_hi"] = label_events(label_alpha)
+    elif s.label_source == "overlay":
+        p["labels"]["event_lo"], p["labels"]["event_hi"] = label_events(label_alpha)
     if s.env is not None:
         _fill_env(p["env"], s.env)
-    skip = bool(s.skip_empty) and rmode.skips
+    # An overlay's labels may make any brick visible: its frames march without skipping.
+    skip = bool(s.skip_empty) and rmode.skips and s.label_source != "overlay"
     tracing = rmode.name == "pathtrace"
     if tracing:
         _fill_path(p["path"], s, table[:, 3])
@@ -427,10 +475,18 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
         vol = p["volume"]
         # precomputed modes sample the stored value, quantized: widen each brick's u range by it
         passes.append(Pass("brick_ranges", reads=("volume",), writes=("brick_ranges",)))
+        u_scale, u_offset, brick_alpha = float(vol["value_scale"]), float(vol["value_offset"]), alpha
+        if s.label_source == "volume":  # labels as rows: u = label / (count - 1)
+            rows = len(label_alpha) - 1
+            u_scale, u_offset, brick_alpha = u_scale / rows, u_offset / rows, label_alpha
         passes.append(Pass("bricks", reads=("brick_ranges", "tf"), writes=("bricks",), args={
-            "u_scale": float(vol["value_scale"]), "u_offset": float(vol["value_offset"]),
+            "u_scale": u_scale, "u_offset": u_offset,
             "margin": g.stored_quantum * abs(float(vol["stored_scale"])),
-            "alpha": alpha if rmode.name == "dvr" else None, "iso_u": iso_u}))
+            "alpha": brick_alpha if rmode.name == "dvr" else None, "iso_u": iso_u}))
+    if label_image is not None:
+        passes.append(Pass("labels", writes=("label_table",), args={"image": label_image}))
+    if s.label_source == "overlay":
+        passes.append(Pass("overlay", writes=("overlay",), args={"volume": s.overlay}))
     if s.env is not None:
         passes.append(Pass("env", writes=("env",), args={"env": s.env}))
     shadow_rays, shadow_volumes, light_passes = _fill_shadows(p, s, facts, camera, tf_rows)
@@ -443,6 +499,8 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     constants.update(_fill_scatter(p["scatter"], s))
     constants.update(fill_clip(p["clip"], s, facts))
     constants[layout.spec_id("ATTENUATED_MIP")] = 1 if s.attenuation is not None else 0
+    constants[layout.spec_id("LABELS")] = int(layout.LabelSource[s.label_source.upper()])
+    constants[layout.spec_id("NEAREST")] = 1 if s.sampling == "nearest" else 0
     outputs = ("rgba",) + (("aov",) if s.aov else ()) + (("counters",) if s.count else ())
     passes.append(Pass("pathtrace" if tracing else "raycast", reads=tuple(sorted({r for q in passes for r in q.writes})),
                        writes=outputs, args={"groups": groups, "rect": rect, "spp": s.spp}))
@@ -450,6 +508,10 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
                 "vkvol:window": f"{lo!r},{hi!r}"}
     if s.shadows != "none":
         metadata["vkvol:shadows"] = s.shadows
+    if s.label_source != "none":
+        metadata["vkvol:labels"] = f"{s.label_source}: {s.label_table.name}"
+    if s.sampling != "linear":
+        metadata["vkvol:interpolation"] = s.sampling
     return Frame(p, constants, passes, (lo, hi), metadata)
 
 

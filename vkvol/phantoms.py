@@ -100,7 +100,7 @@ ANALYTIC = {
     "marschner-lobb": (_ml_value, _ml_gradient, 0.5),
     "torus": (_torus_value, _torus_gradient, 0.5),
 }
-NAMES = ("head", "sphere", "marschner-lobb", "torus")
+NAMES = ("head", "sphere", "marschner-lobb", "torus", "labels")
 DEFAULT = "head"
 MAX_PHANTOM_SIZE = 1024
 
@@ -118,7 +118,8 @@ def phantom(name: str = DEFAULT, size: int | None = None) -> Volume:
     name : str
         ``head`` (the MRI scan shipped with vkvol; ``size`` ignored), ``sphere`` (distance
         field ``1 - |q|``: iso 0.5 is a sphere of radius 0.5), ``marschner-lobb`` (Marschner &
-        Lobb 1994, fM = 6, alpha = 0.25) or ``torus``.
+        Lobb 1994, fM = 6, alpha = 0.25), ``torus``, or ``labels`` (a label map: see
+        :func:`label_phantom`).
     size : int
         Voxels per axis of an analytic phantom (default 64).
     """
@@ -131,6 +132,8 @@ def phantom(name: str = DEFAULT, size: int | None = None) -> Volume:
         # so that world +z is up like every other built-in scene.
         data = np.ascontiguousarray(np.transpose(data, (1, 2, 0))[::-1, ::-1, :])
         return Volume(data, name="head")
+    if name == "labels":
+        return label_phantom(64 if size is None else int(size))
     if name not in ANALYTIC:
         raise VkvolError(f"unknown phantom {name!r}; choose one of {', '.join(NAMES)}")
     size = 64 if size is None else int(size)
@@ -143,3 +146,63 @@ def phantom(name: str = DEFAULT, size: int | None = None) -> Volume:
     for k in range(size):  # slice by slice: a 512^3 phantom must not need gigabytes of temporaries
         data[k] = field.value(np.stack([x, y, np.full_like(x, k)], axis=-1))
     return Volume(data, name=name, analytic=field)
+
+
+# The label phantom's structures, in painting order (later ones overwrite earlier ones): label,
+# name, sRGB colour, opacity, and the shape in q = [-1, 1]^3: ("ellipsoid", centre, radii) or
+# ("rod", start, end, radius). A frog-like animal: a faint body, organs inside it, legs and eyes
+# that reach out of it into the background (labels 20 and 3 touch label 0, the border where
+# trilinear blending of 0 and 20 would invent a label 10).
+LABEL_PHANTOM = (
+    (1, "body", (0.55, 0.71, 0.43), 0.03, ("ellipsoid", (0.0, 0.0, 0.0), (0.8, 0.55, 0.4))),
+    (5, "lung", (0.98, 0.6, 0.6), 1.0, ("ellipsoid", (0.1, 0.26, 0.05), (0.24, 0.12, 0.15))),
+    (5, "lung", (0.98, 0.6, 0.6), 1.0, ("ellipsoid", (0.1, -0.26, 0.05), (0.24, 0.12, 0.15))),
+    (4, "heart", (0.84, 0.15, 0.16), 1.0, ("ellipsoid", (0.3, 0.0, -0.08), (0.12, 0.12, 0.12))),
+    (6, "liver", (0.55, 0.34, 0.29), 1.0, ("ellipsoid", (-0.1, 0.05, -0.15), (0.25, 0.22, 0.12))),
+    (7, "stomach", (0.97, 0.71, 0.82), 1.0, ("ellipsoid", (-0.3, -0.2, -0.05), (0.15, 0.1, 0.1))),
+    (2, "brain", (0.94, 0.86, 0.55), 1.0, ("ellipsoid", (0.6, 0.0, 0.12), (0.14, 0.12, 0.09))),
+    (8, "spine", (0.95, 0.95, 0.92), 1.0, ("rod", (-0.7, 0.0, 0.24), (0.5, 0.0, 0.24), 0.06)),
+    (3, "eye", (0.12, 0.47, 0.71), 1.0, ("ellipsoid", (0.62, 0.3, 0.3), (0.1, 0.1, 0.1))),
+    (3, "eye", (0.12, 0.47, 0.71), 1.0, ("ellipsoid", (0.62, -0.3, 0.3), (0.1, 0.1, 0.1))),
+    (20, "leg", (0.17, 0.63, 0.17), 1.0, ("rod", (-0.5, 0.35, -0.2), (-0.85, 0.85, -0.55), 0.09)),
+    (20, "leg", (0.17, 0.63, 0.17), 1.0, ("rod", (-0.5, -0.35, -0.2), (-0.85, -0.85, -0.55), 0.09)),
+    (20, "leg", (0.17, 0.63, 0.17), 1.0, ("rod", (0.35, 0.35, -0.2), (0.6, 0.75, -0.55), 0.07)),
+    (20, "leg", (0.17, 0.63, 0.17), 1.0, ("rod", (0.35, -0.35, -0.2), (0.6, -0.75, -0.55), 0.07)),
+)
+
+
+def _inside(shape, q) -> np.ndarray:
+    kind = shape[0]
+    if kind == "ellipsoid":
+        c, r = np.asarray(shape[1]), np.asarray(shape[2])
+        return np.sum(((q - c) / r) ** 2, axis=-1) <= 1.0
+    a, b, radius = np.asarray(shape[1]), np.asarray(shape[2]), shape[3]
+    ab = b - a
+    t = np.clip(((q - a) @ ab) / (ab @ ab), 0.0, 1.0)
+    return np.linalg.norm(q - (a + t[..., None] * ab), axis=-1) <= radius
+
+
+def label_phantom(size: int = 64) -> Volume:
+    """A synthetic labelled scan (uint8, ``size^3``, labels 0-8 and 20; see :data:`LABEL_PHANTOM`
+    and :func:`label_phantom_table` for its colour table), spacing 1 and origin 0 as the
+    analytic phantoms."""
+    if not 2 <= size <= MAX_PHANTOM_SIZE:
+        raise VkvolError(f"phantom size must be between 2 and {MAX_PHANTOM_SIZE}, got {size}")
+    idx = -1.0 + 2.0 * np.arange(size) / (size - 1)
+    y, x = np.meshgrid(idx, idx, indexing="ij")
+    data = np.zeros((size, size, size), np.uint8)
+    for k in range(size):  # slice by slice, as phantom()
+        q = np.stack([x, y, np.full_like(x, idx[k])], axis=-1)
+        for label, _, _, _, shape in LABEL_PHANTOM:
+            data[k][_inside(shape, q)] = label
+    return Volume(data, name="labels")
+
+
+def label_phantom_table():
+    """The label phantom's colour table (a :class:`vkvol.labels.LabelTable`): names, colours, a
+    faint body."""
+    from .labels import Label, LabelTable
+    seen = {}
+    for label, name, color, opacity, _ in LABEL_PHANTOM:
+        seen.setdefault(label, Label(label, name, color, opacity))
+    return LabelTable((Label(0, "background", (0, 0, 0), 0.0),) + tuple(seen.values()), name="label phantom")

@@ -244,6 +244,8 @@ class Renderer:
         self._tf_bytes = b""
         self.tf2d_image = None  # created on the first render with a 2D TF
         self._tf2d_bytes = b""
+        self.label_image = None  # the label table, (re)made for the label count of the render
+        self._label_bytes = b""
         self._create_dummies()
         # The BRICKS grid of the volume being rendered: one device-local buffer owned by the
         # renderer, grown when a grid needs more room and rewritten when the TF, iso values,
@@ -258,7 +260,8 @@ class Renderer:
         # the pass's ``writes``, and the raycast pass (render()'s own) binds those.
         self._executors = {"tf": self._run_tf, "tf2d": self._run_tf2d, "gradients": self._run_gradients,
                            "brick_ranges": self._run_brick_ranges, "bricks": self._run_bricks,
-                           "env": self._run_env, "light_volume": self._run_light_volume}
+                           "env": self._run_env, "light_volume": self._run_light_volume,
+                           "labels": self._run_labels, "overlay": self._run_overlay}
         # Light volumes by slot (one per shadowed light): (key, image), remade only when the
         # volume, the light's direction, the TF, the iso set or the resolution change.
         self._light_volumes: dict[int, tuple] = {}
@@ -354,6 +357,27 @@ class Renderer:
             self.tf2d_image.upload(self.submitter, [p.args["table"]])
             self._tf2d_bytes = raw
         return {"tf2d": self.tf2d_image}
+
+    def _run_labels(self, p: Pass, gv: _GpuVolume) -> dict:
+        """The label table image: re-uploaded only when the table changed (hiding a label)."""
+        table = p.args["image"]
+        extent = (table.shape[1], table.shape[0], 1)
+        if self.label_image is not None and tuple(self.label_image.extent) != extent:
+            old, self.label_image = self.label_image, None
+            old.destroy()
+        if self.label_image is None:
+            self._label_bytes = b""
+            self.label_image = self._gpu.Image(self.ctx, extent, "rgba32f", self._gpu.SAMPLED)
+        raw = table.tobytes()
+        if raw != self._label_bytes:
+            self._label_bytes = b""
+            self.label_image.upload(self.submitter, [table])
+            self._label_bytes = raw
+        return {"label_table": self.label_image}
+
+    def _run_overlay(self, p: Pass, gv: _GpuVolume) -> dict:
+        """The overlay's label volume, resident as any volume (uploaded once)."""
+        return {"overlay": self.upload(p.args["volume"]).image}
 
     def _run_gradients(self, p: Pass, gv: _GpuVolume) -> dict:
         fmt = p.args["format"]
@@ -494,7 +518,9 @@ class Renderer:
         tf2d = written.get("tf2d", self.dummy2d)
         lights = {f"LIGHT_VOLUME{i}": (written.get(f"light_volume{i}", self.dummy3d), self.sampler)
                   for i in range(layout.MAX_SHADOW_VOLUMES)}
-        return {**lights, "PARAMS": (self.params,), "VOLUME": (gv.image, self.sampler), "COUNTERS": (self.counters,),
+        labels = {"LABEL_TABLE": (written.get("label_table", self.dummy2d), self.sampler),
+                  "OVERLAY": (written.get("overlay", self.dummy3d), self.sampler)}
+        return {**lights, **labels, "PARAMS": (self.params,), "VOLUME": (gv.image, self.sampler), "COUNTERS": (self.counters,),
                 "GRADIENT": (grad, self.sampler), "TF": (written["tf"], self.sampler), "TF2D": (tf2d, self.sampler),
                 "BRICKS": (written.get("bricks", self.bricks),), "OUTPUT": (out[0],),
                 "AOV_NZ": (images[1][0],) if settings.aov else storage, "AOV_P": (images[2][0],) if settings.aov else storage,

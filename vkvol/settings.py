@@ -165,6 +165,18 @@ class RenderSettings:
         The box is in world coordinates; keep everything but the box.
     attenuation : float, optional
         ``mode="mip"``: napari's attenuated MIP with attenuation K >= 0 (docs/clipping.md).
+    interpolation : ``linear``, ``nearest`` or None
+        How the volume is sampled: trilinearly, or at the nearest voxel (exact values). None
+        (automatic, :attr:`sampling` says which): ``nearest`` for a label volume (``labels``
+        without ``overlay``), else ``linear``.
+    labels : LabelTable or ``"auto"``, optional
+        The volume is a label map coloured by this categorical table (docs/labels.md); with
+        ``overlay``, the table colours the overlay's labels instead. DVR only.
+    overlay : Volume, optional
+        A label volume on the same voxel grid, drawn over this intensity volume (default table
+        ``auto``); sampled at the same index coordinates, at the nearest voxel.
+    overlay_opacity : float
+        The label layer's opacity over the intensity sample, 0..1 (times each label's opacity).
     """
 
     size: tuple = (256, 256)
@@ -202,6 +214,10 @@ class RenderSettings:
     crop_world: bool = False
     crop_invert: bool = False
     attenuation: float | None = None
+    interpolation: str | None = None
+    labels: object = None
+    overlay: object = None
+    overlay_opacity: float = 0.5
 
     def __post_init__(self):
         set_ = object.__setattr__.__get__(self)  # frozen: normalize through the base setter
@@ -222,6 +238,7 @@ class RenderSettings:
         set_("background", tuple(float(v) for v in self.background))
         self._check_shadows(set_)
         self._check_clip(set_)
+        self._check_labels(set_)
         self._check_types()
         self._check_combinations()
 
@@ -294,6 +311,70 @@ class RenderSettings:
             set_("attenuation", k)
         if (clip or self.crop is not None) and self.mode == "pathtrace":
             raise VkvolError("the path tracer does not clip or crop yet; drop the clipping planes and the crop box")
+
+    @property
+    def sampling(self) -> str:
+        """The interpolation used: ``interpolation``, or when None ``nearest`` for a label volume."""
+        if self.interpolation is not None:
+            return self.interpolation
+        return "nearest" if self.label_source == "volume" else "linear"
+
+    @property
+    def label_table(self):
+        """The LabelTable that colours the labels: ``labels``, or ``auto`` for an overlay without one."""
+        if self.labels is None and self.overlay is not None:
+            from .labels import LabelTable
+            return LabelTable.auto()
+        return self.labels
+
+    @property
+    def label_source(self) -> str:
+        """Where labels come from: ``none``, ``volume`` (a label map) or ``overlay``."""
+        if self.overlay is not None:
+            return "overlay"
+        return "volume" if self.labels is not None else "none"
+
+    def _check_labels(self, set_) -> None:
+        from .labels import LabelTable
+        from .volume import Volume
+        if self.overlay is not None and not isinstance(self.overlay, Volume):
+            raise VkvolError(f"overlay must be a vkvol Volume (a label volume), got {type(self.overlay).__name__}")
+        labels = self.labels
+        if isinstance(labels, str) and labels.strip().lower() == "auto":
+            labels = LabelTable.auto()
+        elif labels is not None and not isinstance(labels, LabelTable):
+            raise VkvolError("labels must be 'auto' or a vkvol LabelTable (read a Slicer or ITK-SNAP file "
+                             "with vkvol.LabelTable.read)")
+        set_("labels", labels)
+        if self.interpolation not in (None, "linear", "nearest"):
+            raise VkvolError(f"interpolation must be linear or nearest, got {self.interpolation!r}")
+        op = _finite(self.overlay_opacity, "overlay opacity")
+        if not 0 <= op <= 1:
+            raise VkvolError(f"overlay opacity must be from 0 to 1, got {op}")
+        set_("overlay_opacity", op)
+        if self.sampling == "nearest" and self.mode == "pathtrace":
+            raise VkvolError("the path tracer samples the volume linearly; drop nearest interpolation")
+        source = self.label_source
+        if source == "none":
+            return
+        what = "a label volume" if source == "volume" else "an overlay"
+        if source == "volume" and self.interpolation == "linear":
+            raise VkvolError("a label volume is sampled at the nearest voxel: linear interpolation would "
+                             "invent labels where two labels meet; drop interpolation linear")
+        if self.mode != "dvr":
+            raise VkvolError(f"{what} renders with mode dvr, not {self.mode}")
+        g = modes.gradient(self.gradient)
+        if source == "volume" and self.gradient not in ("none", "central"):
+            raise VkvolError("a label volume's normals come from its smoothed label mask: use gradient "
+                             f"central (or none for flat colours), not {self.gradient}")
+        if g.directional:
+            raise VkvolError(f"{what} needs a normal, and gradient mode {g.name} estimates none; use central")
+        c = self.classification
+        if (self.iso or c.tf2d is not None or c.gradient_opacity is not None or self.shadows != "none" or self.ao
+                or self.phase is not None or self.scattering_blend is not None or self.clip_cap):
+            raise VkvolError(f"{what} works with a 1D transfer function, lights and environment light; drop "
+                             "iso values, the 2D TF, gradient opacity, shadows, ambient occlusion, scattering "
+                             "and clip capping")
 
     def _check_path(self, set_) -> None:
         for name, hi in (("spp", MAX_SPP), ("bounces", MAX_BOUNCES)):

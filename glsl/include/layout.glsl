@@ -8,6 +8,7 @@
 #define MAX_SHADOW_VOLUMES 4
 #define MAX_EVENTS 4
 #define MAX_CLIP_PLANES 6
+#define LABEL_TABLE_WIDTH 256
 #define TF_WIDTH 256
 #define TF_ROWS 2
 #define TF2D_WIDTH 256
@@ -34,6 +35,8 @@
 #define BINDING_LIGHT_VOLUME1 13
 #define BINDING_LIGHT_VOLUME2 14
 #define BINDING_LIGHT_VOLUME3 15
+#define BINDING_LABEL_TABLE 18
+#define BINDING_OVERLAY 19
 
 // bindings of precompute
 #define BINDING_GP_PARAMS 0
@@ -90,6 +93,8 @@
 #define SPEC_CLIP_COUNT 23
 #define SPEC_CROP 24
 #define SPEC_ATTENUATED_MIP 25
+#define SPEC_LABELS 30
+#define SPEC_NEAREST 31
 
 #define RENDER_DVR 0
 #define RENDER_MIP 1
@@ -128,6 +133,10 @@
 #define CROP_NONE 0
 #define CROP_BOX 1
 #define CROP_INVERT 2
+
+#define LABELS_NONE 0
+#define LABELS_VOLUME 1
+#define LABELS_OVERLAY 2
 
 // One light in world space (the host resolves headlights and camera-space lights).
 struct Light {
@@ -255,6 +264,16 @@ struct ClipParams {
     vec3 crop_hi;  // offset 112  // its high corner
 };
 
+// Label maps: the categorical table and the overlay (labels.glsl).
+struct LabelParams {
+    vec4 event_lo;  // offset 0  // LABELS_OVERLAY: label intervals [lo, hi] outside which no overlay label is visible (MAX_EVENTS; empty ones have lo > hi)
+    vec4 event_hi;  // offset 16
+    float texel_scale;  // offset 32  // label = round(t * texel_scale + texel_offset) for a texel t of the label volume
+    float texel_offset;  // offset 36
+    int count;  // offset 40  // labels in the table image (0 .. count - 1); larger labels read the last
+    float overlay_opacity;  // offset 44  // LABELS_OVERLAY: the label layer's opacity over the intensity sample
+};
+
 // Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
 struct RenderParams {
     CameraParams camera;  // offset 0
@@ -269,6 +288,7 @@ struct RenderParams {
     ScatterParams scatter;  // offset 1024
     PathParams path;  // offset 1040
     ClipParams clip;  // offset 1072
+    LabelParams labels;  // offset 1200
 };
 
 // gradient_probe.comp: the gradient estimators at given points.
