@@ -333,3 +333,77 @@ def test_auto_table_cycles_and_keeps_zero_clear():
 def _vkvol(*args, cwd):
     return subprocess.run([sys.executable, "-m", "vkvol", *map(str, args)], capture_output=True, text=True,
                           cwd=cwd, timeout=300, env=dict(os.environ))
+
+
+@pytest.fixture
+def frog(tmp_path):
+    """The label phantom as a .npy and its table as a 3D Slicer file."""
+    vol = label_phantom(24)
+    np.save(tmp_path / "frog.npy", vol.data)
+    write_slicer(tmp_path / "frog.txt", label_phantom_table(), [0, 1, 2, 3, 4, 5, 6, 7, 8, 20])
+    return vol
+
+
+def test_cli_scene_round_trip(tmp_path, frog):
+    """--labels FILE, --label-hide, --overlay and --overlay-opacity reach the render, go into the saved
+    scene, and the scene renders the same image again; hiding a label changes the image; a JSON
+    scene takes labels = "auto"."""
+    from vkvol.imageio import read_image
+    common = ("--size", "24x24", "--no-jitter")
+    p = _vkvol("render", "frog.npy", "--labels", "frog.txt", "--label-hide", "1", *common, "-o", "a.exr",
+               "--save-scene", "a.toml", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    text = (tmp_path / "a.toml").read_text()
+    assert f'labels = "{tmp_path / "frog.txt"}"' in text and 'label_hide = "1"' in text
+    p = _vkvol("render", "--scene", "a.toml", "-o", "b.exr", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    a, b = read_image(tmp_path / "a.exr"), read_image(tmp_path / "b.exr")
+    np.testing.assert_array_equal(a, b)
+    p = _vkvol("render", "frog.npy", "--labels", "frog.txt", *common, "-o", "c.exr", cwd=tmp_path)
+    assert p.returncode == 0 and np.abs(read_image(tmp_path / "c.exr") - a).max() > 0.05
+    p = _vkvol("render", "phantom:sphere:24", "--overlay", "frog.npy", "--overlay-opacity", "0.8", *common,
+               "-o", "o.exr", "--save-scene", "o.toml", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    text = (tmp_path / "o.toml").read_text()
+    assert f'overlay = "{tmp_path / "frog.npy"}"' in text and "overlay_opacity = 0.8" in text
+    (tmp_path / "j.json").write_text('{"volume": "frog.npy", "labels": "auto", "interpolation": "nearest", '
+                                     '"size": [16, 16]}')
+    p = _vkvol("render", "--scene", "j.json", "-o", "j.png", "--save-scene", "j.toml", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert 'labels = "auto"' in (tmp_path / "j.toml").read_text()
+
+
+@pytest.mark.parametrize("args,words", [
+    (("--labels", "missing.txt"), "no such file"),
+    (("--labels", "bad.txt"), "line 2"),
+    (("--labels", "auto", "--label-hide", "x"), "integer labels"),
+    (("--label-hide", "3"), "need --labels"),
+    (("--labels", "auto", "--interpolation", "linear"), "nearest voxel"),
+    (("--labels", "auto", "--mode", "mip"), "mode dvr"),
+    (("--overlay", "small.npy"), "differs from the volume"),
+    (("--overlay", "frog.npy", "--overlay-opacity", "2"), "--overlay-opacity"),
+])
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, frog, args, words):
+    (tmp_path / "bad.txt").write_text("0 background 0 0 0 0\n1 tissue 1 2\n")
+    np.save(tmp_path / "small.npy", np.zeros((4, 4, 4), np.uint8))
+    p = _vkvol("render", "frog.npy", "--size", "8x8", *args, "-o", "x.png", cwd=tmp_path)
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    lines = [line for line in p.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert words.lower() in lines[0].lower(), lines[0]
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_info_shows_the_labels_and_their_table(tmp_path, frog):
+    """vkvol info FILE --labels TABLE: the label count and range, the shown count, and one line per
+    label with its name, colour, opacity, visibility and voxel count (numpy's)."""
+    p = _vkvol("info", "frog.npy", "--labels", "frog.txt", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    counts = dict(zip(*np.unique(frog.data, return_counts=True)))
+    assert f"{len(counts)} labels in the volume (0..20)" in p.stdout
+    leg = next(line for line in p.stdout.splitlines() if " leg " in line)
+    assert "#2ba12b" in leg and leg.split()[-1] == str(counts[20])
+    p = _vkvol("info", "--labels", "auto", cwd=tmp_path)
+    assert p.returncode == 0 and "colour cycle" in p.stdout
+    p = _vkvol("info", "--labels", "missing.txt", cwd=tmp_path)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1

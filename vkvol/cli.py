@@ -203,6 +203,9 @@ def build_parser(suppress: bool = False) -> argparse.ArgumentParser:
                                    "also what vkvol reads from it.")
     i.add_argument("volume_file", nargs="?", default=None, metavar="FILE",
                    help="a volume file: also print its dimensions, spacing, world origin and axis codes")
+    i.add_argument("--labels", metavar="TABLE|auto", default=None,
+                   help="a label colour table (3D Slicer or ITK-SNAP) or auto: print it, and with FILE the "
+                        "labels the volume holds and their voxel counts")
     i.add_argument("--validate", action="store_true", help="load the Vulkan validation layer")
     i.add_argument("--device", metavar="N", default=None,
                    help="the Vulkan device to describe: an index listed here, or a name substring")

@@ -134,6 +134,25 @@ def value_range(args, volume: Volume):
     return args.range
 
 
+def make_labels(args):
+    """The label table (--labels, --label-hide, --label-show) and the overlay volume (--overlay)."""
+    from .labels import LabelTable, parse_label_list
+    overlay = None
+    if args.overlay:
+        from .formats import load
+        overlay = load(os.path.expanduser(args.overlay))
+    if args.labels is None and overlay is None:
+        if args.label_hide or args.label_show:
+            raise VkvolError("--label-hide and --label-show need --labels or --overlay")
+        return None, None
+    table = LabelTable.resolve(os.path.expanduser(args.labels) if args.labels else "auto")
+    if args.label_show:
+        table = table.show(parse_label_list(args.label_show, "--label-show"))
+    if args.label_hide:
+        table = table.hide(parse_label_list(args.label_hide, "--label-hide"))
+    return table, overlay
+
+
 def render_settings(args, volume: Volume, aov: bool = False) -> RenderSettings:
     """The RenderSettings of the scene flags (validated there, in the library's words)."""
     shading = Shading(ka=args.ka, kd=args.kd, ks=args.ks, shininess=args.shininess, specular=args.specular,
@@ -154,6 +173,7 @@ def render_settings(args, volume: Volume, aov: bool = False) -> RenderSettings:
     classification = Classification(
         tf=make_tf(args), tf2d=make_tf2d(args), value_range=value_range(args, volume),
         gradient_opacity=parse_pairs(args.gradient_opacity, "--gradient-opacity") if args.gradient_opacity else None)
+    labels, overlay = make_labels(args)
     return RenderSettings(size=args.size, mode=args.mode, step=args.step, gradient=args.gradient,
                           gradient_of=args.gradient_of, classification=classification, shading=shading,
                           lights=make_lights(args), iso=iso, jitter=not args.no_jitter, seed=args.seed,
@@ -164,7 +184,9 @@ def render_settings(args, volume: Volume, aov: bool = False) -> RenderSettings:
                           ao_samples=args.ao_samples, spp=args.spp, bounces=args.bounces, albedo=args.albedo,
                           clip=[Plane.parse(t) for t in args.clip or []], clip_cap=args.clip_cap,
                           crop=parse_crop(args.crop) if args.crop else None, crop_world=args.crop_world,
-                          crop_invert=args.crop_invert, attenuation=args.attenuation)
+                          crop_invert=args.crop_invert, attenuation=args.attenuation,
+                          interpolation=args.interpolation, labels=labels, overlay=overlay,
+                          overlay_opacity=args.overlay_opacity)
 
 
 def _is_path(key: str, value: str) -> bool:
@@ -182,6 +204,8 @@ def _is_path(key: str, value: str) -> bool:
     if key == "env":
         from .envmap import BUILTINS
         return value not in BUILTINS
+    if key == "labels":
+        return value.strip().lower() != "auto"
     return True
 
 
@@ -306,6 +330,8 @@ def info_command(args) -> int:
     volume_file = getattr(args, "volume_file", None)
     # Read the file before printing anything, so a bad one gives just the error line (exit 2).
     description = None if volume_file is None else describe(volume_file)
+    spec = getattr(args, "labels", None)
+    labels = None if spec is None else describe_labels(spec, volume_file)
     from .gpu import Context
     with Context(validation=True if args.validate else None, device=args.device) as ctx:
         print(f"device:            {ctx.device_name} ({ctx.device_type})")
@@ -329,4 +355,30 @@ def info_command(args) -> int:
     if description is not None:
         print("volume file:")
         print("\n".join("  " + line for line in description.splitlines()))
+    if labels is not None:
+        print("\n".join(labels))
     return 0
+
+
+def describe_labels(spec: str, volume_file: str | None) -> list[str]:
+    """``vkvol info --labels TABLE|auto [FILE]``: the table, and with a volume file the labels it
+    holds and their voxel counts."""
+    from .labels import LabelTable, label_counts
+    table = LabelTable.resolve(os.path.expanduser(spec))
+    counts = None
+    lines = []
+    if volume_file is not None:
+        from .formats import load
+        counts = label_counts(load(volume_file).data)
+        present = sorted(counts)
+        missing = [v for v in present if v != 0 and not table.listed(v)] if table.labels else []
+        lines.append(f"labels:            {len(present)} labels in the volume ({present[0]}..{present[-1]}), "
+                     f"{sum(1 for v in present if table.is_visible(v))} shown; table {table.name}: "
+                     f"{len(table.labels)} listed" + (f", {len(missing)} in the volume but not the table"
+                                                      if missing else ""))
+    else:
+        lines.append(f"labels:            table {table.name}: {len(table.labels)} listed"
+                     + (" (auto: every label in the colour cycle, 0 transparent)" if not table.labels else ""))
+    lines.append("  label  name                          colour   opac.  shown" + ("      voxels" if counts else ""))
+    lines.extend("  " + line for line in table.describe(counts).splitlines())
+    return lines

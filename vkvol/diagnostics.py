@@ -175,6 +175,11 @@ def blank_reasons(settings, facts) -> list[str]:
     s = settings
     rmode = modes.render_mode(s.mode)
     vmin, vmax = (float(v) for v in facts.value_range)
+    if s.label_source == "volume" and 0 <= vmin and vmax <= 65535:  # a label map: its table decides
+        lo, hi = int(round(vmin)), int(round(vmax))
+        if s.label_table.rgba(hi + 1)[lo:, 3].max() > 0:
+            return []
+        return [f"the label table hides every label from {lo} to {hi}: nothing to show"]
     constant = vmax <= vmin
     tol = _tolerance(facts)
     iso_out, iso_drawn = _iso_reasons(s, vmin, vmax, tol, constant)

@@ -259,7 +259,7 @@ class LabelTable:
             e = self.entry(v)
             rgb = "#" + "".join(f"{round(c * 255):02x}" for c in e.color)
             note = "" if self.listed(v) or v == 0 else "  (not in the table: cycle colour)"
-            voxels = f"  {counts.get(v, 0):>10d} voxels" if counts is not None else ""
+            voxels = f"  {counts.get(v, 0):>10d}" if counts is not None else ""
             lines.append(f"{v:>5d}  {e.name[:28]:<28}  {rgb}  {e.opacity:4.2f}  "
                          f"{'shown ' if self.is_visible(v) else 'hidden'}{voxels}{note}")
         return "\n".join(lines)

@@ -330,6 +330,19 @@ RENDER_FIELDS: tuple[Field, ...] = (
     Field("crop_world", "bool", "the --crop box is in world coordinates", group="clipping"),
     Field("crop_invert", "bool", "keep everything but the --crop box", group="clipping"),
 
+    # label maps (docs/labels.md)
+    Field("labels", "str", "the volume is a label map coloured by this table: a 3D Slicer colour table or an "
+          "ITK-SNAP label description file, or auto (a colour cycle, label 0 transparent); with --overlay it "
+          "colours the overlay's labels", metavar="TABLE|auto", path=True, group="labels"),
+    Field("label_hide", "str", "labels to hide, e.g. 3,5 or 10-12", metavar="L,...", group="labels"),
+    Field("label_show", "str", "show only these labels, e.g. 4,20", metavar="L,...", group="labels"),
+    Field("interpolation", "str", "sample the volume trilinearly or at the nearest voxel (default: nearest for "
+          "--labels, else linear)", choices=("linear", "nearest"), group="labels"),
+    Field("overlay", "str", "a label volume on the same voxel grid drawn over the volume (segmentation over "
+          "CT/MRI; colours from --labels, default auto)", metavar="LABELS.nrrd", path=True, group="labels"),
+    Field("overlay_opacity", "float", "the overlay's opacity over the volume, 0..1 (default 0.5)", default=0.5,
+          range=UNIT, metavar="A", group="labels"),
+
     # camera
     Field("azimuth", "float", "orbit azimuth in degrees (default 60)", metavar="DEG", group="camera"),
     Field("elevation", "float", "orbit elevation in degrees (default 20)", metavar="DEG", group="camera"),
