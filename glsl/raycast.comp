@@ -279,9 +279,10 @@ vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, i
 }
 
 // Label maps (labels.glsl): the colour and opacity of a sample from the label table (LABELS_VOLUME:
-// the volume's label; LABELS_OVERLAY: the overlay's label `lab` over the intensity sample's c), and
-// where it will be lit the normal of the smoothed visible-label mask in g (have_g), which shade()
-// then uses; with an overlay, the layer that makes most of the opacity gives the normal.
+// the volume's label, and where it will be lit the normal of the smoothed visible-label mask in g
+// (have_g), which shade() then uses; LABELS_OVERLAY: the overlay's label `lab` over the intensity
+// sample's c, shaded with the intensity's gradient: a second estimator in this loop measured
+// 1.5-2x slower on lavapipe, the cost of the larger shader rather than of its fetches).
 vec4 classify_labels(vec4 c, vec3 p, vec4 s, float lab, inout vec3 g, inout bool have_g)
 {
     bool lit = (LIGHTING || ENV_LIGHTING) && GRADIENT_MODE != GRADIENT_NONE;
@@ -293,12 +294,7 @@ vec4 classify_labels(vec4 c, vec3 p, vec4 s, float lab, inout vec3 g, inout bool
         }
         return c;
     }
-    vec4 l = label_color(label_table, L, lab);
-    if (lit && L.overlay_opacity * l.a > c.a) {
-        g = label_gradient(overlay_tex, label_table, L, V, p);
-        have_g = true;
-    }
-    return overlay_over(c, l, L.overlay_opacity);
+    return overlay_over(c, label_color(label_table, L, lab), L.overlay_opacity);
 }
 
 // Opacity of one voxel length corrected for the march's step: 1 - (1 - a)^step. The host sets

@@ -230,6 +230,28 @@ def test_overlay_over_the_head_changes_only_where_labels_are(renderer):
     assert np.abs(over - alone).max() > 0.05
 
 
+def test_empty_space_skipping_is_exact_with_labels(renderer):
+    """Skipping bricks by label visibility renders what marching every sample does (to 1e-6): a
+    label volume with hidden labels, and an overlay whose labels lie where the intensity's TF is
+    clear (the overlay alone makes those bricks occupied)."""
+    vol = label_phantom(32)
+    table = label_phantom_table().hide(1, 6)
+    cam = vkvol.default_camera(vol, azimuth=150, elevation=10)
+    a = renderer.render(vol, cam, size=(40, 40), labels=table).rgba
+    b = renderer.render(vol, cam, size=(40, 40), labels=table, skip_empty=False).rgba
+    np.testing.assert_allclose(a, b, atol=1e-6)
+    assert a[..., 3].max() > 0.5
+    clear = TransferFunction.from_points([(0, 1, 1, 1), (1, 1, 1, 1)], [(0, 0), (0.5, 0), (0.6, 1), (1, 1)])
+    intensity = vkvol.Volume(np.where(np.isin(vol.data, (0, 1)), 0.0, 1.0).astype(np.float32))
+    seg = vkvol.Volume(np.where(vol.data == 1, 1, 0).astype(np.uint8))
+    kw = dict(size=(40, 40), tf=clear, value_range=(0, 1), overlay=seg, overlay_opacity=0.3)
+    a = renderer.render(intensity, cam, **kw).rgba
+    b = renderer.render(intensity, cam, skip_empty=False, **kw).rgba
+    alone = renderer.render(intensity, cam, size=(40, 40), tf=clear, value_range=(0, 1)).rgba
+    np.testing.assert_allclose(a, b, atol=1e-6)
+    assert np.abs(a - alone).max() > 0.05
+
+
 @pytest.mark.parametrize("options,words", [
     (dict(labels="auto", interpolation="linear"), "nearest voxel"),
     (dict(labels="auto", mode="mip"), "mode dvr"),

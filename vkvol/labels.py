@@ -297,6 +297,63 @@ def label_counts(data) -> dict[int, int]:
     return {int(v): int(n) for v, n in enumerate(total) if n}
 
 
+def label_events(alpha: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """At most ``n`` label intervals ``[a - 0.5, b + 0.5]`` covering every label whose table opacity
+    ``alpha`` reaches ALPHA_EPS (the shader compares exact integer labels to them); beyond ``n``
+    runs of visible labels the closest are merged (a superset: the shader classifies again).
+    Unused slots are empty (lo > hi). Labels are categories: unlike a TF's rows, a visible label
+    makes no neighbouring label visible."""
+    from .layout import ALPHA_EPS
+    vis = np.asarray(alpha) >= ALPHA_EPS
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], vis.astype(np.int8), [0]])))
+    runs = [[int(a), int(b) - 1] for a, b in zip(edges[0::2], edges[1::2])]  # labels a..b
+    while len(runs) > n:
+        gaps = [runs[i + 1][0] - runs[i][1] for i in range(len(runs) - 1)]
+        i = int(np.argmin(gaps))
+        runs[i:i + 2] = [[runs[i][0], runs[i + 1][1]]]
+    lo = np.full(n, 3.0e38, np.float32)
+    hi = np.full(n, -3.0e38, np.float32)
+    for i, (a, b) in enumerate(runs):
+        lo[i], hi[i] = a - 0.5, b + 0.5
+    return lo, hi
+
+
+def label_brick_values(ranges: np.ndarray, t_scale: float, t_offset: float, alpha: np.ndarray) -> np.ndarray:
+    """The BRICKS buffer of a label volume: a brick is occupied when a visible label (``alpha`` >=
+    ALPHA_EPS) lies within its label range (the texel range ``ranges`` (..., 2), which includes a
+    one-voxel apron, mapped by ``label = t * t_scale + t_offset``); the empty-cube radius as
+    :func:`vkvol.skipping.empty_radius`."""
+    from .layout import ALPHA_EPS, BRICK_OCCUPIED_VALUE
+    from .skipping import empty_radius
+    vis = np.asarray(alpha) >= ALPHA_EPS
+    cum = np.concatenate([[0], np.cumsum(vis)])
+    with np.errstate(invalid="ignore", over="ignore"):
+        l0 = ranges[..., 0].astype(np.float64) * t_scale + t_offset
+        l1 = ranges[..., 1].astype(np.float64) * t_scale + t_offset
+    bad = ~(np.isfinite(l0) & np.isfinite(l1))
+    last = len(vis) - 1
+    j0 = np.clip(np.floor(np.where(bad, 0, l0) + 0.5), 0, last).astype(np.int64)
+    j1 = np.clip(np.floor(np.where(bad, 0, l1) + 0.5), 0, last).astype(np.int64)
+    occupied = bad | (cum[j1 + 1] > cum[j0])
+    out = np.empty(ranges.shape[:-1] + (2,), np.float32)
+    out[..., 0] = np.where(occupied, BRICK_OCCUPIED_VALUE, 0.0)
+    out[..., 1] = empty_radius(~occupied)
+    return out
+
+
+def overlay_brick_values(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """The BRICKS buffer of an intensity volume under an overlay: a brick is occupied where the
+    intensity's (``values``, from :func:`vkvol.skipping.brick_values`) or the overlay's
+    (``labels``, from :func:`label_brick_values`) is; empty-cube radii of the union."""
+    from .layout import BRICK_OCCUPIED, BRICK_OCCUPIED_VALUE
+    from .skipping import empty_radius
+    occupied = (values[..., 0] >= BRICK_OCCUPIED) | (labels[..., 0] >= BRICK_OCCUPIED)
+    out = values.copy()
+    out[..., 0] = np.where(occupied, BRICK_OCCUPIED_VALUE, values[..., 0])
+    out[..., 1] = empty_radius(~occupied)
+    return out
+
+
 def check_label_range(value_range, what: str = "the label volume") -> tuple[int, int]:
     """The (min, max) label of a volume's value range, or VkvolError when it holds no labels."""
     lo, hi = value_range

@@ -24,6 +24,7 @@ from .layout import SpecularModel
 from .scene import Camera
 from .settings import RenderSettings
 from .skipping import event_intervals, screen_rect
+from .labels import label_events
 from .upload import Upload, gradient_scale
 from .volume import Volume
 
@@ -399,16 +400,6 @@ def fill_labels(lp, s: RenderSettings, facts: VolumeFacts):
     return image, image.reshape(count, 4)[:, 3]
 
 
-def label_events(alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The label intervals outside which no label is visible: event_intervals over the labels as
-    TF rows (row k at u = k / (count - 1)), scaled back to label values."""
-    lo, hi = (x.astype(np.float64) for x in event_intervals(alpha, layout.MAX_EVENTS))
-    rows = len(alpha) - 1
-    lo = np.where(np.abs(lo) >= 1e38, lo, lo * rows)
-    hi = np.where(np.abs(hi) >= 1e38, hi, hi * rows)
-    return lo.astype(np.float32), hi.astype(np.float32)
-
-
 def _dispatch(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, workgroup, cpu_device: bool):
     """The pixel rectangle and workgroup counts of the ray-casting dispatch."""
     w, h = s.size
@@ -453,14 +444,13 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
         march["attenuation"], march["attenuation_origin"] = s.attenuation, lo * a
     march["event_lo"], march["event_hi"] = event_intervals(alpha, layout.MAX_EVENTS)
     label_image, label_alpha = fill_labels(p["labels"], s, facts)
-    if s.label_source == "volume":  # the events are of label values, and so are the bricks' rows
-        march["event_lo"], march["event_hi"] = label_events(label_alpha)
+    if s.label_source == "volume":  # the events are of label values, and so are the bricks
+        march["event_lo"], march["event_hi"] = label_events(label_alpha, layout.MAX_EVENTS)
     elif s.label_source == "overlay":
-        p["labels"]["event_lo"], p["labels"]["event_hi"] = label_events(label_alpha)
+        p["labels"]["event_lo"], p["labels"]["event_hi"] = label_events(label_alpha, layout.MAX_EVENTS)
     if s.env is not None:
         _fill_env(p["env"], s.env)
-    # An overlay's labels may make any brick visible: its frames march without skipping.
-    skip = bool(s.skip_empty) and rmode.skips and s.label_source != "overlay"
+    skip = bool(s.skip_empty) and rmode.skips
     tracing = rmode.name == "pathtrace"
     if tracing:
         _fill_path(p["path"], s, table[:, 3])
@@ -475,14 +465,15 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
         vol = p["volume"]
         # precomputed modes sample the stored value, quantized: widen each brick's u range by it
         passes.append(Pass("brick_ranges", reads=("volume",), writes=("brick_ranges",)))
-        u_scale, u_offset, brick_alpha = float(vol["value_scale"]), float(vol["value_offset"]), alpha
-        if s.label_source == "volume":  # labels as rows: u = label / (count - 1)
-            rows = len(label_alpha) - 1
-            u_scale, u_offset, brick_alpha = u_scale / rows, u_offset / rows, label_alpha
         passes.append(Pass("bricks", reads=("brick_ranges", "tf"), writes=("bricks",), args={
-            "u_scale": u_scale, "u_offset": u_offset,
+            "u_scale": float(vol["value_scale"]), "u_offset": float(vol["value_offset"]),
             "margin": g.stored_quantum * abs(float(vol["stored_scale"])),
-            "alpha": brick_alpha if rmode.name == "dvr" else None, "iso_u": iso_u}))
+            "alpha": alpha if rmode.name == "dvr" else None, "iso_u": iso_u,
+            # a label volume: bricks from its labels' visibility (u is the label there); an
+            # overlay: bricks where the intensity or the overlay's visible labels are
+            "labels": label_alpha if s.label_source == "volume" else None,
+            "overlay": s.overlay, "overlay_alpha": label_alpha if s.label_source == "overlay" else None,
+            "overlay_map": (float(p["labels"]["texel_scale"]), float(p["labels"]["texel_offset"]))}))
     if label_image is not None:
         passes.append(Pass("labels", writes=("label_table",), args={"image": label_image}))
     if s.label_source == "overlay":
@@ -500,6 +491,8 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     constants.update(fill_clip(p["clip"], s, facts))
     constants[layout.spec_id("ATTENUATED_MIP")] = 1 if s.attenuation is not None else 0
     constants[layout.spec_id("LABELS")] = int(layout.LabelSource[s.label_source.upper()])
+    if s.label_source == "volume":  # every slot tested: hiding a label must not need a new pipeline
+        constants[layout.spec_id("EVENT_COUNT")] = layout.MAX_EVENTS
     constants[layout.spec_id("NEAREST")] = 1 if s.sampling == "nearest" else 0
     outputs = ("rgba",) + (("aov",) if s.aov else ()) + (("counters",) if s.count else ())
     passes.append(Pass("pathtrace" if tracing else "raycast", reads=tuple(sorted({r for q in passes for r in q.writes})),

@@ -25,6 +25,7 @@ from .errors import DeviceError, VkvolError
 from .passes import Pass, VolumeFacts, fill_volume, pack_frame
 from .scene import Camera
 from .settings import Environment, RenderSettings
+from .labels import label_brick_values, overlay_brick_values
 from .skipping import brick_values, decode_ordered, ordered_init
 from .upload import Upload
 from .volume import Volume
@@ -428,11 +429,21 @@ class Renderer:
     def _run_bricks(self, p: Pass, gv: _GpuVolume) -> dict:
         """Fill the BRICKS buffer for this volume, mode, TF, window and iso set."""
         a = p.args
+        labels, overlay = a.get("labels"), a.get("overlay")
+        ov = None if overlay is None else self.upload(overlay)
         key = (gv.image.uid, a["u_scale"], a["u_offset"], a["margin"],
-               None if a["alpha"] is None else a["alpha"].tobytes(), tuple(float(v) for v in a["iso_u"]))
+               None if a["alpha"] is None else a["alpha"].tobytes(), tuple(float(v) for v in a["iso_u"]),
+               None if labels is None else labels.tobytes(),
+               None if ov is None else (ov.image.uid, a["overlay_alpha"].tobytes()))
         if key == self._bricks_key:
             return {"bricks": self.bricks}
-        values = brick_values(gv.brick_ranges, a["u_scale"], a["u_offset"], a["margin"], a["alpha"], a["iso_u"])
+        if labels is not None:
+            values = label_brick_values(gv.brick_ranges, a["u_scale"], a["u_offset"], labels)
+        else:
+            values = brick_values(gv.brick_ranges, a["u_scale"], a["u_offset"], a["margin"], a["alpha"], a["iso_u"])
+        if ov is not None:  # the overlay's labels make their bricks occupied too
+            ranges = self._run_brick_ranges(p, ov)["brick_ranges"]
+            values = overlay_brick_values(values, label_brick_values(ranges, *a["overlay_map"], a["overlay_alpha"]))
         self._bricks_key = None  # until the buffer holds this key's values
         if self.bricks.size < values.nbytes:  # the new buffer first: self.bricks is never a destroyed one
             bricks = self._gpu.Buffer(self.ctx, values.nbytes, self._gpu.buffer_usage("storage"), location="device")

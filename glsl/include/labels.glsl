@@ -74,44 +74,43 @@ float label_visible(sampler3D label_tex, sampler2D table, LabelParams lab, ivec3
     return label_color(table, lab, label).a >= ALPHA_EPS ? 1.0 : 0.0;
 }
 
+// Bilinear interpolation of a 2x2 face: corners a(0, 0), b(1, 0), c(0, 1), d(1, 1) at fractions f.
+float bilerp(float a, float b, float c, float d, vec2 f)
+{
+    return mix(mix(a, b, f.x), mix(c, d, f.x), f.y);
+}
+
 // The gradient of the smoothed visibility m(p): m is the trilinear interpolation of the 0/1
 // visibility of the voxels around p (a one-hot mask of the visible labels), differentiated by
 // central differences one voxel apart, g_i = (m(p + e_i) - m(p - e_i)) / 2, per min-spacing world
 // length as the estimators of gradients.glsl (toward the visible labels). Only the normal comes
 // from it; colour and opacity stay the nearest voxel's. m(p +- e_i) read the 2x2x2 cell around p
-// and a 2x2 face beyond it on each side of each axis: 32 voxels.
+// and a 2x2 face beyond it on each side of each axis: 32 voxels. Written out in straight lines:
+// lavapipe ran the same sums as loops over indexed private arrays an order of magnitude slower.
 vec3 label_gradient(sampler3D label_tex, sampler2D table, LabelParams lab, VolumeParams vol, vec3 p)
 {
     ivec3 b = ivec3(floor(p));
     vec3 f = p - vec3(b);
-    ivec3 last = vol.dims - 1;
-    float cell[8];  // cell[x + 2y + 4z]: voxel b + (x, y, z)
-    for (int i = 0; i < 8; ++i)
-        cell[i] = label_visible(label_tex, table, lab, b + ivec3(i & 1, (i >> 1) & 1, i >> 2), last);
-    vec3 g;
-    for (int a = 0; a < 3; ++a) {
-        int ua = (a + 1) % 3, va = (a + 2) % 3;
-        ivec3 ea = ivec3(0), eu = ivec3(0), ev = ivec3(0);
-        ea[a] = 1;
-        eu[ua] = 1;
-        ev[va] = 1;
-        // Bilinear weights across the axis: corner (i, j) at b + i eu + j ev.
-        vec4 w = vec4((1.0 - f[ua]) * (1.0 - f[va]), f[ua] * (1.0 - f[va]), (1.0 - f[ua]) * f[va], f[ua] * f[va]);
-        // s[k]: the bilinear visibility of the slice b + (k - 1) ea, k = 0..3.
-        vec4 s = vec4(0.0);
-        for (int c = 0; c < 4; ++c) {
-            ivec3 o = (c & 1) * eu + (c >> 1) * ev;
-            s.x += w[c] * label_visible(label_tex, table, lab, b - ea + o, last);
-            s.y += w[c] * cell[o.x + 2 * o.y + 4 * o.z];
-            ivec3 o1 = o + ea;
-            s.z += w[c] * cell[o1.x + 2 * o1.y + 4 * o1.z];
-            s.w += w[c] * label_visible(label_tex, table, lab, b + 2 * ea + o, last);
-        }
-        float fa = f[a];
-        float ahead = (1.0 - fa) * s.z + fa * s.w;   // m(p + e_a)
-        float behind = (1.0 - fa) * s.x + fa * s.y;  // m(p - e_a)
-        g[a] = 0.5 * (ahead - behind);
-    }
+    ivec3 n = vol.dims - 1;
+#define VIS(x, y, z) label_visible(label_tex, table, lab, b + ivec3(x, y, z), n)
+    // the cell, c_xyz
+    float c000 = VIS(0, 0, 0), c100 = VIS(1, 0, 0), c010 = VIS(0, 1, 0), c110 = VIS(1, 1, 0);
+    float c001 = VIS(0, 0, 1), c101 = VIS(1, 0, 1), c011 = VIS(0, 1, 1), c111 = VIS(1, 1, 1);
+    // beyond it along x (x = -1, 2), y and z, each a 2x2 face
+    float xm = bilerp(VIS(-1, 0, 0), VIS(-1, 1, 0), VIS(-1, 0, 1), VIS(-1, 1, 1), f.yz);
+    float xp = bilerp(VIS(2, 0, 0), VIS(2, 1, 0), VIS(2, 0, 1), VIS(2, 1, 1), f.yz);
+    float ym = bilerp(VIS(0, -1, 0), VIS(1, -1, 0), VIS(0, -1, 1), VIS(1, -1, 1), f.xz);
+    float yp = bilerp(VIS(0, 2, 0), VIS(1, 2, 0), VIS(0, 2, 1), VIS(1, 2, 1), f.xz);
+    float zm = bilerp(VIS(0, 0, -1), VIS(1, 0, -1), VIS(0, 1, -1), VIS(1, 1, -1), f.xy);
+    float zp = bilerp(VIS(0, 0, 2), VIS(1, 0, 2), VIS(0, 1, 2), VIS(1, 1, 2), f.xy);
+#undef VIS
+    // m(p +- e_a) = mix of the two slices it lies between
+    float x0 = bilerp(c000, c010, c001, c011, f.yz), x1 = bilerp(c100, c110, c101, c111, f.yz);
+    float y0 = bilerp(c000, c100, c001, c101, f.xz), y1 = bilerp(c010, c110, c011, c111, f.xz);
+    float z0 = bilerp(c000, c100, c010, c110, f.xy), z1 = bilerp(c001, c101, c011, c111, f.xy);
+    vec3 g = 0.5 * vec3(mix(x1, xp, f.x) - mix(xm, x0, f.x),
+                        mix(y1, yp, f.y) - mix(ym, y0, f.y),
+                        mix(z1, zp, f.z) - mix(zm, z0, f.z));
     return g * (vec3(vol.min_spacing) / vol.spacing);
 }
 
