@@ -16,7 +16,7 @@ volume's scalar frame are printed, and written as JSON with --json.
   faint``, the scalar frame through a TF that makes value 1 as faint (opacity 0.03) and the rest
   opaque.
 * ``head`` (the MRI head, default camera): ``scalar`` alone; ``overlay`` with a segmentation of
-  itself (voxels above the 80th percentile in the left half, labels 1 and 2 by value) at
+  itself (``vkvol.phantoms.head_segmentation``: thresholds of the scan in its left half) at
   opacity 0.5.
 
 Every frame is checked to show something, and the label frames of the same solid (``labels
@@ -36,9 +36,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from vkvol import LabelTable, Renderer, TransferFunction, Volume, phantom  # noqa: E402
+from vkvol import LabelTable, Renderer, TransferFunction, phantom  # noqa: E402
 from vkvol.atomic import write_text  # noqa: E402
-from vkvol.phantoms import label_phantom, label_phantom_table  # noqa: E402
+from vkvol.phantoms import head_segmentation, label_phantom, label_phantom_table  # noqa: E402
 from vkvol.renderer import default_camera  # noqa: E402
 
 # Clear below data value 0.5, opaque white above, over the window 0..20.
@@ -46,16 +46,6 @@ SOLID = TransferFunction.from_points([(0, 1, 1, 1), (1, 1, 1, 1)], [(0, 0), (0.0
 # The same with the label table's faint body: value 1 at opacity 0.03, 2 and above opaque.
 FAINT = TransferFunction.from_points([(0, 1, 1, 1), (1, 1, 1, 1)],
                                      [(0, 0), (0.02, 0), (0.03, 0.03), (0.07, 0.03), (0.08, 1), (1, 1)])
-
-
-def head_segmentation(head: Volume) -> Volume:
-    """Labels 1 and 2 where the head is bright (80th / 95th percentile) in its left half."""
-    d = head.data
-    seg = np.zeros(d.shape, np.uint8)
-    half = d.shape[2] // 2
-    seg[:, :, :half][d[:, :, :half] > np.percentile(d, 80)] = 1
-    seg[:, :, :half][d[:, :, :half] > np.percentile(d, 95)] = 2
-    return Volume(seg, name="head segmentation")
 
 
 def scenes(phantom_size: int):

@@ -82,6 +82,22 @@ def main() -> int:
                                                                                [[0, 0], [0.3, 0], [1, 0.25]]),
                 (256, 256), mode="pathtrace", spp=256, bounces=16, lights=[vkvol.Light("directional", vector=(0.3, -0.5, 0.8))],
                 env=court_bg, albedo=(0.95, 0.95, 0.95), phase=0.5, value_range=(0, 1))
+        # label maps (docs/labels.md): the label phantom through a 3D Slicer colour table, and a
+        # segmentation of the head (thresholds of the scan in its left half) over the head
+        import tempfile
+        from vkvol.formats.colortable import write_slicer
+        from vkvol.phantoms import LABEL_PHANTOM, head_segmentation, label_phantom, label_phantom_table
+        frog = label_phantom(128)
+        with tempfile.TemporaryDirectory() as tmp:
+            write_slicer(Path(tmp) / "frog.txt", label_phantom_table(), sorted({0} | {e[0] for e in LABEL_PHANTOM}))
+            frog_table = vkvol.LabelTable.read(Path(tmp) / "frog.txt")
+        frog_cam = default_camera(frog, azimuth=35, elevation=30, zoom=1.3)
+        jobs["labels-phantom.png"] = lambda: r.render(frog, frog_cam, size=(256, 256), labels=frog_table, lights=lights)
+        jobs["labels-phantom-organs.png"] = lambda: r.render(frog, frog_cam, size=(256, 256),
+                                                             labels=frog_table.hide(1), lights=lights)
+        seg = head_segmentation(head)
+        jobs["head-overlay.png"] = lambda: r.render(head, head_cam, tf("default"), (256, 256), lights=lights,
+                                                    overlay=seg, overlay_opacity=0.6)
         for mode in GRADIENTS:
             jobs[f"gradient-{mode}.png"] = (lambda m=mode: r.render(
                 ml, ml_cam, tf("iso-like"), (160, 160), mode="iso", iso=[vkvol.Iso(0.5)], gradient=m, jitter=False))

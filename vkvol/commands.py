@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import platform
 import sys
@@ -134,13 +135,27 @@ def value_range(args, volume: Volume):
     return args.range
 
 
+def _overlay(path: str):
+    """The overlay volume of a file, loaded once per file version: the viewer rebuilds its settings
+    at every change, and a new Volume would be uploaded again."""
+    try:
+        st = os.stat(path)
+        key = (st.st_mtime_ns, st.st_size)
+    except OSError:
+        key = None  # formats.load says what is wrong
+    return _load_overlay(path, key)
+
+
+@functools.lru_cache(maxsize=2)
+def _load_overlay(path: str, key):
+    from .formats import load
+    return load(path)
+
+
 def make_labels(args):
     """The label table (--labels, --label-hide, --label-show) and the overlay volume (--overlay)."""
     from .labels import LabelTable, parse_label_list
-    overlay = None
-    if args.overlay:
-        from .formats import load
-        overlay = load(os.path.expanduser(args.overlay))
+    overlay = _overlay(os.path.abspath(os.path.expanduser(args.overlay))) if args.overlay else None
     if args.labels is None and overlay is None:
         if args.label_hide or args.label_show:
             raise VkvolError("--label-hide and --label-show need --labels or --overlay")

@@ -206,3 +206,17 @@ def label_phantom_table():
     for label, name, color, opacity, _ in LABEL_PHANTOM:
         seen.setdefault(label, Label(label, name, color, opacity))
     return LabelTable((Label(0, "background", (0, 0, 0), 0.0),) + tuple(seen.values()), name="label phantom")
+
+
+def head_segmentation(head: Volume | None = None) -> Volume:
+    """A synthetic segmentation of the MRI head on its grid (uint8): in the half x < nx / 2, label 1
+    where the scan is above its 80th percentile, label 2 above its 95th; 0 elsewhere. Thresholds
+    of the scan itself, so the labels sit on the anatomy; one half, so the image shows both."""
+    head = phantom("head") if head is None else head
+    d = np.asarray(head.data)
+    seg = np.zeros(d.shape, np.uint8)
+    half = d.shape[2] // 2
+    left = d[:, :, :half]
+    seg[:, :, :half][left > np.percentile(d, 80)] = 1
+    seg[:, :, :half][left > np.percentile(d, 95)] = 2
+    return Volume(seg, spacing=head.spacing, origin=head.origin, name="head segmentation")

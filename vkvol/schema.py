@@ -272,7 +272,7 @@ RENDER_FIELDS: tuple[Field, ...] = (
 
     # volume
     Field("volume", "str", "volume file (.npy/.npz/.nrrd/.nii/.vti/.raw/.tif or a DICOM folder) or "
-          "phantom:NAME[:SIZE] (head, sphere, marschner-lobb, torus); default: the MRI head",
+          "phantom:NAME[:SIZE] (head, sphere, marschner-lobb, torus, labels); default: the MRI head",
           flags=(), path=True, group="volume"),
     _vec3("spacing", "voxel spacing (overrides the file)", metavar="SX,SY,SZ", range=POSITIVE, group="volume"),
     _vec3("origin", "world position of voxel 0,0,0", group="volume"),
