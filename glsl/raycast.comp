@@ -41,6 +41,7 @@ layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME1) uniform sampler3D light_
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME2) uniform sampler3D light_volume2;
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME3) uniform sampler3D light_volume3;
 layout(set = SET_MAIN, binding = BINDING_LABEL_TABLE) uniform sampler2D label_table;
+// The overlay's labels (LABELS_OVERLAY), or the label volume's visibility mask (LABELS_VOLUME).
 layout(set = SET_MAIN, binding = BINDING_OVERLAY) uniform sampler3D overlay_tex;
 
 // Halvings of an iso crossing's bracket before its final linear interpolation (refine_crossing).
@@ -289,7 +290,7 @@ vec4 classify_labels(vec4 c, vec3 p, vec4 s, float lab, inout vec3 g, inout bool
     if (LABELS == LABELS_VOLUME) {
         c = label_color(label_table, L, s.w);
         if (lit && c.a >= ALPHA_EPS) {
-            g = label_gradient(volume_tex, label_table, L, V, p);
+            g = label_gradient(overlay_tex, V, p);  // the visibility mask (label_mask.comp)
             have_g = true;
         }
         return c;

@@ -46,6 +46,7 @@ TARGETS = {
     "fetch_probe.spv": ("fetch_probe.comp", {}),
     "light_volume.spv": ("light_volume.comp", {}),
     "pathtrace.spv": ("pathtrace.comp", {}),
+    "label_mask.spv": ("label_mask.comp", {}),
     "gradient_probe.spv": ("gradient_probe.comp", {}),
 }
 

@@ -236,6 +236,11 @@ LABEL_PARAMS = Struct("LabelParams", [
     Field("overlay_opacity", "float", doc="LABELS_OVERLAY: the label layer's opacity over the intensity sample"),
 ], doc="Label maps: the categorical table and the overlay (labels.glsl).")
 
+LABEL_MASK_PARAMS = Struct("LabelMaskParams", [
+    Field("labels", LABEL_PARAMS),
+    Field("dims", "ivec4", doc="voxel counts x, y, z of the label volume"),
+], doc="label_mask.comp: the 0/1 visibility of every voxel's label.")
+
 PATH_PARAMS = Struct("PathParams", [
     Field("albedo", "vec3", doc="single-scattering albedo where tf_albedo is 0"),
     Field("tf_albedo", "int", doc="1: the albedo is the TF colour"),
@@ -296,7 +301,7 @@ PROBE_PARAMS = Struct("ProbeParams", [
 ], doc="fetch_probe.comp: raw trilinear fetch throughput.")
 
 STRUCTS = [LIGHT, CAMERA_PARAMS, VOLUME_PARAMS, IMAGE_PARAMS, MARCH_PARAMS, GRADIENT_PARAMS, LIGHTING_PARAMS,
-           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, PATH_PARAMS, CLIP_PARAMS, LABEL_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
+           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, PATH_PARAMS, CLIP_PARAMS, LABEL_PARAMS, LABEL_MASK_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
            LIGHT_SWEEP_PARAMS, PROBE_PARAMS]
 
 # --------------------------------------------------------------------------------------------
@@ -435,7 +440,8 @@ RAYCAST = ShaderLayout("raycast", (
     Binding("LIGHT_VOLUME1", 13, Kind.SAMPLED),
     Binding("LIGHT_VOLUME2", 14, Kind.SAMPLED),
     Binding("LIGHT_VOLUME3", 15, Kind.SAMPLED),
-    # Label maps (labels.glsl): the label table (RGBA per label) and the overlay's label volume.
+    # Label maps (labels.glsl): the label table (RGBA per label); the overlay's label volume
+    # (LABELS_OVERLAY) or a label volume's visibility mask (LABELS_VOLUME, label_mask.comp).
     Binding("LABEL_TABLE", 18, Kind.SAMPLED),
     Binding("OVERLAY", 19, Kind.SAMPLED),
 ))
@@ -474,7 +480,14 @@ GRADIENT_ORACLE = ShaderLayout("gradient_probe", (
     Binding("GO_RESULTS", 5, Kind.STORAGE_BUFFER),
 ))
 
-SHADER_LAYOUTS = [RAYCAST, PRECOMPUTE, BRICK_MINMAX, PROBE, GRADIENT_ORACLE, LIGHT_SWEEP]
+LABEL_MASK = ShaderLayout("label_mask", (
+    Binding("LM_PARAMS", 0, Kind.STORAGE_BUFFER),
+    Binding("LM_LABELS", 1, Kind.SAMPLED),
+    Binding("LM_TABLE", 2, Kind.SAMPLED),
+    Binding("LM_OUT", 3, Kind.STORAGE_IMAGE),
+))
+
+SHADER_LAYOUTS = [RAYCAST, PRECOMPUTE, BRICK_MINMAX, PROBE, GRADIENT_ORACLE, LIGHT_SWEEP, LABEL_MASK]
 
 # name -> (constant_id, default). Defaults here are the GLSL defaults as well.
 SPEC = {

@@ -476,6 +476,13 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
             "overlay_map": (float(p["labels"]["texel_scale"]), float(p["labels"]["texel_offset"]))}))
     if label_image is not None:
         passes.append(Pass("labels", writes=("label_table",), args={"image": label_image}))
+    if s.label_source == "volume" and (s.lights or s.env is not None) and s.gradient != "none":
+        # the visibility mask the shading normals come from, remade when the visible set changes
+        mp = layout.LABEL_MASK_PARAMS.zeros()
+        mp["labels"] = p["labels"]
+        mp["dims"][:3] = facts.dims
+        passes.append(Pass("label_mask", reads=("volume", "label_table"), writes=("label_mask",), args={
+            "params": mp.tobytes(), "key": (label_alpha >= layout.ALPHA_EPS).tobytes()}))
     if s.label_source == "overlay":
         passes.append(Pass("overlay", writes=("overlay",), args={"volume": s.overlay}))
     if s.env is not None:

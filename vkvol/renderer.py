@@ -63,17 +63,23 @@ class _GpuVolume:
         self.gradients: dict[str, object] = {}
         self.precompute_ms: dict[str, float] = {}
         self.brick_ranges: np.ndarray | None = None  # (gz, gy, gx, 2) texel min, max
+        self.label_mask = None  # (visible-label key, r32f image): a label volume's visibility mask
 
     def memory_bytes(self) -> dict[str, int]:
         out = {"value": self.image.memory_bytes}
         for fmt, img in self.gradients.items():
             out[f"gradient_{fmt}"] = img.memory_bytes
+        if self.label_mask is not None:
+            out["label_mask"] = self.label_mask[1].memory_bytes
         return out
 
     def destroy(self) -> None:
         for img in self.gradients.values():
             img.destroy()
         self.gradients = {}
+        if self.label_mask is not None:
+            mask, self.label_mask = self.label_mask[1], None
+            mask.destroy()
         self.image.destroy()
 
 
@@ -262,7 +268,8 @@ class Renderer:
         self._executors = {"tf": self._run_tf, "tf2d": self._run_tf2d, "gradients": self._run_gradients,
                            "brick_ranges": self._run_brick_ranges, "bricks": self._run_bricks,
                            "env": self._run_env, "light_volume": self._run_light_volume,
-                           "labels": self._run_labels, "overlay": self._run_overlay}
+                           "labels": self._run_labels, "overlay": self._run_overlay,
+                           "label_mask": self._run_label_mask}
         # Light volumes by slot (one per shadowed light): (key, image), remade only when the
         # volume, the light's direction, the TF, the iso set or the resolution change.
         self._light_volumes: dict[int, tuple] = {}
@@ -375,6 +382,27 @@ class Renderer:
             self.label_image.upload(self.submitter, [table])
             self._label_bytes = raw
         return {"label_table": self.label_image}
+
+    def _run_label_mask(self, p: Pass, gv: _GpuVolume) -> dict:
+        """A label volume's 0/1 visibility mask (label_mask.comp), kept while the visible labels hold."""
+        gpu, key = self._gpu, p.args["key"]
+        held, gv.label_mask = gv.label_mask, None
+        if held is not None and held[0] == key:
+            gv.label_mask = held
+            return {"label_mask": held[1]}
+        img = held[1] if held is not None else gpu.Image(self.ctx, gv.facts.dims, "r32f", gpu.STORAGE_SAMPLED,
+                                                         view="3d")
+        program = self._helper_program("label_mask", layout.LABEL_MASK, "label_mask.spv")
+        try:
+            gpu.run_once(self.submitter, program, {}, {
+                "LM_PARAMS": p.args["params"], "LM_LABELS": (gv.image, self.sampler),
+                "LM_TABLE": (self.label_image, self.sampler), "LM_OUT": (img,)},
+                [(d + 3) // 4 for d in gv.facts.dims], target=img, timestamps=self.timestamps)
+        except Exception:
+            img.destroy()
+            raise
+        gv.label_mask = (key, img)
+        return {"label_mask": img}
 
     def _run_overlay(self, p: Pass, gv: _GpuVolume) -> dict:
         """The overlay's label volume, resident as any volume (uploaded once)."""
@@ -530,7 +558,7 @@ class Renderer:
         lights = {f"LIGHT_VOLUME{i}": (written.get(f"light_volume{i}", self.dummy3d), self.sampler)
                   for i in range(layout.MAX_SHADOW_VOLUMES)}
         labels = {"LABEL_TABLE": (written.get("label_table", self.dummy2d), self.sampler),
-                  "OVERLAY": (written.get("overlay", self.dummy3d), self.sampler)}
+                  "OVERLAY": (written.get("overlay", written.get("label_mask", self.dummy3d)), self.sampler)}
         return {**lights, **labels, "PARAMS": (self.params,), "VOLUME": (gv.image, self.sampler), "COUNTERS": (self.counters,),
                 "GRADIENT": (grad, self.sampler), "TF": (written["tf"], self.sampler), "TF2D": (tf2d, self.sampler),
                 "BRICKS": (written.get("bricks", self.bricks),), "OUTPUT": (out[0],),

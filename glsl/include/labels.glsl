@@ -74,44 +74,24 @@ float label_visible(sampler3D label_tex, sampler2D table, LabelParams lab, ivec3
     return label_color(table, lab, label).a >= ALPHA_EPS ? 1.0 : 0.0;
 }
 
-// Bilinear interpolation of a 2x2 face: corners a(0, 0), b(1, 0), c(0, 1), d(1, 1) at fractions f.
-float bilerp(float a, float b, float c, float d, vec2 f)
-{
-    return mix(mix(a, b, f.x), mix(c, d, f.x), f.y);
-}
-
 // The gradient of the smoothed visibility m(p): m is the trilinear interpolation of the 0/1
-// visibility of the voxels around p (a one-hot mask of the visible labels), differentiated by
-// central differences one voxel apart, g_i = (m(p + e_i) - m(p - e_i)) / 2, per min-spacing world
-// length as the estimators of gradients.glsl (toward the visible labels). Only the normal comes
-// from it; colour and opacity stay the nearest voxel's. m(p +- e_i) read the 2x2x2 cell around p
-// and a 2x2 face beyond it on each side of each axis: 32 voxels. Written out in straight lines:
-// lavapipe ran the same sums as loops over indexed private arrays an order of magnitude slower.
-vec3 label_gradient(sampler3D label_tex, sampler2D table, LabelParams lab, VolumeParams vol, vec3 p)
+// visibility of the voxels around p (a one-hot mask of the visible labels: the mask image that
+// label_mask.comp writes, filtered by the sampler), differentiated by central differences one
+// voxel apart, g_i = (m(p + e_i) - m(p - e_i)) / 2, per min-spacing world length as the
+// estimators of gradients.glsl (toward the visible labels). Only the normal comes from it; colour
+// and opacity stay the nearest voxel's. Six filtered fetches, as the value's central differences
+// (reading the 32 voxels' labels and table entries here instead cost a translucent label frame
+// twice its scalar peer).
+vec3 label_gradient(sampler3D mask_tex, VolumeParams vol, vec3 p)
 {
-    ivec3 b = ivec3(floor(p));
-    vec3 f = p - vec3(b);
-    ivec3 n = vol.dims - 1;
-#define VIS(x, y, z) label_visible(label_tex, table, lab, b + ivec3(x, y, z), n)
-    // the cell, c_xyz
-    float c000 = VIS(0, 0, 0), c100 = VIS(1, 0, 0), c010 = VIS(0, 1, 0), c110 = VIS(1, 1, 0);
-    float c001 = VIS(0, 0, 1), c101 = VIS(1, 0, 1), c011 = VIS(0, 1, 1), c111 = VIS(1, 1, 1);
-    // beyond it along x (x = -1, 2), y and z, each a 2x2 face
-    float xm = bilerp(VIS(-1, 0, 0), VIS(-1, 1, 0), VIS(-1, 0, 1), VIS(-1, 1, 1), f.yz);
-    float xp = bilerp(VIS(2, 0, 0), VIS(2, 1, 0), VIS(2, 0, 1), VIS(2, 1, 1), f.yz);
-    float ym = bilerp(VIS(0, -1, 0), VIS(1, -1, 0), VIS(0, -1, 1), VIS(1, -1, 1), f.xz);
-    float yp = bilerp(VIS(0, 2, 0), VIS(1, 2, 0), VIS(0, 2, 1), VIS(1, 2, 1), f.xz);
-    float zm = bilerp(VIS(0, 0, -1), VIS(1, 0, -1), VIS(0, 1, -1), VIS(1, 1, -1), f.xy);
-    float zp = bilerp(VIS(0, 0, 2), VIS(1, 0, 2), VIS(0, 1, 2), VIS(1, 1, 2), f.xy);
-#undef VIS
-    // m(p +- e_a) = mix of the two slices it lies between
-    float x0 = bilerp(c000, c010, c001, c011, f.yz), x1 = bilerp(c100, c110, c101, c111, f.yz);
-    float y0 = bilerp(c000, c100, c001, c101, f.xz), y1 = bilerp(c010, c110, c011, c111, f.xz);
-    float z0 = bilerp(c000, c100, c010, c110, f.xy), z1 = bilerp(c001, c101, c011, c111, f.xy);
-    vec3 g = 0.5 * vec3(mix(x1, xp, f.x) - mix(xm, x0, f.x),
-                        mix(y1, yp, f.y) - mix(ym, y0, f.y),
-                        mix(z1, zp, f.z) - mix(zm, z0, f.z));
-    return g * (vec3(vol.min_spacing) / vol.spacing);
+    n_fetch += 6u;
+    vec3 g = vec3(texture(mask_tex, index_to_texture(vol, p + vec3(1, 0, 0))).r
+                  - texture(mask_tex, index_to_texture(vol, p - vec3(1, 0, 0))).r,
+                  texture(mask_tex, index_to_texture(vol, p + vec3(0, 1, 0))).r
+                  - texture(mask_tex, index_to_texture(vol, p - vec3(0, 1, 0))).r,
+                  texture(mask_tex, index_to_texture(vol, p + vec3(0, 0, 1))).r
+                  - texture(mask_tex, index_to_texture(vol, p - vec3(0, 0, 1))).r);
+    return 0.5 * g * (vec3(vol.min_spacing) / vol.spacing);
 }
 
 // The label layer over an intensity sample c (straight RGBA): label colour l with opacity

@@ -67,6 +67,12 @@
 #define BINDING_LS_TF 2
 #define BINDING_LS_OUT 3
 
+// bindings of label_mask
+#define BINDING_LM_PARAMS 0
+#define BINDING_LM_LABELS 1
+#define BINDING_LM_TABLE 2
+#define BINDING_LM_OUT 3
+
 #define SPEC_LOCAL_SIZE_X 0
 #define SPEC_LOCAL_SIZE_Y 1
 #define SPEC_RENDER_MODE 2
@@ -272,6 +278,12 @@ struct LabelParams {
     float texel_offset;  // offset 36
     int count;  // offset 40  // labels in the table image (0 .. count - 1); larger labels read the last
     float overlay_opacity;  // offset 44  // LABELS_OVERLAY: the label layer's opacity over the intensity sample
+};
+
+// label_mask.comp: the 0/1 visibility of every voxel's label.
+struct LabelMaskParams {
+    LabelParams labels;  // offset 0
+    ivec4 dims;  // offset 48  // voxel counts x, y, z of the label volume
 };
 
 // Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
