@@ -401,6 +401,8 @@ class Renderer:
         except Exception:
             img.destroy()
             raise
+        t = self.timestamps.read_ns()
+        gv.precompute_ms["label_mask"] = (t[1] - t[0]) / 1e6
         gv.label_mask = (key, img)
         return {"label_mask": img}
 
