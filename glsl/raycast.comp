@@ -593,7 +593,8 @@ vec4 cap_face(vec3 ro, vec3 rd, float t, int k, vec3 v)
     vec3 p = ro + t * rd;
     vec4 s = sample_at(p);
     vec4 c = vec4(0.0);
-    if (RENDER_MODE == RENDER_DVR && !TF2D) c = classify(tf_tex, s.w);
+    if (RENDER_MODE == RENDER_DVR && !TF2D) c = LABELS == LABELS_VOLUME ? label_color(label_table, L, s.w) : classify(tf_tex, s.w);
+    if (LABELS == LABELS_OVERLAY) c = overlay_over(c, label_color(label_table, L, label_at(overlay_tex, L, V, p)), L.overlay_opacity);
     for (int i = ISO_COUNT - 1; i >= 0; --i)
         if (s.w >= iso_value(i) && P.iso.color[i].a > c.a) c = P.iso.color[i];
     if (c.a < ALPHA_EPS) return vec4(0.0);

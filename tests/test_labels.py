@@ -257,6 +257,7 @@ def test_empty_space_skipping_is_exact_with_labels(renderer):
     (dict(labels="auto", mode="mip"), "mode dvr"),
     (dict(labels="auto", gradient="precomputed"), "smoothed label mask"),
     (dict(labels="auto", shadows="rays"), "shadows"),
+    (dict(overlay=vkvol.Volume(np.zeros((2, 2, 2), np.uint8)), iso=[vkvol.Iso(0.5)]), "iso values"),
     (dict(labels="labels.txt"), "LabelTable"),
     (dict(overlay=np.zeros((2, 2, 2))), "Volume"),
     (dict(overlay_opacity=1.5), "overlay opacity"),
@@ -429,3 +430,23 @@ def test_info_shows_the_labels_and_their_table(tmp_path, frog):
     assert p.returncode == 0 and "colour cycle" in p.stdout
     p = _vkvol("info", "--labels", "missing.txt", cwd=tmp_path)
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_capped_cut_shows_the_labels_on_the_plane(renderer):
+    """A capping plane through the label volume: where the cut face is drawn (its AOV position on the
+    plane), an opaque label's face is that label's table colour at the nearest voxel of the face
+    point, to 1e-5 (unlit, auto table), and the cut changes the image."""
+    vol = label_phantom(32)
+    cut = 15.25  # keep x >= 15.25: the face's nearest voxels are x = 15
+    cam = Camera(position=(-100.0, 15.5, 15.5), target=(0.0, 15.5, 15.5), up=(0, 0, 1), ortho_height=32.0)
+    kw = dict(size=(32, 32), labels="auto", lights=(), jitter=False, aov=True)
+    res = renderer.render(vol, cam, clip=[vkvol.Plane((1, 0, 0), point=(cut, 0, 0))], clip_cap=True, **kw)
+    plain = renderer.render(vol, cam, **kw)
+    P = res.aov["P"]
+    on = np.isfinite(P[..., 0]) & (np.abs(P[..., 0] - cut) < 1e-3)
+    q = np.clip(np.floor(P[on] + 0.5).astype(int), 0, 31)
+    labels = vol.data[q[:, 2], q[:, 1], q[:, 0]]
+    assert on.sum() > 50 and (labels > 0).all()
+    want = LabelTable.auto().rgba(21)[labels]
+    np.testing.assert_allclose(res.rgba[on][:, :3], want[:, :3], atol=1e-5)
+    assert np.abs(res.rgba - plain.rgba).max() > 0.1

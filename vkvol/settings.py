@@ -371,10 +371,9 @@ class RenderSettings:
             raise VkvolError(f"{what} needs a normal, and gradient mode {g.name} estimates none; use central")
         c = self.classification
         if (self.iso or c.tf2d is not None or c.gradient_opacity is not None or self.shadows != "none" or self.ao
-                or self.phase is not None or self.scattering_blend is not None or self.clip_cap):
+                or self.phase is not None or self.scattering_blend is not None):
             raise VkvolError(f"{what} works with a 1D transfer function, lights and environment light; drop "
-                             "iso values, the 2D TF, gradient opacity, shadows, ambient occlusion, scattering "
-                             "and clip capping")
+                             "iso values, the 2D TF, gradient opacity, shadows, ambient occlusion and scattering")
 
     def _check_path(self, set_) -> None:
         for name, hi in (("spp", MAX_SPP), ("bounces", MAX_BOUNCES)):
