@@ -118,11 +118,9 @@ class LabelTable:
     Parameters
     ----------
     labels : sequence of Label
-        The listed labels (a label listed twice keeps the last entry).
-    cycle : bool
-        Labels not listed take the built-in colour cycle, opaque (``auto``); label 0, unless
-        listed, is transparent. Always on: a label the table does not list is still shown, in its
-        cycle colour (``vkvol info --labels`` marks them), so no structure vanishes silently.
+        The listed labels (a label listed twice keeps the last entry). A label not listed takes
+        the built-in colour cycle, opaque (all of them for ``auto``), so no structure vanishes
+        silently (``vkvol info --labels`` marks them); label 0, unless listed, is transparent.
     hidden : labels hidden whatever their entry says.
     only : labels that alone are shown (None: all).
     name : str
