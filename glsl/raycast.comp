@@ -282,8 +282,8 @@ vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, i
 // Label maps (labels.glsl): the colour and opacity of a sample from the label table (LABELS_VOLUME:
 // the volume's label, and where it will be lit the normal of the smoothed visible-label mask in g
 // (have_g), which shade() then uses; LABELS_OVERLAY: the overlay's label `lab` over the intensity
-// sample's c, shaded with the intensity's gradient: a second estimator in this loop measured
-// 1.5-2x slower on lavapipe, the cost of the larger shader rather than of its fetches).
+// sample's c, shaded with the intensity's gradient: an overlay-mask normal read voxel by voxel
+// in this loop made the frame 1.5-2x slower on lavapipe, the larger shader more than its fetches).
 vec4 classify_labels(vec4 c, vec3 p, vec4 s, float lab, inout vec3 g, inout bool have_g)
 {
     bool lit = (LIGHTING || ENV_LIGHTING) && GRADIENT_MODE != GRADIENT_NONE;
