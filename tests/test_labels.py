@@ -450,3 +450,28 @@ def test_capped_cut_shows_the_labels_on_the_plane(renderer):
     want = LabelTable.auto().rgba(21)[labels]
     np.testing.assert_allclose(res.rgba[on][:, :3], want[:, :3], atol=1e-5)
     assert np.abs(res.rgba - plain.rgba).max() > 0.1
+
+
+def test_label_events_and_bricks_are_categorical():
+    """A visible label makes no neighbour visible: the events are the runs of visible labels
+    +- 0.5 (beyond four runs the closest merge, a superset), and a brick is occupied only when a
+    visible label lies in its label range; hiding labels changes no specialization constant."""
+    from vkvol.labels import label_brick_values, label_events
+    from vkvol.passes import VolumeFacts, pack_frame
+    from vkvol.upload import Upload
+    alpha = np.array([0, 1, 0, 0, 1, 1, 0, 0.5, 0, 1, 0, 1], np.float32)
+    lo, hi = label_events(alpha, 4)
+    assert lo.tolist() == [0.5, 3.5, 8.5, 10.5] and hi.tolist() == [1.5, 7.5, 9.5, 11.5]  # 4-5 and 7 merged
+    lo, hi = label_events(np.array([0, 1, 0, 0], np.float32), 4)
+    assert (lo[0], hi[0]) == (0.5, 1.5) and np.all(lo[1:] > hi[1:])
+    ranges = np.array([[0, 0], [2, 3], [2, 4], [6, 6]], np.float32)[None, None]  # labels as texels
+    occupied = label_brick_values(ranges, 1.0, 0.0, alpha)[..., 0] >= layout.BRICK_OCCUPIED
+    assert occupied.ravel().tolist() == [False, False, True, False]
+    vol = label_phantom(16)
+    facts = VolumeFacts.of(vol, Upload.choose(vol.data))
+    cam = vkvol.default_camera(vol)
+    a = pack_frame(RenderSettings(labels="auto", size=(8, 8)), facts, cam)
+    b = pack_frame(RenderSettings(labels=LabelTable.auto().hide(2, 5, 7), size=(8, 8)), facts, cam)
+    assert a.constants == b.constants
+    assert a.constants[layout.spec_id("LABELS")] == int(layout.LabelSource.VOLUME)
+    assert a.constants[layout.spec_id("NEAREST")] == 1
