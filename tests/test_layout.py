@@ -106,6 +106,7 @@ SHADERS = {
     "precompute_gradients_rgba16f.spv": layout.PRECOMPUTE,
     "fetch_probe.spv": layout.PROBE,
     "gradient_probe.spv": layout.GRADIENT_ORACLE,
+    "multivolume.spv": layout.MULTIVOLUME,
 }
 
 
@@ -170,7 +171,8 @@ def test_spirv_spec_ids_match_layout():
     named = {module.names[c]: module.decorations[c][DEC_SPEC_ID] for c in module.spec_consts
              if c in module.names and DEC_SPEC_ID in module.decorations.get(c, {})}
     variants = {k: v[0] for k, v in layout.SPEC.items()
-                if not k.startswith("LOCAL_SIZE") and k not in layout.LIGHT_SWEEP_ONLY_SPEC}
+                if not k.startswith("LOCAL_SIZE") and k not in layout.LIGHT_SWEEP_ONLY_SPEC
+                and k not in layout.MULTIVOLUME_ONLY_SPEC}
     assert named == variants
     local = sorted(module.decorations[c][DEC_SPEC_ID] for c in module.spec_consts
                    if DEC_SPEC_ID in module.decorations.get(c, {}) and c not in module.names)
@@ -182,6 +184,16 @@ def test_light_sweep_spec_ids_match_layout():
     named = {module.names[c]: module.decorations[c][DEC_SPEC_ID] for c in module.spec_consts
              if c in module.names and DEC_SPEC_ID in module.decorations.get(c, {})}
     assert {"ISO_COUNT", "TF_OPACITY"} <= set(named)
+    assert named == {k: layout.SPEC[k][0] for k in named}
+
+
+def test_multivolume_spec_ids_match_layout():
+    """multivolume.comp's constants: its own (MULTIVOLUME_ONLY_SPEC) and those it shares with
+    raycast.comp through the includes, each with the SpecId layout.SPEC gives it."""
+    module = Module(SPV / "multivolume.spv")
+    named = {module.names[c]: module.decorations[c][DEC_SPEC_ID] for c in module.spec_consts
+             if c in module.names and DEC_SPEC_ID in module.decorations.get(c, {})}
+    assert set(layout.MULTIVOLUME_ONLY_SPEC) | {"RENDER_MODE", "GRADIENT_MODE", "LIGHT_COUNT"} <= set(named)
     assert named == {k: layout.SPEC[k][0] for k in named}
 
 

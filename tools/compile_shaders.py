@@ -47,6 +47,7 @@ TARGETS = {
     "light_volume.spv": ("light_volume.comp", {}),
     "pathtrace.spv": ("pathtrace.comp", {}),
     "gradient_probe.spv": ("gradient_probe.comp", {}),
+    "multivolume.spv": ("multivolume.comp", {}),
 }
 
 

@@ -18,6 +18,7 @@ from .phantoms import phantom
 from .classification import Classification
 from .renderer import Renderer, RenderResult, default_camera
 from .scene import Camera, Iso, Light, Plane, Shading
+from .multivolume import Scene, SceneVolume
 from .settings import Environment, RenderSettings
 from .transfer import TransferFunction
 from .volume import Volume
@@ -61,6 +62,6 @@ def __getattr__(name):
     raise AttributeError(f"module 'vkvol' has no attribute {name!r}")
 
 
-__all__ = ["Camera", "Classification", "DeviceError", "Environment", "Iso", "Light", "Plane", "Renderer", "RenderResult", "RenderSettings", "Shading",
+__all__ = ["Camera", "Classification", "DeviceError", "Environment", "Iso", "Light", "Plane", "Renderer", "RenderResult", "RenderSettings", "Scene", "SceneVolume", "Shading",
            "TransferFunction", "Volume", "VkvolError", "Viewer", "default_camera", "load", "phantom", "render", "save",
            "__version__"]

@@ -278,9 +278,39 @@ PROBE_PARAMS = Struct("ProbeParams", [
     Field("frame", "ivec4", doc="invocation grid width, height"),
 ], doc="fetch_probe.comp: raw trilinear fetch throughput.")
 
+# multivolume.comp (several volumes in one scene, intermixed per sample; docs/multivolume.md).
+MV_MAX_VOLUMES = 4
+
+MV_VOLUME = Struct("MultiVolumeItem", [
+    Field("world_to_index", "mat4", doc="world point -> this volume's index space (voxel centres at integers)"),
+    Field("volume", VOLUME_PARAMS, doc="dims and the texel -> u maps; spacing 1 and min_spacing 1, so the "
+                                       "gradient estimators return index-space gradients"),
+    Field("gradient", GRADIENT_PARAMS, doc="h and gate of this volume's shading"),
+    Field("box_hi", "vec3", doc="dims - 1: the index box [0, box_hi] of voxel centres"),
+    Field("opacity", "float", doc="multiplies the TF opacity (an overlay's own opacity)"),
+    Field("specular_color", "vec3", doc="this volume's material: Ms"),
+    Field("min_spacing", "float", doc="world length of the volume's shortest voxel side: the gate is on "
+                                      "|grad u| per that length, as raycast.comp's"),
+    Field("ka", "float"),
+    Field("kd", "float"),
+    Field("ks", "float"),
+    Field("shininess", "float"),
+], doc="One volume of a multi-volume scene: placement, value maps, material.")
+
+MULTIVOLUME_PARAMS = Struct("MultiVolumeParams", [
+    Field("camera", CAMERA_PARAMS),
+    Field("image", IMAGE_PARAMS),
+    Field("lighting", LIGHTING_PARAMS, doc="the lights, ambient and two_sided; each volume's own material "
+                                           "replaces ka, kd, ks, shininess, specular_color"),
+    Field("step", "float", doc="world ray step: the smallest voxel of all volumes times the step factor"),
+    Field("ert", "float", doc="early ray termination at this accumulated alpha"),
+    Field("volumes", MV_VOLUME, count=MV_MAX_VOLUMES, doc="the first MV_COUNT are set"),
+], doc="Everything one frame of multivolume.comp needs.")
+
 STRUCTS = [LIGHT, CAMERA_PARAMS, VOLUME_PARAMS, IMAGE_PARAMS, MARCH_PARAMS, GRADIENT_PARAMS, LIGHTING_PARAMS,
            ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, PATH_PARAMS, CLIP_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
            LIGHT_SWEEP_PARAMS, PROBE_PARAMS]
+STRUCTS += [MV_VOLUME, MULTIVOLUME_PARAMS]
 
 # --------------------------------------------------------------------------------------------
 # Enums shared with the shaders
@@ -445,7 +475,16 @@ GRADIENT_ORACLE = ShaderLayout("gradient_probe", (
     Binding("GO_RESULTS", 5, Kind.STORAGE_BUFFER),
 ))
 
+# multivolume.comp: each volume's value image and TF image, picked by the unrolled volume index.
+MULTIVOLUME = ShaderLayout("multivolume", (
+    Binding("MV_PARAMS", 0, Kind.STORAGE_BUFFER),
+    Binding("MV_OUTPUT", 1, Kind.STORAGE_IMAGE),
+    *(Binding(f"MV_VOLUME{i}", 2 + i, Kind.SAMPLED) for i in range(MV_MAX_VOLUMES)),
+    *(Binding(f"MV_TF{i}", 2 + MV_MAX_VOLUMES + i, Kind.SAMPLED) for i in range(MV_MAX_VOLUMES)),
+))
+
 SHADER_LAYOUTS = [RAYCAST, PRECOMPUTE, BRICK_MINMAX, PROBE, GRADIENT_ORACLE, LIGHT_SWEEP]
+SHADER_LAYOUTS += [MULTIVOLUME]
 
 # name -> (constant_id, default). Defaults here are the GLSL defaults as well.
 SPEC = {
@@ -477,8 +516,15 @@ SPEC = {
     "ATTENUATED_MIP": (25, 0),   # MIP of napari's attenuated values (MarchParams.attenuation)
 }
 
+SPEC.update({
+    "MV_COUNT": (38, 1),  # multivolume.comp: the volumes of the scene, 1..MV_MAX_VOLUMES
+    "MV_LIT": (39, 0),    # multivolume.comp: bit i set: volume i is shaded at its gradient
+})
+
 # Constants of light_volume.comp alone; every other one belongs to raycast.comp (tests/test_layout.py).
 LIGHT_SWEEP_ONLY_SPEC = ("TF_OPACITY",)
+# Constants of multivolume.comp alone (it also reads some of raycast.comp's: tests/test_multivolume.py).
+MULTIVOLUME_ONLY_SPEC = ("MV_COUNT", "MV_LIT")
 
 MAX_INT_SHININESS = 256
 
@@ -529,6 +575,7 @@ def glsl_header() -> str:
            f"#define TF2D_ROWS {TF2D_ROWS}", f"#define N_COUNTERS {N_COUNTERS}",
            f"#define ALPHA_EPS {ALPHA_EPS!r}", f"#define BRICK_SIZE {BRICK_SIZE}",
            f"#define BRICK_OCCUPIED {BRICK_OCCUPIED!r}", ""]
+    out.insert(-1, f"#define MV_MAX_VOLUMES {MV_MAX_VOLUMES}")  # multivolume.comp
     for layout in SHADER_LAYOUTS:
         out.append(f"// bindings of {layout.name}")
         for b in layout.bindings:

@@ -264,6 +264,7 @@ class Renderer:
         self._light_volumes: dict[int, tuple] = {}
         self.light_volume_sweeps = 0  # light volumes swept so far (tests check the caching)
         self._trace_dset = None  # the path tracer's descriptor set, made on first use
+        self._multivolume = None  # multi-volume frames' resources (vkvol.multivolume), made on first use
 
     def _create_dummies(self) -> None:
         """Bindings a variant does not read still need something bound: 1-texel dummies."""
@@ -560,6 +561,28 @@ class Renderer:
             result.counters = {k.name.lower(): int(c[k]) for k in layout.Counter}
         result.wall_ms = (time.perf_counter() - wall0) * 1e3
         return result
+
+    @_serialized
+    def render_scene(self, scene, camera: Camera | None = None, settings: RenderSettings | None = None,
+                     size=None, **options) -> RenderResult:
+        """Render several volumes intermixed per sample along each ray (docs/multivolume.md).
+
+        Parameters
+        ----------
+        scene : vkvol.Scene, or a list of SceneVolume / Volume
+            Up to 4 volumes, each with its own placement, TF, window, opacity and material.
+        camera : Camera, optional
+            Default: an orbit camera framing the union of the volumes' boxes.
+        settings, size, **options
+            As :meth:`render`: what the volumes share (size, mode ``dvr`` or ``mip``, step factor,
+            gradient mode, lights, shading, jitter, ert); the TF there is the default of volumes
+            without their own.
+        """
+        from .multivolume import MultiVolumeFrames
+        settings = self._settings(settings, size, options)
+        if self._multivolume is None:
+            self._multivolume = MultiVolumeFrames(self)
+        return self._multivolume.render(scene, camera, settings)
 
     def _trace(self, frame, gv: _GpuVolume, settings: RenderSettings, *, every: int, output, written=None):
         """Path-trace ``settings.spp`` samples in batches of ``every``, yielding a RenderResult of

@@ -16,6 +16,7 @@
 #define ALPHA_EPS 1e-05
 #define BRICK_SIZE 8
 #define BRICK_OCCUPIED 1e+38
+#define MV_MAX_VOLUMES 4
 
 // bindings of raycast
 #define BINDING_PARAMS 0
@@ -64,6 +65,18 @@
 #define BINDING_LS_TF 2
 #define BINDING_LS_OUT 3
 
+// bindings of multivolume
+#define BINDING_MV_PARAMS 0
+#define BINDING_MV_OUTPUT 1
+#define BINDING_MV_VOLUME0 2
+#define BINDING_MV_VOLUME1 3
+#define BINDING_MV_VOLUME2 4
+#define BINDING_MV_VOLUME3 5
+#define BINDING_MV_TF0 6
+#define BINDING_MV_TF1 7
+#define BINDING_MV_TF2 8
+#define BINDING_MV_TF3 9
+
 #define SPEC_LOCAL_SIZE_X 0
 #define SPEC_LOCAL_SIZE_Y 1
 #define SPEC_RENDER_MODE 2
@@ -90,6 +103,8 @@
 #define SPEC_CLIP_COUNT 23
 #define SPEC_CROP 24
 #define SPEC_ATTENUATED_MIP 25
+#define SPEC_MV_COUNT 38
+#define SPEC_MV_LIT 39
 
 #define RENDER_DVR 0
 #define RENDER_MIP 1
@@ -305,6 +320,31 @@ struct LightSweepParams {
 struct ProbeParams {
     ivec4 dims;  // offset 0  // voxel counts of the probed image; w = fetches per invocation
     ivec4 frame;  // offset 16  // invocation grid width, height
+};
+
+// One volume of a multi-volume scene: placement, value maps, material.
+struct MultiVolumeItem {
+    mat4 world_to_index;  // offset 0  // world point -> this volume's index space (voxel centres at integers)
+    VolumeParams volume;  // offset 64  // dims and the texel -> u maps; spacing 1 and min_spacing 1, so the gradient estimators return index-space gradients
+    GradientParams gradient;  // offset 144  // h and gate of this volume's shading
+    vec3 box_hi;  // offset 176  // dims - 1: the index box [0, box_hi] of voxel centres
+    float opacity;  // offset 188  // multiplies the TF opacity (an overlay's own opacity)
+    vec3 specular_color;  // offset 192  // this volume's material: Ms
+    float min_spacing;  // offset 204  // world length of the volume's shortest voxel side: the gate is on |grad u| per that length, as raycast.comp's
+    float ka;  // offset 208
+    float kd;  // offset 212
+    float ks;  // offset 216
+    float shininess;  // offset 220
+};
+
+// Everything one frame of multivolume.comp needs.
+struct MultiVolumeParams {
+    CameraParams camera;  // offset 0
+    ImageParams image;  // offset 64
+    LightingParams lighting;  // offset 112  // the lights, ambient and two_sided; each volume's own material replaces ka, kd, ks, shininess, specular_color
+    float step;  // offset 544  // world ray step: the smallest voxel of all volumes times the step factor
+    float ert;  // offset 548  // early ray termination at this accumulated alpha
+    MultiVolumeItem volumes[4];  // offset 560  // the first MV_COUNT are set
 };
 
 #endif

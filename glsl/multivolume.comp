@@ -1,0 +1,220 @@
+#version 450
+#extension GL_GOOGLE_include_directive : require
+// Several volumes in one scene, intermixed per sample (docs/multivolume.md): one invocation per
+// pixel. The ray is marched in world space over the union of the volumes' boxes at one world
+// step; at each sample every volume whose box holds it is sampled, classified by its own TF and
+// shaded at its own gradient, and the samples are mixed by their extinctions:
+//   T_i = (1 - a_i)^L_i   (L_i: the step's length in volume i's voxels; raycast.comp's correction)
+//   alpha = 1 - prod T_i,   rgb = sum w_i rgb_i / sum w_i,   w_i = -ln T_i (the optical depth),
+// which is independent of the order the volumes are listed in, and for one volume is exactly
+// raycast.comp's sample. MIP takes each volume's maximum u over its part of the ray, classifies
+// it by that volume's TF, and mixes the projections by the same rule.
+#include "layout.glsl"
+
+layout(local_size_x_id = SPEC_LOCAL_SIZE_X, local_size_y_id = SPEC_LOCAL_SIZE_Y) in;
+
+layout(constant_id = SPEC_RENDER_MODE) const int RENDER_MODE = RENDER_DVR;
+// The scene's volume count (the loops over volumes unroll) and which of them are shaded (bit i).
+layout(constant_id = SPEC_MV_COUNT) const int MV_COUNT = 1;
+layout(constant_id = SPEC_MV_LIT) const int MV_LIT = 0;
+// GRADIENT_MODE, GRADIENT_OF, SPECULAR_MODEL, SPECULAR_POWER, LIGHT_COUNT and POINT_LIGHTS are
+// declared by the includes that read them.
+
+layout(std140, set = SET_MAIN, binding = BINDING_MV_PARAMS) readonly buffer ParamsBlock { MultiVolumeParams P; };
+layout(set = SET_MAIN, binding = BINDING_MV_OUTPUT, rgba32f) uniform writeonly image2D out_image;
+layout(set = SET_MAIN, binding = BINDING_MV_VOLUME0) uniform sampler3D volume0;
+layout(set = SET_MAIN, binding = BINDING_MV_VOLUME1) uniform sampler3D volume1;
+layout(set = SET_MAIN, binding = BINDING_MV_VOLUME2) uniform sampler3D volume2;
+layout(set = SET_MAIN, binding = BINDING_MV_VOLUME3) uniform sampler3D volume3;
+layout(set = SET_MAIN, binding = BINDING_MV_TF0) uniform sampler2D tf0;
+layout(set = SET_MAIN, binding = BINDING_MV_TF1) uniform sampler2D tf1;
+layout(set = SET_MAIN, binding = BINDING_MV_TF2) uniform sampler2D tf2;
+layout(set = SET_MAIN, binding = BINDING_MV_TF3) uniform sampler2D tf3;
+
+#include "raybox.glsl"
+#include "hash.glsl"
+#include "sampling.glsl"
+#include "transfer.glsl"
+#include "gradients.glsl"
+#include "shading.glsl"
+
+// Private copies made once per invocation (reading the storage buffer inside the loops costs
+// lavapipe more than the arithmetic, as in raycast.comp).
+MultiVolumeItem Vol[MV_MAX_VOLUMES];
+LightingParams S;  // the lights; each shaded sample puts its volume's material in first
+
+void load_params()
+{
+    for (int i = 0; i < MV_COUNT; ++i)
+        Vol[i] = P.volumes[i];
+    for (int i = 0; i < LIGHT_COUNT; ++i)
+        S.lights[i] = P.lighting.lights[i];
+    S.ambient = P.lighting.ambient;
+    S.two_sided = P.lighting.two_sided;
+}
+
+// Volume i's images. A sampler array would need descriptor indexing: the four bindings are
+// picked by the volume index, a constant once the loops over MV_COUNT unroll.
+vec4 sample_volume(int i, vec3 p)
+{
+    if (i == 0) return fetch_sample(volume0, volume0, Vol[0].volume, p);
+    if (i == 1) return fetch_sample(volume1, volume1, Vol[1].volume, p);
+    if (i == 2) return fetch_sample(volume2, volume2, Vol[2].volume, p);
+    return fetch_sample(volume3, volume3, Vol[3].volume, p);
+}
+
+vec4 classify_volume(int i, float u)
+{
+    if (i == 0) return classify(tf0, u);
+    if (i == 1) return classify(tf1, u);
+    if (i == 2) return classify(tf2, u);
+    return classify(tf3, u);
+}
+
+// The index-space gradient (spacing 1 in Vol[i].volume) of volume i at index point p.
+vec3 gradient_volume(int i, vec3 p, vec4 s)
+{
+    if (i == 0) return estimate_gradient(volume0, volume0, tf0, Vol[0].volume, Vol[0].gradient, p, s);
+    if (i == 1) return estimate_gradient(volume1, volume1, tf1, Vol[1].volume, Vol[1].gradient, p, s);
+    if (i == 2) return estimate_gradient(volume2, volume2, tf2, Vol[2].volume, Vol[2].gradient, p, s);
+    return estimate_gradient(volume3, volume3, tf3, Vol[3].volume, Vol[3].gradient, p, s);
+}
+
+// Blinn/Phong of volume i's sample at index point p (world point pw) with its own material;
+// unlit (base) where |grad u| per its shortest voxel side is at most its gate, as raycast.comp.
+vec3 shade_volume(int i, vec3 base, vec3 p, vec4 s, vec3 pw, vec3 v)
+{
+    if ((MV_LIT & (1 << i)) == 0 || GRADIENT_MODE == GRADIENT_NONE || !LIGHTING) return base;
+    // A world gradient is the index gradient through the transpose of world -> index (a covector).
+    vec3 g = transpose(mat3(Vol[i].world_to_index)) * gradient_volume(i, p, s);
+    float m = length(g);
+    if (!(m * Vol[i].min_spacing > Vol[i].gradient.gate)) return base;
+    vec3 n = -g / m;
+    if (S.two_sided != 0 && dot(n, v) < 0.0) n = -n;
+    S.ka = Vol[i].ka;
+    S.kd = Vol[i].kd;
+    S.ks = Vol[i].ks;
+    S.shininess = Vol[i].shininess;
+    S.specular_color = Vol[i].specular_color;
+    return shade_normal(S, base, n, pw, v);
+}
+
+// Front-to-back "over": acc is premultiplied, (rgb, a) straight.
+void composite(inout vec4 acc, vec3 rgb, float a)
+{
+    acc.rgb += (1.0 - acc.a) * a * rgb;
+    acc.a += (1.0 - acc.a) * a;
+}
+
+// The optical depth -ln T of a transmittance, finite for an opaque sample (T = 0), so that an
+// opaque sample outweighs any translucent one it meets without a division by infinity.
+float depth_of(float T)
+{
+    return -log(max(T, 1e-30));
+}
+
+// Each volume's ray in its index space (not normalized: t stays the world distance) and the
+// part [t_lo, t_hi] of the ray inside its box.
+vec3 ro_i[MV_MAX_VOLUMES];
+vec3 rd_i[MV_MAX_VOLUMES];
+vec2 span_i[MV_MAX_VOLUMES];
+
+vec4 march_composite(vec3 ro_w, vec3 rd_w, float t0, float t_end, float step, vec3 v)
+{
+    vec4 acc = vec4(0.0);
+    float L[MV_MAX_VOLUMES];  // the world step in volume i's voxels
+    for (int i = 0; i < MV_COUNT; ++i) L[i] = step * length(rd_i[i]);
+    // t from an integer count, not a running sum, so sample positions carry no drift.
+    for (uint k = 0u; ; ++k) {
+        float t = t0 + float(k) * step;
+        if (t > t_end) break;
+        float T = 1.0;
+        float w_sum = 0.0;
+        vec3 rgb_sum = vec3(0.0);
+        for (int i = 0; i < MV_COUNT; ++i) {
+            if (t < span_i[i].x || t > span_i[i].y) continue;
+            vec3 p = ro_i[i] + t * rd_i[i];
+            vec4 s = sample_volume(i, p);
+            vec4 c = classify_volume(i, s.w);
+            float a = min(c.a * Vol[i].opacity, 1.0);
+            if (a < ALPHA_EPS) continue;
+            float Ti = pow(max(1.0 - a, 0.0), L[i]);
+            float w = depth_of(Ti);
+            rgb_sum += w * shade_volume(i, c.rgb, p, s, ro_w + t * rd_w, v);
+            w_sum += w;
+            T *= Ti;
+        }
+        if (w_sum > 0.0) {
+            composite(acc, rgb_sum / w_sum, 1.0 - T);
+            if (acc.a >= P.ert) break;
+        }
+    }
+    return acc;
+}
+
+vec4 march_mip(float t0, float t_end, float step)
+{
+    float u_max[MV_MAX_VOLUMES];
+    for (int i = 0; i < MV_COUNT; ++i) u_max[i] = -3.0e38;
+    for (uint k = 0u; ; ++k) {
+        float t = t0 + float(k) * step;
+        if (t > t_end) break;
+        for (int i = 0; i < MV_COUNT; ++i)
+            if (t >= span_i[i].x && t <= span_i[i].y)
+                u_max[i] = max(u_max[i], sample_volume(i, ro_i[i] + t * rd_i[i]).w);
+    }
+    float T = 1.0;
+    float w_sum = 0.0;
+    vec3 rgb_sum = vec3(0.0);
+    for (int i = 0; i < MV_COUNT; ++i) {
+        if (u_max[i] == -3.0e38) continue;  // no sample of volume i on this ray
+        vec4 c = classify_volume(i, u_max[i]);
+        float Ti = 1.0 - min(c.a * Vol[i].opacity, 1.0);
+        float w = depth_of(Ti);
+        rgb_sum += w * c.rgb;
+        w_sum += w;
+        T *= Ti;
+    }
+    return w_sum > 0.0 ? vec4(rgb_sum / w_sum * (1.0 - T), 1.0 - T) : vec4(0.0);
+}
+
+void main()
+{
+    // The dispatch covers P.image.rect (the screen rectangle of the union of the boxes; the host
+    // clears the rest), its workgroup rows permuted as in raycast.comp.
+    uint row = gl_WorkGroupID.y * uint(P.image.tile_stride) % uint(P.image.tile_rows);
+    ivec2 pix = ivec2(gl_GlobalInvocationID.x, row * gl_WorkGroupSize.y + gl_LocalInvocationID.y) + P.image.rect.xy;
+    if (pix.x >= P.image.rect.z || pix.y >= P.image.rect.w) return;
+    load_params();
+
+    vec2 ndc = vec2(2.0 * (float(pix.x) + 0.5) / float(P.image.size.x) - 1.0,
+                    1.0 - 2.0 * (float(pix.y) + 0.5) / float(P.image.size.y));
+    vec3 ro_w, rd_w;
+    if (P.camera.orthographic != 0) {
+        ro_w = P.camera.eye + ndc.x * P.camera.right + ndc.y * P.camera.up;
+        rd_w = P.camera.forward;
+    } else {
+        ro_w = P.camera.eye;
+        rd_w = normalize(P.camera.forward + ndc.x * P.camera.right + ndc.y * P.camera.up);
+    }
+    float t0 = 3.0e38, t_end = -3.0e38;
+    for (int i = 0; i < MV_COUNT; ++i) {
+        ro_i[i] = (Vol[i].world_to_index * vec4(ro_w, 1.0)).xyz;
+        rd_i[i] = mat3(Vol[i].world_to_index) * rd_w;
+        vec2 tb = intersect_box(ro_i[i], rd_i[i], vec3(0.0), Vol[i].box_hi);
+        tb.x = max(tb.x, 0.0);
+        span_i[i] = tb;
+        if (tb.x <= tb.y) {
+            t0 = min(t0, tb.x);
+            t_end = max(t_end, tb.y);
+        }
+    }
+    vec4 acc = vec4(0.0);
+    if (t0 <= t_end) {
+        float step = P.step;
+        float jitter = P.image.jitter != 0 ? jitter01(uvec2(pix), uint(P.image.size.x), uint(P.image.seed)) : 0.5;
+        if (RENDER_MODE == RENDER_MIP) acc = march_mip(t0 + jitter * step, t_end, step);
+        else acc = march_composite(ro_w, rd_w, t0 + jitter * step, t_end, step, -rd_w);
+    }
+    imageStore(out_image, pix, acc);
+}
