@@ -186,3 +186,79 @@ def test_options_a_scene_does_not_take_are_refused(renderer, options, words):
     vol = vkvol.phantom("sphere", 8)
     with pytest.raises(VkvolError, match=words):
         renderer.render_scene(Scene([vol, vol]), size=(8, 8), **options)
+
+
+def _cli(*args, cwd, command="render"):
+    return subprocess.run([sys.executable, "-m", "vkvol", command, *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=300, env=dict(os.environ))
+
+
+TWO = {"volumes": [
+    {"file": "phantom:sphere:16", "tf": "default", "range": [0, 1], "name": "ball"},
+    {"file": "slab.npy", "spacing": [0.5, 0.5, 0.5], "origin": [4, 2, 3], "cmap": "viridis",
+     "opacity": "0:0,1:0.5", "direction": [[0.8, -0.6, 0], [0.6, 0.8, 0], [0, 0, 1]], "shade": False},
+], "size": [24, 20], "no_jitter": True}
+
+
+def test_scene_file_round_trip(tmp_path):
+    """A JSON scene's volumes list (a file relative to the scene, placement overrides, a colour map
+    with opacity points, a per-volume window) renders; --save-scene writes it as TOML [[volumes]]
+    tables that render the same image again, and so does the image's own scene metadata; the
+    API render of the same Scene gives that image too; --add-volume makes a two-volume scene."""
+    from vkvol.imageio import read_image
+    from vkvol.multivolume import check_entries, scene_volume_of
+    a, b = _slabs((12, 10, 14))
+    np.save(tmp_path / "slab.npy", a + b)
+    (tmp_path / "two.json").write_text(json.dumps(TWO))
+    p = _cli("--scene", "two.json", "-o", "a.exr", "--save-scene", "a.toml", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    text = (tmp_path / "a.toml").read_text()
+    assert text.count("[[volumes]]") == 2 and 'cmap = "viridis"' in text and "shade = false" in text
+    for scene in ("a.toml", "a.exr"):
+        p = _cli("--scene", scene, "-o", "b.exr", cwd=tmp_path)
+        assert p.returncode == 0, p.stderr
+        np.testing.assert_array_equal(read_image(tmp_path / "a.exr"), read_image(tmp_path / "b.exr"))
+    img = read_image(tmp_path / "a.exr")
+    entries = check_entries(TWO["volumes"], "test", tmp_path)
+    scene = Scene([scene_volume_of(e) for e in entries])
+    cam = vkvol.default_camera(scene, azimuth=60, elevation=20)
+    with vkvol.Renderer(validation=True) as r:
+        want = r.render_scene(scene, cam, size=(24, 20), jitter=False).rgba
+        one = r.render_scene(scene.volumes[:1], cam, size=(24, 20), jitter=False).rgba
+    assert np.abs(img[..., :4] - want).max() < 1e-6 and np.abs(want - one).max() > 0.05
+    p = _cli("phantom:sphere:12", "--add-volume", "slab.npy", "--size", "12x12", "-o", "c.png", "--save-scene",
+             "c.json", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert [e["file"] for e in json.loads((tmp_path / "c.json").read_text())["volumes"]] == [
+        "phantom:sphere:12", str(tmp_path / "slab.npy")]
+
+
+def test_info_on_a_scene_lists_its_volumes(tmp_path):
+    np.save(tmp_path / "slab.npy", np.zeros((4, 5, 6), np.float32))
+    (tmp_path / "two.json").write_text(json.dumps(TWO))
+    p = _cli("two.json", cwd=tmp_path, command="info")
+    assert p.returncode == 0, p.stderr
+    out = p.stdout[p.stdout.index("scene volumes:"):]
+    assert "scene volumes:     2" in out and "1: ball (phantom:sphere:16)" in out
+    assert "dims 6x5x4 float32, voxel 0.5, 0.5, 0.5" in out and "(affine)" in out and "tf viridis" in out
+
+
+@pytest.mark.parametrize("scene,words", [
+    ({"volumes": [{"file": "phantom:sphere:8"}] * 5}, "at most 4 volumes"),
+    ({"volumes": [{"file": "missing.nrrd"}]}, "missing.nrrd"),
+    ({"volumes": [{"file": "phantom:sphere:8", "spacin": [1, 1, 1]}]}, "did you mean 'spacing'"),
+    ({"volumes": [{"file": "phantom:sphere:8", "opacity": 2}]}, "opacity"),
+    ({"volumes": [{"file": "phantom:sphere:8"}], "volume": "phantom:sphere:8"}, "either 'volume'"),
+    ({"volumes": [{"file": "phantom:sphere:8"}], "shadows": "rays"}, "shadows"),
+])
+def test_bad_scene_files_are_one_line_and_exit_2(tmp_path, scene, words):
+    (tmp_path / "bad.json").write_text(json.dumps(scene))
+    for command, args in (("render", ("--scene", "bad.json", "-o", "x.png")), ("info", ("bad.json",))):
+        if command == "info" and words == "shadows":
+            continue  # info lists volumes; it renders nothing
+        p = _cli(*args, cwd=tmp_path, command=command)
+        assert p.returncode == 2, (command, p.returncode, p.stderr)
+        lines = [line for line in p.stderr.splitlines() if line.strip()]
+        assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+        assert words.lower() in lines[0].lower(), lines[0]
+    assert not (tmp_path / "x.png").exists()

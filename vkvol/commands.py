@@ -87,7 +87,7 @@ def make_lights(args) -> list[Light]:
         return []
     lights = [Light.parse(s) for s in args.light] if args.light else [Light.headlight()]
     # The default scene (no volume, no lights given) adds the fill light: it looks better.
-    if args.fill or (args.volume is None and not args.light):
+    if args.fill or (args.volume is None and scene_entries(args) is None and not args.light):
         lights.append(Light.fill())
     return lights
 
@@ -191,6 +191,10 @@ def apply_scene(args, fields: dict, given: set) -> None:
     if not args.scene:
         return
     from_file = load(args.scene, fields, is_path=_is_path)
+    # A scene's volumes list (vkvol.multivolume); a volume named on the command line replaces it.
+    volumes = from_file.pop("volumes", None)
+    if "volume" not in given:
+        args.volumes = volumes
     defaults = {k: getattr(args, k) for k in fields if k not in given}
     flags = {k: getattr(args, k) for k in fields if k in given}
     for key, value in merge(defaults, from_file, flags, alternatives=ALTERNATIVES).items():
@@ -206,7 +210,39 @@ def effective_scene(args, fields: dict) -> dict:
             value = os.path.abspath(os.path.expanduser(value))
         if value is not None:
             scene[key] = field.to_value(value)
+    entries = scene_entries(args)
+    if entries is not None:  # several volumes: the list replaces the one volume's keys
+        for key in ("volume", "spacing", "origin"):
+            scene.pop(key, None)
+        scene["volumes"] = [{k: os.path.abspath(v) if k in ("file", "tf") and _entry_path(k, v) else v
+                             for k, v in e.items()} for e in entries]
     return scene
+
+
+def _entry_path(key: str, value: str) -> bool:
+    from .multivolume import _is_file_value
+    return _is_file_value(key, value)
+
+
+def scene_entries(args) -> list[dict] | None:
+    """The volumes of a multi-volume render: a scene file's ``volumes`` list, or the VOLUME
+    argument followed by each --add-volume; None for a one-volume render."""
+    entries = getattr(args, "volumes", None)
+    added = getattr(args, "add_volume", None)
+    if not added:
+        return entries
+    if entries is None:
+        first = {"file": args.volume or "phantom:head"}
+        first.update({k: list(getattr(args, k)) for k in ("spacing", "origin") if getattr(args, k)})
+        entries = [first]
+    from .multivolume import check_entries
+    return check_entries(entries + [{"file": f} for f in added], "--add-volume")
+
+
+def load_scene(args):
+    """The vkvol.Scene of a multi-volume render (see :func:`scene_entries`)."""
+    from .multivolume import Scene, scene_volume_of
+    return Scene([scene_volume_of(e, default_range=args.range, auto=args.auto) for e in scene_entries(args)])
 
 
 def open_output(args, frames: int, aov_keys: list[str]):
@@ -261,9 +297,21 @@ def render_command(args, fields: dict, given: set) -> int:
         raise VkvolError("--turntable turns the orbit camera: use --azimuth/--elevation/--zoom, "
                          "not --camera-pos/--camera-target")
     output = open_output(args, frames, aov_keys)
-    volume = load_volume(args)
-    settings = render_settings(args, volume, aov=bool(aov_keys))
-    warn_if_blank(args, settings, volume)
+    if scene_entries(args) is None:
+        volume = load_volume(args)
+        settings = render_settings(args, volume, aov=bool(aov_keys))
+        warn_if_blank(args, settings, volume)
+
+        def draw(r, camera):
+            return r.render(volume, camera, settings)
+    else:  # several volumes (vkvol.multivolume): the camera frames the union of their boxes
+        from .multivolume import check_settings
+        volume = load_scene(args)
+        settings = render_settings(args, volume.volumes[0].volume, aov=bool(aov_keys))
+        check_settings(settings)
+
+        def draw(r, camera):
+            return r.render_scene(volume, camera, settings)
     camera = make_camera(args, volume)
     scene = effective_scene(args, fields)
     azimuth0 = DEFAULT_AZIMUTH if args.azimuth is None else args.azimuth
@@ -278,7 +326,7 @@ def render_command(args, fields: dict, given: set) -> int:
                     # One volume upload and one pipeline for all frames: only the camera moves.
                     frame_scene = dict(scene, azimuth=azimuth0 + 360.0 * k / frames)
                     camera = make_camera(args, volume, azimuth=frame_scene["azimuth"])
-                result = r.render(volume, camera, settings)
+                result = draw(r, camera)
                 output.add(result, {"vkvol:scene": to_json(frame_scene, compact=True),
                                     "vkvol:version": __version__})
                 if k == 0 and args.save_scene:  # the scene rendered: it is worth keeping
@@ -305,7 +353,10 @@ def info_command(args) -> int:
     from .formats import describe, describe_formats
     volume_file = getattr(args, "volume_file", None)
     # Read the file before printing anything, so a bad one gives just the error line (exit 2).
-    description = None if volume_file is None else describe(volume_file)
+    if volume_file is not None and str(volume_file).lower().endswith((".toml", ".json")):
+        description = describe_scene(volume_file)  # a scene file: its volumes
+    else:
+        description = None if volume_file is None else describe(volume_file)
     from .gpu import Context
     with Context(validation=True if args.validate else None, device=args.device) as ctx:
         print(f"device:            {ctx.device_name} ({ctx.device_type})")
@@ -326,7 +377,24 @@ def info_command(args) -> int:
         print(f"{dist + ':':<19}{_version(dist)}")
     print("volume formats:")
     print(describe_formats())
-    if description is not None:
+    if description is not None and description.startswith("scene volumes:"):
+        print(description)
+    elif description is not None:
         print("volume file:")
         print("\n".join("  " + line for line in description.splitlines()))
     return 0
+
+
+def describe_scene(path) -> str:
+    """What ``vkvol info SCENE`` prints of a scene file: each of its volumes (one for a scene
+    with a single ``volume``)."""
+    from .multivolume import check_entries, describe_entries
+    from .scenefile import load
+    from .schema import scene_fields
+    scene = load(path, scene_fields(), is_path=_is_path)
+    entries = scene.get("volumes")
+    if entries is None:
+        one = {"file": scene.get("volume") or "phantom:head"}
+        one.update({k: list(scene[k]) for k in ("spacing", "origin", "range") if scene.get(k) is not None})
+        entries = check_entries([one], f"scene file {path}")
+    return describe_entries(entries)

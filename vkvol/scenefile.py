@@ -124,6 +124,10 @@ def load(path, fields: dict[str, Field], is_path: Callable[[str, str], bool] | N
     where = f"scene file {path}"
     scene = {}
     for key, value in table.items():
+        if key == "volumes":  # several volumes, a list of tables (vkvol.multivolume checks them)
+            from .multivolume import check_entries
+            scene["volumes"] = check_entries(value, where, path.parent)
+            continue
         field = fields.get(key)
         if field is None:
             close = difflib.get_close_matches(key, fields, n=1)
@@ -136,6 +140,8 @@ def load(path, fields: dict[str, Field], is_path: Callable[[str, str], bool] | N
         if is_path is not None and isinstance(value, str) and is_path(key, value):
             value = os.path.join(path.parent, os.path.expanduser(value))  # an absolute one stays as is
         scene[key] = value
+    if "volumes" in scene and "volume" in scene:
+        raise VkvolError(f"{where}: give either 'volume' or a 'volumes' list, not both")
     return scene
 
 
@@ -196,10 +202,15 @@ def _toml_value(value) -> str:
 
 
 def to_toml(scene: dict, comment: str = "") -> str:
-    """A flat scene as TOML text (keys are bare names, values scalars or lists of scalars),
+    """A flat scene as TOML text (keys are bare names, values scalars or lists of scalars; a
+    ``volumes`` list becomes an array of tables at the end),
     after ``comment`` lines, if any, as TOML comments."""
     head = "".join(f"# {line}\n" for line in comment.splitlines())
-    return head + "".join(f"{k} = {_toml_value(v)}\n" for k, v in scene.items() if v is not None)
+    flat = {k: v for k, v in scene.items() if k != "volumes"}
+    text = head + "".join(f"{k} = {_toml_value(v)}\n" for k, v in flat.items() if v is not None)
+    for entry in scene.get("volumes") or ():  # an array of tables, after every bare key
+        text += "\n[[volumes]]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in entry.items())
+    return text
 
 
 def check_writable(path) -> None:

@@ -274,6 +274,9 @@ RENDER_FIELDS: tuple[Field, ...] = (
     Field("volume", "str", "volume file (.npy/.npz/.nrrd/.nii/.vti/.raw/.tif or a DICOM folder) or "
           "phantom:NAME[:SIZE] (head, sphere, marschner-lobb, torus); default: the MRI head",
           flags=(), path=True, group="volume"),
+    Field("add_volume", "strings", "repeatable: another volume file or phantom:NAME rendered with VOLUME in one "
+          "scene, intermixed per sample (docs/multivolume.md; a scene file's 'volumes' list gives each its own "
+          "placement, TF, window and opacity)", metavar="FILE", path=True, scene=False, group="volume"),
     _vec3("spacing", "voxel spacing (overrides the file)", metavar="SX,SY,SZ", range=POSITIVE, group="volume"),
     _vec3("origin", "world position of voxel 0,0,0", group="volume"),
     _vec3("shape", "raw files: voxel counts", element=int, range=Range(1, None), group="volume"),

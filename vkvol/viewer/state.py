@@ -87,6 +87,8 @@ class ViewState:
             given = set(options)
         fields = schema.scene_fields()
         commands.apply_scene(args, fields, set(given or ()))
+        if commands.scene_entries(args) is not None:  # docs/multivolume.md
+            raise VkvolError("the viewer shows one volume; render a scene of several with vkvol render")
         self.in_memory = isinstance(volume, Volume)
         if self.in_memory:
             self.volume = volume
