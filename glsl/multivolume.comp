@@ -43,10 +43,16 @@ layout(set = SET_MAIN, binding = BINDING_MV_TF3) uniform sampler2D tf3;
 MultiVolumeItem Vol[MV_MAX_VOLUMES];
 LightingParams S;  // the lights; each shaded sample puts its volume's material in first
 
+// The loops over the volumes are written out (MV_EACH): with the index a constant in every call,
+// the compiler keeps Vol, the per-volume rays and spans in registers and picks each volume's
+// images statically. A loop over MV_COUNT is not unrolled once its body is large (a shaded
+// sample's), and indexing them at run time cost lavapipe 2x per volume (docs/multivolume.md).
+#define MV_EACH(call) { call(0); if (MV_COUNT > 1) call(1); if (MV_COUNT > 2) call(2); if (MV_COUNT > 3) call(3); }
+
 void load_params()
 {
-    for (int i = 0; i < MV_COUNT; ++i)
-        Vol[i] = P.volumes[i];
+#define LOAD_VOLUME(i) Vol[i] = P.volumes[i]
+    MV_EACH(LOAD_VOLUME)
     for (int i = 0; i < LIGHT_COUNT; ++i)
         S.lights[i] = P.lighting.lights[i];
     S.ambient = P.lighting.ambient;
@@ -119,11 +125,29 @@ vec3 ro_i[MV_MAX_VOLUMES];
 vec3 rd_i[MV_MAX_VOLUMES];
 vec2 span_i[MV_MAX_VOLUMES];
 
+// Volume i's sample at t, added to the sample's mix: transmittance T, optical depth w_sum and the
+// depth-weighted colour rgb_sum.
+void add_sample(int i, float t, float L, vec3 pw, vec3 v, inout float T, inout float w_sum, inout vec3 rgb_sum)
+{
+    if (t < span_i[i].x || t > span_i[i].y) return;
+    vec3 p = ro_i[i] + t * rd_i[i];
+    vec4 s = sample_volume(i, p);
+    vec4 c = classify_volume(i, s.w);
+    float a = min(c.a * Vol[i].opacity, 1.0);
+    if (a < ALPHA_EPS) return;
+    float Ti = pow(max(1.0 - a, 0.0), L);
+    float w = depth_of(Ti);
+    rgb_sum += w * shade_volume(i, c.rgb, p, s, pw, v);
+    w_sum += w;
+    T *= Ti;
+}
+
 vec4 march_composite(vec3 ro_w, vec3 rd_w, float t0, float t_end, float step, vec3 v)
 {
     vec4 acc = vec4(0.0);
     float L[MV_MAX_VOLUMES];  // the world step in volume i's voxels
-    for (int i = 0; i < MV_COUNT; ++i) L[i] = step * length(rd_i[i]);
+#define STEP_LENGTH(i) L[i] = step * length(rd_i[i])
+    MV_EACH(STEP_LENGTH)
     // t from an integer count, not a running sum, so sample positions carry no drift.
     for (uint k = 0u; ; ++k) {
         float t = t0 + float(k) * step;
@@ -131,19 +155,9 @@ vec4 march_composite(vec3 ro_w, vec3 rd_w, float t0, float t_end, float step, ve
         float T = 1.0;
         float w_sum = 0.0;
         vec3 rgb_sum = vec3(0.0);
-        for (int i = 0; i < MV_COUNT; ++i) {
-            if (t < span_i[i].x || t > span_i[i].y) continue;
-            vec3 p = ro_i[i] + t * rd_i[i];
-            vec4 s = sample_volume(i, p);
-            vec4 c = classify_volume(i, s.w);
-            float a = min(c.a * Vol[i].opacity, 1.0);
-            if (a < ALPHA_EPS) continue;
-            float Ti = pow(max(1.0 - a, 0.0), L[i]);
-            float w = depth_of(Ti);
-            rgb_sum += w * shade_volume(i, c.rgb, p, s, ro_w + t * rd_w, v);
-            w_sum += w;
-            T *= Ti;
-        }
+        vec3 pw = ro_w + t * rd_w;
+#define ADD_SAMPLE(i) add_sample(i, t, L[i], pw, v, T, w_sum, rgb_sum)
+        MV_EACH(ADD_SAMPLE)
         if (w_sum > 0.0) {
             composite(acc, rgb_sum / w_sum, 1.0 - T);
             if (acc.a >= P.ert) break;
@@ -152,30 +166,55 @@ vec4 march_composite(vec3 ro_w, vec3 rd_w, float t0, float t_end, float step, ve
     return acc;
 }
 
+float u_max[MV_MAX_VOLUMES];  // MIP: each volume's largest u on the ray so far
+
+void mip_sample(int i, float t)
+{
+    if (t >= span_i[i].x && t <= span_i[i].y) u_max[i] = max(u_max[i], sample_volume(i, ro_i[i] + t * rd_i[i]).w);
+}
+
+// Volume i's projection, classified by its TF and added to the mix as a sample is.
+void mix_projection(int i, inout float T, inout float w_sum, inout vec3 rgb_sum)
+{
+    if (u_max[i] == -3.0e38) return;  // no sample of volume i on this ray
+    vec4 c = classify_volume(i, u_max[i]);
+    float Ti = 1.0 - min(c.a * Vol[i].opacity, 1.0);
+    float w = depth_of(Ti);
+    rgb_sum += w * c.rgb;
+    w_sum += w;
+    T *= Ti;
+}
+
 vec4 march_mip(float t0, float t_end, float step)
 {
-    float u_max[MV_MAX_VOLUMES];
-    for (int i = 0; i < MV_COUNT; ++i) u_max[i] = -3.0e38;
+#define MIP_START(i) u_max[i] = -3.0e38
+    MV_EACH(MIP_START)
     for (uint k = 0u; ; ++k) {
         float t = t0 + float(k) * step;
         if (t > t_end) break;
-        for (int i = 0; i < MV_COUNT; ++i)
-            if (t >= span_i[i].x && t <= span_i[i].y)
-                u_max[i] = max(u_max[i], sample_volume(i, ro_i[i] + t * rd_i[i]).w);
+#define MIP_SAMPLE(i) mip_sample(i, t)
+        MV_EACH(MIP_SAMPLE)
     }
     float T = 1.0;
     float w_sum = 0.0;
     vec3 rgb_sum = vec3(0.0);
-    for (int i = 0; i < MV_COUNT; ++i) {
-        if (u_max[i] == -3.0e38) continue;  // no sample of volume i on this ray
-        vec4 c = classify_volume(i, u_max[i]);
-        float Ti = 1.0 - min(c.a * Vol[i].opacity, 1.0);
-        float w = depth_of(Ti);
-        rgb_sum += w * c.rgb;
-        w_sum += w;
-        T *= Ti;
-    }
+#define MIX_PROJECTION(i) mix_projection(i, T, w_sum, rgb_sum)
+    MV_EACH(MIX_PROJECTION)
     return w_sum > 0.0 ? vec4(rgb_sum / w_sum * (1.0 - T), 1.0 - T) : vec4(0.0);
+}
+
+// Volume i's ray and its part of the ray inside its box; t0 / t_end grow to the union.
+void setup_volume(int i, vec3 ro_w, vec3 rd_w, inout float t0, inout float t_end)
+{
+    ro_i[i] = (Vol[i].world_to_index * vec4(ro_w, 1.0)).xyz;
+    rd_i[i] = mat3(Vol[i].world_to_index) * rd_w;
+    vec2 tb = intersect_box(ro_i[i], rd_i[i], vec3(0.0), Vol[i].box_hi);
+    tb.x = max(tb.x, 0.0);
+    span_i[i] = tb;
+    if (tb.x <= tb.y) {
+        t0 = min(t0, tb.x);
+        t_end = max(t_end, tb.y);
+    }
 }
 
 void main()
@@ -198,17 +237,8 @@ void main()
         rd_w = normalize(P.camera.forward + ndc.x * P.camera.right + ndc.y * P.camera.up);
     }
     float t0 = 3.0e38, t_end = -3.0e38;
-    for (int i = 0; i < MV_COUNT; ++i) {
-        ro_i[i] = (Vol[i].world_to_index * vec4(ro_w, 1.0)).xyz;
-        rd_i[i] = mat3(Vol[i].world_to_index) * rd_w;
-        vec2 tb = intersect_box(ro_i[i], rd_i[i], vec3(0.0), Vol[i].box_hi);
-        tb.x = max(tb.x, 0.0);
-        span_i[i] = tb;
-        if (tb.x <= tb.y) {
-            t0 = min(t0, tb.x);
-            t_end = max(t_end, tb.y);
-        }
-    }
+#define SETUP_VOLUME(i) setup_volume(i, ro_w, rd_w, t0, t_end)
+    MV_EACH(SETUP_VOLUME)
     vec4 acc = vec4(0.0);
     if (t0 <= t_end) {
         float step = P.step;

@@ -40,6 +40,31 @@ def _cloud(n: int):
     return (d / d.max()).astype(np.float32)
 
 
+def _hot_spot(n: int = 24, centre=(0.15, -0.05, 0.2), sigma: float = 0.18):
+    """A PET-like uptake: a Gaussian blob on an n^3 grid spanning [-1, 1]^3."""
+    import numpy as np
+    z, y, x = np.meshgrid(*(np.linspace(-1, 1, n),) * 3, indexing="ij")
+    d2 = (x - centre[0]) ** 2 + (y - centre[1]) ** 2 + (z - centre[2]) ** 2
+    return np.exp(-d2 / (2 * sigma ** 2)).astype(np.float32)
+
+
+def _pet_over_head(head):
+    """The head with a translucent skin TF and a PET-like hot spot on its own grid: 24^3 voxels of
+    4 mm, turned 15 degrees about z, centred in the head's box (docs/multivolume.md)."""
+    import numpy as np
+    from vkvol.math3d import rotation_about
+    from vkvol.multivolume import placement
+    m = placement(spacing=(4.0, 4.0, 4.0), direction=rotation_about((0, 0, 1), 15.0))
+    m[:3, 3] = head.center - m[:3, :3] @ np.full(3, 11.5)
+    skin = vkvol.TransferFunction.from_points([(0, 0.9, 0.8, 0.7), (1, 0.9, 0.8, 0.7)],
+                                              [(0, 0), (0.15, 0), (0.3, 0.03), (1, 0.05)])
+    hot = vkvol.TransferFunction.preset("hot")
+    uptake = vkvol.TransferFunction(hot.color_points, [(0, 0), (0.2, 0.02), (1, 0.7)], hot.domain, hot.color_space)
+    return vkvol.Scene([vkvol.SceneVolume(head, tf=skin),
+                        vkvol.SceneVolume(vkvol.Volume(_hot_spot(), name="pet"), tf=uptake, value_range=(0.1, 1.0),
+                                          index_to_world=m, lit=False)])
+
+
 def main() -> int:
     OUT.mkdir(parents=True, exist_ok=True)
     tf = vkvol.TransferFunction.preset
@@ -67,6 +92,7 @@ def main() -> int:
         for shadows in ("none", "rays", "volume"):
             jobs[f"head-shadows-{shadows}.png"] = (lambda s=shadows: r.render(
                 head, head_cam, tf("default"), (256, 256), lights=side, shadows=s))
+        jobs["head-pet.png"] = lambda: r.render_scene(_pet_over_head(head), head_cam, size=(256, 256), lights=lights)
         jobs["ml-shadows.png"] = lambda: r.render(ml, ml_cam, tf("iso-like"), (256, 256), mode="iso",
                                                   iso=[vkvol.Iso(0.5)], lights=side, shadows="volume")
         jobs["head-shadows-ao.png"] = lambda: r.render(head, head_cam, tf("default"), (256, 256), lights=side,
