@@ -125,23 +125,41 @@ vec3 ro_i[MV_MAX_VOLUMES];
 vec3 rd_i[MV_MAX_VOLUMES];
 vec2 span_i[MV_MAX_VOLUMES];
 
-// Volume i's sample at t, added to the sample's mix: transmittance T, optical depth w_sum and the
-// depth-weighted colour rgb_sum.
+// The current sample of each volume, fetched and classified by probe_sample: s as fetched,
+// c the TF colour with the opacity (times the volume's) in a, visible when a >= ALPHA_EPS.
+vec4 s_i[MV_MAX_VOLUMES];
+vec4 c_i[MV_MAX_VOLUMES];
+bool visible_i[MV_MAX_VOLUMES];
+
+// Fetch and classify volume i's sample at t (nothing outside its box); true when it is visible.
+bool probe_sample(int i, float t)
+{
+    visible_i[i] = false;
+    if (t < span_i[i].x || t > span_i[i].y) return false;
+    s_i[i] = sample_volume(i, ro_i[i] + t * rd_i[i]);
+    vec4 c = classify_volume(i, s_i[i].w);
+    c_i[i] = vec4(c.rgb, min(c.a * Vol[i].opacity, 1.0));
+    visible_i[i] = c_i[i].a >= ALPHA_EPS;
+    return visible_i[i];
+}
+
+// Volume i's visible sample at t, shaded and added to the step's mix: transmittance T, optical
+// depth w_sum and the depth-weighted colour rgb_sum.
 void add_sample(int i, float t, float L, vec3 pw, vec3 v, inout float T, inout float w_sum, inout vec3 rgb_sum)
 {
-    if (t < span_i[i].x || t > span_i[i].y) return;
-    vec3 p = ro_i[i] + t * rd_i[i];
-    vec4 s = sample_volume(i, p);
-    vec4 c = classify_volume(i, s.w);
-    float a = min(c.a * Vol[i].opacity, 1.0);
-    if (a < ALPHA_EPS) return;
-    float Ti = pow(max(1.0 - a, 0.0), L);
+    if (!visible_i[i]) return;
+    float Ti = pow(max(1.0 - c_i[i].a, 0.0), L);
     float w = depth_of(Ti);
-    rgb_sum += w * shade_volume(i, c.rgb, p, s, pw, v);
+    rgb_sum += w * shade_volume(i, c_i[i].rgb, ro_i[i] + t * rd_i[i], s_i[i], pw, v);
     w_sum += w;
     T *= Ti;
 }
 
+// Front-to-back compositing of the mixed steps, split in two nested loops as raycast.comp's
+// march_composite: the inner one only fetches and classifies until some volume's sample is
+// visible, the outer one shades and mixes that step. A CPU driver runs a loop body's branches for
+// all SIMD lanes, taken or not, so shading inside the fetch loop was paid at nearly every step:
+// one loop made a lit one-volume scene 2x raycast.comp's frame (docs/multivolume.md).
 vec4 march_composite(vec3 ro_w, vec3 rd_w, float t0, float t_end, float step, vec3 v)
 {
     vec4 acc = vec4(0.0);
@@ -150,18 +168,28 @@ vec4 march_composite(vec3 ro_w, vec3 rd_w, float t0, float t_end, float step, ve
     MV_EACH(STEP_LENGTH)
     // t from an integer count, not a running sum, so sample positions carry no drift.
     for (uint k = 0u; ; ++k) {
-        float t = t0 + float(k) * step;
-        if (t > t_end) break;
+        float t;
+        bool event = false;
+        for (; ; ++k) {
+            t = t0 + float(k) * step;
+            if (t > t_end) break;
+            bool visible = false;
+#define PROBE_SAMPLE(i) visible = probe_sample(i, t) || visible
+            MV_EACH(PROBE_SAMPLE)
+            if (visible) {
+                event = true;
+                break;
+            }
+        }
+        if (!event) break;
         float T = 1.0;
         float w_sum = 0.0;
         vec3 rgb_sum = vec3(0.0);
         vec3 pw = ro_w + t * rd_w;
 #define ADD_SAMPLE(i) add_sample(i, t, L[i], pw, v, T, w_sum, rgb_sum)
         MV_EACH(ADD_SAMPLE)
-        if (w_sum > 0.0) {
-            composite(acc, rgb_sum / w_sum, 1.0 - T);
-            if (acc.a >= P.ert) break;
-        }
+        if (w_sum > 0.0) composite(acc, rgb_sum / w_sum, 1.0 - T);  // 0 where a tiny opacity over a tiny step rounds T to 1
+        if (acc.a >= P.ert) break;
     }
     return acc;
 }
