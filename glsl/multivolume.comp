@@ -112,8 +112,8 @@ void composite(inout vec4 acc, vec3 rgb, float a)
     acc.a += (1.0 - acc.a) * a;
 }
 
-// The optical depth -ln T of a transmittance, finite for an opaque sample (T = 0), so that an
-// opaque sample outweighs any translucent one it meets without a division by infinity.
+// The optical depth -ln T of a transmittance, finite for an opaque sample (T = 0: 69), so that
+// an opaque sample outweighs any translucent one it meets without a division by infinity.
 float depth_of(float T)
 {
     return -log(max(T, 1e-30));
@@ -143,16 +143,16 @@ bool probe_sample(int i, float t)
     return visible_i[i];
 }
 
-// Volume i's visible sample at t, shaded and added to the step's mix: transmittance T, optical
-// depth w_sum and the depth-weighted colour rgb_sum.
-void add_sample(int i, float t, float L, vec3 pw, vec3 v, inout float T, inout float w_sum, inout vec3 rgb_sum)
+// Volume i's visible sample at t, shaded and added to the step's mix: its optical depth over the
+// step, w = -ln T_i = -L ln(1 - a), to w_sum, and its colour weighted by it to rgb_sum. The
+// step's transmittance is exp(-w_sum): one log per sample and one exp per step, where
+// pow(1 - a, L) per sample and a log of it would be three (each an exp2/log2 on lavapipe).
+void add_sample(int i, float t, float L, vec3 pw, vec3 v, inout float w_sum, inout vec3 rgb_sum)
 {
     if (!visible_i[i]) return;
-    float Ti = pow(max(1.0 - c_i[i].a, 0.0), L);
-    float w = depth_of(Ti);
+    float w = L * depth_of(1.0 - c_i[i].a);
     rgb_sum += w * shade_volume(i, c_i[i].rgb, ro_i[i] + t * rd_i[i], s_i[i], pw, v);
     w_sum += w;
-    T *= Ti;
 }
 
 // Front-to-back compositing of the mixed steps, split in two nested loops as raycast.comp's
@@ -182,13 +182,12 @@ vec4 march_composite(vec3 ro_w, vec3 rd_w, float t0, float t_end, float step, ve
             }
         }
         if (!event) break;
-        float T = 1.0;
         float w_sum = 0.0;
         vec3 rgb_sum = vec3(0.0);
         vec3 pw = ro_w + t * rd_w;
-#define ADD_SAMPLE(i) add_sample(i, t, L[i], pw, v, T, w_sum, rgb_sum)
+#define ADD_SAMPLE(i) add_sample(i, t, L[i], pw, v, w_sum, rgb_sum)
         MV_EACH(ADD_SAMPLE)
-        if (w_sum > 0.0) composite(acc, rgb_sum / w_sum, 1.0 - T);  // 0 where a tiny opacity over a tiny step rounds T to 1
+        if (w_sum > 0.0) composite(acc, rgb_sum / w_sum, 1.0 - exp(-w_sum));
         if (acc.a >= P.ert) break;
     }
     return acc;
