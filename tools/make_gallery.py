@@ -65,6 +65,23 @@ def _pet_over_head(head):
                                           index_to_world=m, lit=False)])
 
 
+def _segmentation_over_head(head):
+    """The head (translucent skin TF) with a segmentation-like label on a grid of 2 mm voxels
+    whose centres sit between the head's: an ellipsoid, box-blurred once so that trilinear
+    sampling gives a smooth, shaded boundary at 0.5 (docs/multivolume.md)."""
+    import numpy as np
+    nx, ny, nz = (d // 2 for d in head.dims)
+    z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+    r = ((x - 0.58 * nx) / 9.0) ** 2 + ((y - 0.45 * ny) / 6.0) ** 2 + ((z - 0.62 * nz) / 5.0) ** 2
+    mask = (r <= 1.0).astype(np.float32)
+    for axis in range(3):
+        mask = (np.roll(mask, 1, axis) + mask + np.roll(mask, -1, axis)) / 3
+    red = vkvol.TransferFunction.from_points([(0, 0.9, 0.15, 0.1), (1, 0.9, 0.15, 0.1)],
+                                             [(0, 0), (0.4, 0), (0.6, 0.9), (1, 0.9)])
+    label = vkvol.Volume(mask, spacing=2.0, origin=(0.5, 0.5, 0.5), name="lesion")
+    return vkvol.Scene([_pet_over_head(head).volumes[0], vkvol.SceneVolume(label, tf=red, value_range=(0, 1))])
+
+
 def main() -> int:
     OUT.mkdir(parents=True, exist_ok=True)
     tf = vkvol.TransferFunction.preset
@@ -93,6 +110,8 @@ def main() -> int:
             jobs[f"head-shadows-{shadows}.png"] = (lambda s=shadows: r.render(
                 head, head_cam, tf("default"), (256, 256), lights=side, shadows=s))
         jobs["head-pet.png"] = lambda: r.render_scene(_pet_over_head(head), head_cam, size=(256, 256), lights=lights)
+        jobs["head-segmentation.png"] = lambda: r.render_scene(_segmentation_over_head(head), head_cam,
+                                                               size=(256, 256), lights=lights)
         jobs["ml-shadows.png"] = lambda: r.render(ml, ml_cam, tf("iso-like"), (256, 256), mode="iso",
                                                   iso=[vkvol.Iso(0.5)], lights=side, shadows="volume")
         jobs["head-shadows-ao.png"] = lambda: r.render(head, head_cam, tf("default"), (256, 256), lights=side,
