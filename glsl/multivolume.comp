@@ -137,6 +137,10 @@ bool probe_sample(int i, float t)
     visible_i[i] = false;
     if (t < span_i[i].x || t > span_i[i].y) return false;
     s_i[i] = sample_volume(i, ro_i[i] + t * rd_i[i]);
+    // Classified only inside the host's intervals of u that may be visible (a superset).
+    vec4 u = vec4(s_i[i].w);
+    if (!any(bvec4(uvec4(greaterThanEqual(u, Vol[i].event_lo)) & uvec4(lessThanEqual(u, Vol[i].event_hi)))))
+        return false;
     vec4 c = classify_volume(i, s_i[i].w);
     c_i[i] = vec4(c.rgb, min(c.a * Vol[i].opacity, 1.0));
     visible_i[i] = c_i[i].a >= ALPHA_EPS;

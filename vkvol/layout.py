@@ -295,6 +295,9 @@ MV_VOLUME = Struct("MultiVolumeItem", [
     Field("kd", "float"),
     Field("ks", "float"),
     Field("shininess", "float"),
+    Field("event_lo", "vec4", doc="u intervals [lo, hi] outside which its opacity (TF times opacity) is "
+                                  "below ALPHA_EPS, as MarchParams' (empty ones have lo > hi)"),
+    Field("event_hi", "vec4"),
 ], doc="One volume of a multi-volume scene: placement, value maps, material.")
 
 MULTIVOLUME_PARAMS = Struct("MultiVolumeParams", [

@@ -28,7 +28,7 @@ from .errors import VkvolError
 from .passes import _fill_camera, _fill_lighting, fill_volume, integer_power, row_stride
 from .scene import Camera, Shading
 from .settings import RenderSettings
-from .skipping import screen_rect
+from .skipping import event_intervals, screen_rect
 from .transfer import TransferFunction
 from .volume import Volume
 
@@ -256,6 +256,8 @@ def pack_scene(scene: Scene, settings: RenderSettings, facts: list, camera: Came
         rec["gradient"]["h"], rec["gradient"]["gate"] = sh.gradient_step, sh.gradient_threshold
         rec["ka"], rec["kd"], rec["ks"], rec["shininess"] = sh.ka, sh.kd, sh.ks, sh.shininess
         rec["specular_color"] = sh.specular_color
+        # The fetch loop classifies only the u that may be visible (the bound raycast.comp uses).
+        rec["event_lo"], rec["event_hi"] = event_intervals(np.minimum(rows[0, :, 3] * sv.opacity, 1.0), 4)
         shininess.add(float(sh.shininess))
         if lights and sv.lit:
             lit |= 1 << i

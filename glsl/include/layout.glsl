@@ -335,6 +335,8 @@ struct MultiVolumeItem {
     float kd;  // offset 212
     float ks;  // offset 216
     float shininess;  // offset 220
+    vec4 event_lo;  // offset 224  // u intervals [lo, hi] outside which its opacity (TF times opacity) is below ALPHA_EPS, as MarchParams' (empty ones have lo > hi)
+    vec4 event_hi;  // offset 240
 };
 
 // Everything one frame of multivolume.comp needs.
