@@ -92,7 +92,9 @@ def test_interpenetrating_colours_mix_by_extinction():
     """Two homogeneous blocks of different colour overlapping over half their depth, seen straight
     down: front to back, 5 units of B alone, 5 of both, 5 of A alone. Per world unit the
     extinctions are s = -ln(1 - a) / voxel; the overlap's colour is the extinction-weighted mean
-    and its alpha 1 - exp(-(s_A + s_B) 5): the analytic composite to 1e-5, in either order."""
+    and its alpha 1 - exp(-(s_A + s_B) 5): the analytic composite to 1e-5, in either order. MIP
+    mixes the two projections by the same rule: alpha 1 - (1 - a_A)(1 - a_B), colour weighted by
+    -ln(1 - a)."""
     ca, cb, a_a, a_b = np.array([1.0, 0.1, 0.0]), np.array([0.0, 0.3, 1.0]), 0.2, 0.35
     tf_a = TransferFunction.from_points([(0, *ca), (1, *ca)], [(0, a_a), (1, a_a)])
     tf_b = TransferFunction.from_points([(0, *cb), (1, *cb)], [(0, a_b), (1, a_b)])
@@ -104,10 +106,16 @@ def test_interpenetrating_colours_mix_by_extinction():
     rgb = cb * al1 + (1 - al1) * mix * al2 + (1 - al1) * (1 - al2) * ca * al3
     alpha = 1 - (1 - al1) * (1 - al2) * (1 - al3)
     cam = Camera(position=(1.75, 1.75, 100.0), target=(1.75, 1.75, 0.0), up=(0, 1, 0), ortho_height=2.0)
+    # MIP: each volume's projection (u = 1, so its TF's colour and opacity) mixed by the same rule
+    w_a, w_b = -np.log(1 - a_a), -np.log(1 - a_b)
+    mip_alpha = 1 - (1 - a_a) * (1 - a_b)
+    mip_rgb = (w_a * ca + w_b * cb) / (w_a + w_b) * mip_alpha
     with vkvol.Renderer(validation=True) as r:
         for order in ((va, vb), (vb, va)):
             img = r.render_scene(Scene(order), cam, size=(4, 4), jitter=False, ert=1.0, lights=[]).rgba
             np.testing.assert_allclose(img[1:3, 1:3].reshape(-1, 4), np.tile([*rgb, alpha], (4, 1)), atol=1e-5)
+            img = r.render_scene(Scene(order), cam, size=(4, 4), mode="mip").rgba
+            np.testing.assert_allclose(img[1:3, 1:3].reshape(-1, 4), np.tile([*mip_rgb, mip_alpha], (4, 1)), atol=1e-5)
 
 
 def _ball(shape, centre, radius):
