@@ -214,14 +214,10 @@ def effective_scene(args, fields: dict) -> dict:
     if entries is not None:  # several volumes: the list replaces the one volume's keys
         for key in ("volume", "spacing", "origin"):
             scene.pop(key, None)
-        scene["volumes"] = [{k: os.path.abspath(v) if k in ("file", "tf") and _entry_path(k, v) else v
+        from .multivolume import entry_is_path
+        scene["volumes"] = [{k: os.path.abspath(v) if k in ("file", "tf") and entry_is_path(k, v) else v
                              for k, v in e.items()} for e in entries]
     return scene
-
-
-def _entry_path(key: str, value: str) -> bool:
-    from .multivolume import _is_file_value
-    return _is_file_value(key, value)
 
 
 def scene_entries(args) -> list[dict] | None:

@@ -392,7 +392,8 @@ def _check_value(key: str, v) -> bool:
     return _is_num(v) and v >= 0  # ka, kd, ks
 
 
-def _is_file_value(key: str, value: str) -> bool:
+def entry_is_path(key: str, value: str) -> bool:
+    """Whether an entry's value names a file (relative ones are relative to the scene file)."""
     if key == "file":
         return not value.startswith("phantom:")
     if key == "tf":
@@ -428,7 +429,7 @@ def check_entries(entries, where: str, folder=None) -> list[dict]:
             raise VkvolError(f"{here}: give either 'tf' or 'cmap', not both")
         entry = dict(entry)
         for key in ("file", "tf"):
-            if key in entry and folder is not None and _is_file_value(key, entry[key]):
+            if key in entry and folder is not None and entry_is_path(key, entry[key]):
                 entry[key] = os.path.join(str(folder), os.path.expanduser(entry[key]))
         out.append(entry)
     return out
