@@ -270,3 +270,27 @@ def test_bad_scene_files_are_one_line_and_exit_2(tmp_path, scene, words):
         assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
         assert words.lower() in lines[0].lower(), lines[0]
     assert not (tmp_path / "x.png").exists()
+
+
+def test_a_turned_and_flipped_placement_is_the_permuted_array(renderer):
+    """A volume placed by an affine that turns it 90 degrees about z and mirrors z renders, lit
+    (normals through the transpose of world -> index), as the array permuted and flipped to the
+    same world positions rendered by raycast.comp with the plain placement: to 1e-4 (the same
+    world samples; trilinear filtering and central differences commute with axis permutations)."""
+    vol = vkvol.phantom("head", 32)
+    a = np.ascontiguousarray(vol.data)
+    nz, ny, nx = a.shape
+    # world = (ny - 1 - j, i, nz - 1 - k) for voxel (i, j, k) of the array as stored
+    m = np.array([[0.0, -1, 0, ny - 1], [1, 0, 0, 0], [0, 0, -1, nz - 1], [0, 0, 0, 1]])
+    b = np.ascontiguousarray(a[::-1, ::-1, :].transpose(0, 2, 1))  # b[z, y, x] = a[nz-1-z, ny-1-x, y]
+    rng = np.random.default_rng(7)
+    for _ in range(5):  # the permutation puts every voxel where the affine does
+        i, j, k = (int(rng.integers(n)) for n in (nx, ny, nz))
+        x, y, z = (m @ [i, j, k, 1])[:3].astype(int)
+        assert b[z, y, x] == a[k, j, i]
+    turned = Volume(b, name="turned")
+    cam = vkvol.default_camera(turned, azimuth=35, elevation=30)
+    want = renderer.render(turned, cam, size=(32, 28)).rgba
+    got = renderer.render_scene(Scene([SceneVolume(Volume(a), index_to_world=m)]), cam, size=(32, 28)).rgba
+    assert want[..., 3].max() > 0.3
+    assert np.abs(got - want).max() < 1e-4
