@@ -17,6 +17,9 @@ layout(constant_id = SPEC_RENDER_MODE) const int RENDER_MODE = RENDER_DVR;
 // The scene's volume count (the loops over volumes unroll) and which of them are shaded (bit i).
 layout(constant_id = SPEC_MV_COUNT) const int MV_COUNT = 1;
 layout(constant_id = SPEC_MV_LIT) const int MV_LIT = 0;
+// Empty-space skipping (DVR): a sample in an empty brick of its volume (no TF opacity of ALPHA_EPS
+// anywhere its trilinear reads reach, the host's BRICKS test) is not fetched.
+layout(constant_id = SPEC_MV_SKIP) const bool MV_SKIP = false;
 // GRADIENT_MODE, GRADIENT_OF, SPECULAR_MODEL, SPECULAR_POWER, LIGHT_COUNT and POINT_LIGHTS are
 // declared by the includes that read them.
 
@@ -30,6 +33,7 @@ layout(set = SET_MAIN, binding = BINDING_MV_TF0) uniform sampler2D tf0;
 layout(set = SET_MAIN, binding = BINDING_MV_TF1) uniform sampler2D tf1;
 layout(set = SET_MAIN, binding = BINDING_MV_TF2) uniform sampler2D tf2;
 layout(set = SET_MAIN, binding = BINDING_MV_TF3) uniform sampler2D tf3;
+layout(std430, set = SET_MAIN, binding = BINDING_MV_BRICKS) readonly buffer BrickBlock { vec2 mv_bricks[]; };
 
 #include "raybox.glsl"
 #include "hash.glsl"
@@ -136,7 +140,14 @@ bool probe_sample(int i, float t)
 {
     visible_i[i] = false;
     if (t < span_i[i].x || t > span_i[i].y) return false;
-    s_i[i] = sample_volume(i, ro_i[i] + t * rd_i[i]);
+    vec3 p = ro_i[i] + t * rd_i[i];
+    if (MV_SKIP) {
+        // p >= 0 inside the box (truncation is floor; rounding may put it a hair past the last voxel)
+        ivec3 b = min(ivec3(max(p, 0.0)) / BRICK_SIZE, Vol[i].bricks - 1);
+        if (mv_bricks[Vol[i].brick_offset + (b.z * Vol[i].bricks.y + b.y) * Vol[i].bricks.x + b.x].x < BRICK_OCCUPIED)
+            return false;
+    }
+    s_i[i] = sample_volume(i, p);
     // Classified only inside the host's intervals of u that may be visible (a superset).
     vec4 u = vec4(s_i[i].w);
     if (!any(bvec4(uvec4(greaterThanEqual(u, Vol[i].event_lo)) & uvec4(lessThanEqual(u, Vol[i].event_hi)))))

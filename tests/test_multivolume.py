@@ -294,3 +294,23 @@ def test_a_turned_and_flipped_placement_is_the_permuted_array(renderer):
     got = renderer.render_scene(Scene([SceneVolume(Volume(a), index_to_world=m)]), cam, size=(32, 28)).rgba
     assert want[..., 3].max() > 0.3
     assert np.abs(got - want).max() < 1e-4
+
+
+def test_empty_space_skipping_changes_no_pixel(renderer):
+    """With skipping (the default for DVR), samples in a volume's empty bricks (no TF opacity of
+    ALPHA_EPS where their trilinear reads reach) are not fetched; those samples would have been
+    invisible, so the image is the one without skipping: a ball with a TF clear below u = 0.3
+    (most of its bricks empty) and a block beside it with an opacity scale, lit. To 1e-5, not bit
+    for bit: the two pipeline variants round a few pixels differently (2.5e-6, measured on the
+    block alone, none of whose bricks is empty; the ball alone is bit-identical)."""
+    ball = Volume(_ball((40, 40, 40), (20.0, 19.0, 21.0), 12.0) * 0.5 + _ball((40, 40, 40), (20.0, 19.0, 21.0), 6.0) * 0.5)
+    tf = TransferFunction.from_points([(0, 1, 0.8, 0.6), (1, 0.3, 0.5, 1)], [(0, 0), (0.3, 0), (0.6, 0.4), (1, 0.9)])
+    block = Volume(np.pad(np.ones((8, 8, 8), np.float32), 4), spacing=0.7, origin=(30.0, 10.0, 12.0))
+    scene = Scene([SceneVolume(ball, tf=tf, value_range=(0, 1)), SceneVolume(block, tf=tf, value_range=(0, 1), opacity=0.5)])
+    cam = vkvol.default_camera(scene, azimuth=50, elevation=25, zoom=1.5)
+    on = renderer.render_scene(scene, cam, size=(40, 30)).rgba
+    off = renderer.render_scene(scene, cam, size=(40, 30), skip_empty=False).rgba
+    assert on[..., 3].max() > 0.3 and (on[..., 3] > 0.01).mean() > 0.08
+    assert np.abs(on - off).max() < 1e-5
+    bricks = np.frombuffer(renderer._multivolume._bricks_bytes, np.float32).reshape(-1, 2)  # what the frame skipped by
+    assert len(bricks) == 5 ** 3 + 2 ** 3 and (bricks[:, 0] < layout.BRICK_OCCUPIED).mean() > 0.4

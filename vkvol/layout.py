@@ -298,6 +298,8 @@ MV_VOLUME = Struct("MultiVolumeItem", [
     Field("event_lo", "vec4", doc="u intervals [lo, hi] outside which its opacity (TF times opacity) is "
                                   "below ALPHA_EPS, as MarchParams' (empty ones have lo > hi)"),
     Field("event_hi", "vec4"),
+    Field("bricks", "ivec3", doc="its brick-grid counts x, y, z (MV_SKIP)"),
+    Field("brick_offset", "int", doc="where its bricks start in the MV_BRICKS buffer (x fastest, as BRICKS)"),
 ], doc="One volume of a multi-volume scene: placement, value maps, material.")
 
 MULTIVOLUME_PARAMS = Struct("MultiVolumeParams", [
@@ -484,6 +486,8 @@ MULTIVOLUME = ShaderLayout("multivolume", (
     Binding("MV_OUTPUT", 1, Kind.STORAGE_IMAGE),
     *(Binding(f"MV_VOLUME{i}", 2 + i, Kind.SAMPLED) for i in range(MV_MAX_VOLUMES)),
     *(Binding(f"MV_TF{i}", 2 + MV_MAX_VOLUMES + i, Kind.SAMPLED) for i in range(MV_MAX_VOLUMES)),
+    # Every volume's BRICKS entries one after the other (MultiVolumeItem.brick_offset).
+    Binding("MV_BRICKS", 2 + 2 * MV_MAX_VOLUMES, Kind.STORAGE_BUFFER),
 ))
 
 SHADER_LAYOUTS = [RAYCAST, PRECOMPUTE, BRICK_MINMAX, PROBE, GRADIENT_ORACLE, LIGHT_SWEEP]
@@ -522,12 +526,13 @@ SPEC = {
 SPEC.update({
     "MV_COUNT": (38, 1),  # multivolume.comp: the volumes of the scene, 1..MV_MAX_VOLUMES
     "MV_LIT": (39, 0),    # multivolume.comp: bit i set: volume i is shaded at its gradient
+    "MV_SKIP": (40, 0),   # multivolume.comp: DVR samples in empty bricks of their volume are not fetched
 })
 
 # Constants of light_volume.comp alone; every other one belongs to raycast.comp (tests/test_layout.py).
 LIGHT_SWEEP_ONLY_SPEC = ("TF_OPACITY",)
 # Constants of multivolume.comp alone (it also reads some of raycast.comp's: tests/test_multivolume.py).
-MULTIVOLUME_ONLY_SPEC = ("MV_COUNT", "MV_LIT")
+MULTIVOLUME_ONLY_SPEC = ("MV_COUNT", "MV_LIT", "MV_SKIP")
 
 MAX_INT_SHININESS = 256
 

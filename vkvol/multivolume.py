@@ -209,7 +209,8 @@ def check_settings(s: RenderSettings) -> None:
 
 @dataclass
 class SceneFrame:
-    """One packed multi-volume frame: the MultiVolumeParams record, constants, TF rows, dispatch."""
+    """One packed multi-volume frame: the MultiVolumeParams record, constants, TF rows, dispatch,
+    and for empty-space skipping each volume's texel -> u map and opacity column."""
 
     params: np.ndarray
     constants: dict
@@ -218,6 +219,7 @@ class SceneFrame:
     groups: tuple
     windows: list
     metadata: dict
+    bricks: list | None = None  # skipping: per volume, what skipping.brick_values needs besides its ranges
 
 
 def pack_scene(scene: Scene, settings: RenderSettings, facts: list, camera: Camera, *, workgroup=(8, 8),
@@ -236,6 +238,9 @@ def pack_scene(scene: Scene, settings: RenderSettings, facts: list, camera: Came
     g = modes.gradient(s.gradient)
     lights = len(s.lights) > 0 and g.estimates_gradient
     tf_rows, windows, lit, shininess = [], [], 0, set()
+    # Empty-space skipping (DVR): each volume's brick grid, all in one buffer (SceneFrame.bricks).
+    skip = bool(s.skip_empty) and s.mode == "dvr"
+    bricks, brick_count = [], 0
     for i, (sv, f) in enumerate(zip(scene.volumes, facts)):
         cls = sv.classification(s.classification.tf)
         lo, hi = cls.window(f.value_range)
@@ -261,6 +266,11 @@ def pack_scene(scene: Scene, settings: RenderSettings, facts: list, camera: Came
         shininess.add(float(sh.shininess))
         if lights and sv.lit:
             lit |= 1 << i
+        if skip:
+            rec["bricks"], rec["brick_offset"] = f.brick_grid, brick_count
+            brick_count += int(np.prod(f.brick_grid))
+            bricks.append({"u_scale": float(rec["volume"]["value_scale"]), "u_offset": float(rec["volume"]["value_offset"]),
+                           "alpha": np.minimum(rows[0, :, 3] * sv.opacity, 1.0)})
     box = np.array([v.corners() for v in scene.volumes]).reshape(-1, 3)
     rect = screen_rect(camera, box.min(axis=0), box.max(axis=0), (w, h))
     groups = (max(-(-(rect[2] - rect[0]) // workgroup[0]), 1), max(-(-(rect[3] - rect[1]) // workgroup[1]), 1), 1)
@@ -272,12 +282,13 @@ def pack_scene(scene: Scene, settings: RenderSettings, facts: list, camera: Came
     names = {"LOCAL_SIZE_X": workgroup[0], "LOCAL_SIZE_Y": workgroup[1], "RENDER_MODE": int(modes.render_mode(s.mode).enum),
              "GRADIENT_MODE": int(g.enum), "GRADIENT_OF": int(modes.GRADIENT_OF[s.gradient_of]),
              "SPECULAR_MODEL": int(layout.SpecularModel[s.shading.specular.upper()]), "SPECULAR_POWER": power,
-             "LIGHT_COUNT": len(s.lights), "POINT_LIGHTS": point_mask, "MV_COUNT": len(scene.volumes), "MV_LIT": lit}
+             "LIGHT_COUNT": len(s.lights), "POINT_LIGHTS": point_mask, "MV_COUNT": len(scene.volumes), "MV_LIT": lit,
+             "MV_SKIP": 1 if skip else 0}
     constants = {layout.spec_id(k): int(v) for k, v in names.items()}
     metadata = {"vkvol:mode": s.mode, "vkvol:gradient": g.name, "vkvol:step": repr(float(s.step)),
                 "vkvol:volumes": str(len(scene.volumes)),
                 "vkvol:windows": ";".join(f"{lo!r},{hi!r}" for lo, hi in windows)}
-    return SceneFrame(p, constants, tf_rows, rect, groups, windows, metadata)
+    return SceneFrame(p, constants, tf_rows, rect, groups, windows, metadata, bricks if skip else None)
 
 
 def default_scene_camera(scene: Scene, **kwargs) -> Camera:
@@ -301,6 +312,30 @@ class MultiVolumeFrames:
         self.tfs = [gpu.Image(ctx, (layout.TF_WIDTH, layout.TF_ROWS, 1), "rgba32f", gpu.SAMPLED)
                     for _ in range(MAX_VOLUMES)]
         self._tf_bytes = [b""] * MAX_VOLUMES
+        # Every volume's BRICKS entries, device-local, grown when a scene needs more room.
+        self.bricks = gpu.Buffer(ctx, 8, gpu.buffer_usage("storage"), location="device")
+        self._bricks_bytes = b""
+
+    def _upload_bricks(self, frame: SceneFrame, gvs) -> None:
+        """The MV_BRICKS buffer of this frame's volumes, TFs and windows (rewritten when they change)."""
+        from .passes import Pass
+        from .skipping import brick_values
+        r = self.renderer
+        parts = []
+        for b, gv in zip(frame.bricks, gvs):
+            ranges = r._run_brick_ranges(Pass("brick_ranges"), gv)["brick_ranges"]  # once per volume
+            parts.append(brick_values(ranges, b["u_scale"], b["u_offset"], 0.0, b["alpha"]).reshape(-1, 2))
+        raw = np.concatenate(parts).tobytes()
+        if raw == self._bricks_bytes:
+            return
+        self._bricks_bytes = b""  # unknown until the upload succeeds
+        if self.bricks.size < len(raw):  # the new buffer first: self.bricks is never a destroyed one
+            gpu = r._gpu
+            bigger = gpu.Buffer(r.ctx, len(raw), gpu.buffer_usage("storage"), location="device")
+            self.bricks.destroy()
+            self.bricks = bigger
+        self.bricks.upload(r.submitter, raw)
+        self._bricks_bytes = raw
 
     def render(self, scene, camera: Camera | None, settings: RenderSettings):
         """One frame (the caller holds the renderer's lock): a RenderResult."""
@@ -319,9 +354,11 @@ class MultiVolumeFrames:
                 self._tf_bytes[i] = b""  # unknown until the upload succeeds
                 self.tfs[i].upload(r.submitter, [rows])
                 self._tf_bytes[i] = raw
+        if frame.bricks is not None:
+            self._upload_bricks(frame, gvs)
         w, h = settings.size
         out = r._output("rgba", (w, h))
-        resources = {"MV_PARAMS": (self.params,), "MV_OUTPUT": (out[0],)}
+        resources = {"MV_PARAMS": (self.params,), "MV_OUTPUT": (out[0],), "MV_BRICKS": (self.bricks,)}
         for i in range(MAX_VOLUMES):  # unused slots get the dummies: every binding needs something
             image = gvs[i].image if i < len(gvs) else r.dummy3d
             resources[f"MV_VOLUME{i}"] = (image, r.sampler)

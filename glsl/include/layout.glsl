@@ -76,6 +76,7 @@
 #define BINDING_MV_TF1 7
 #define BINDING_MV_TF2 8
 #define BINDING_MV_TF3 9
+#define BINDING_MV_BRICKS 10
 
 #define SPEC_LOCAL_SIZE_X 0
 #define SPEC_LOCAL_SIZE_Y 1
@@ -105,6 +106,7 @@
 #define SPEC_ATTENUATED_MIP 25
 #define SPEC_MV_COUNT 38
 #define SPEC_MV_LIT 39
+#define SPEC_MV_SKIP 40
 
 #define RENDER_DVR 0
 #define RENDER_MIP 1
@@ -337,6 +339,8 @@ struct MultiVolumeItem {
     float shininess;  // offset 220
     vec4 event_lo;  // offset 224  // u intervals [lo, hi] outside which its opacity (TF times opacity) is below ALPHA_EPS, as MarchParams' (empty ones have lo > hi)
     vec4 event_hi;  // offset 240
+    ivec3 bricks;  // offset 256  // its brick-grid counts x, y, z (MV_SKIP)
+    int brick_offset;  // offset 268  // where its bricks start in the MV_BRICKS buffer (x fastest, as BRICKS)
 };
 
 // Everything one frame of multivolume.comp needs.
