@@ -33,7 +33,6 @@ layout(set = SET_MAIN, binding = BINDING_MV_TF0) uniform sampler2D tf0;
 layout(set = SET_MAIN, binding = BINDING_MV_TF1) uniform sampler2D tf1;
 layout(set = SET_MAIN, binding = BINDING_MV_TF2) uniform sampler2D tf2;
 layout(set = SET_MAIN, binding = BINDING_MV_TF3) uniform sampler2D tf3;
-layout(std430, set = SET_MAIN, binding = BINDING_MV_BRICKS) readonly buffer BrickBlock { vec2 mv_bricks[]; };
 
 #include "raybox.glsl"
 #include "hash.glsl"
@@ -41,6 +40,9 @@ layout(std430, set = SET_MAIN, binding = BINDING_MV_BRICKS) readonly buffer Bric
 #include "transfer.glsl"
 #include "gradients.glsl"
 #include "shading.glsl"
+// Its BRICKS buffer is this shader's MV_BRICKS (layout.py gives the two one binding); its walk
+// turns an empty cube of bricks into the last sample index inside it.
+#include "bricks.glsl"
 
 // Private copies made once per invocation (reading the storage buffer inside the loops costs
 // lavapipe more than the arithmetic, as in raycast.comp).
@@ -135,17 +137,30 @@ vec4 s_i[MV_MAX_VOLUMES];
 vec4 c_i[MV_MAX_VOLUMES];
 bool visible_i[MV_MAX_VOLUMES];
 
-// Fetch and classify volume i's sample at t (nothing outside its box); true when it is visible.
-bool probe_sample(int i, float t)
+// Fetch and classify volume i's sample number k (at t; nothing outside its box); true when it is
+// visible. With MV_SKIP, k_skip comes down to the last sample index up to which volume i is known
+// to show nothing: its span's start (before it), its empty cube of bricks (inside one), or k
+// itself (a sample it had to fetch); past its span it leaves k_skip as it is.
+BrickWalk walk_i[MV_MAX_VOLUMES];
+
+bool probe_sample(int i, float t, uint k, float t0, float step, inout uint k_skip)
 {
     visible_i[i] = false;
-    if (t < span_i[i].x || t > span_i[i].y) return false;
+    if (t > span_i[i].y) return false;
+    if (t < span_i[i].x) {
+        // Two samples short of the span's first (rounding may put that one a hair earlier).
+        if (MV_SKIP) k_skip = min(k_skip, max(k, uint(clamp(ceil((span_i[i].x - t0) / step) - 2.0, 0.0, 4.0e9))));
+        return false;
+    }
     vec3 p = ro_i[i] + t * rd_i[i];
     if (MV_SKIP) {
-        // p >= 0 inside the box (truncation is floor; rounding may put it a hair past the last voxel)
-        ivec3 b = min(ivec3(max(p, 0.0)) / BRICK_SIZE, Vol[i].bricks - 1);
-        if (mv_bricks[Vol[i].brick_offset + (b.z * Vol[i].bricks.y + b.y) * Vol[i].bricks.x + b.x].x < BRICK_OCCUPIED)
+        ivec3 b = min(ivec3(max(p, 0.0)) / BRICK_SIZE, Vol[i].bricks - 1);  // as brick_of()
+        vec2 entry = bricks[Vol[i].brick_offset + (b.z * Vol[i].bricks.y + b.y) * Vol[i].bricks.x + b.x];
+        if (entry.x < BRICK_OCCUPIED) {
+            k_skip = min(k_skip, last_sample_in(walk_i[i], b, entry.y, k));
             return false;
+        }
+        k_skip = k;
     }
     s_i[i] = sample_volume(i, p);
     // Classified only inside the host's intervals of u that may be visible (a superset).
@@ -181,6 +196,8 @@ vec4 march_composite(vec3 ro_w, vec3 rd_w, float t0, float t_end, float step, ve
     float L[MV_MAX_VOLUMES];  // the world step in volume i's voxels
 #define STEP_LENGTH(i) L[i] = step * length(rd_i[i])
     MV_EACH(STEP_LENGTH)
+#define WALK(i) if (MV_SKIP) walk_i[i] = brick_walk(ro_i[i], rd_i[i], Vol[i].bricks, t0, step, t_end)
+    MV_EACH(WALK)
     // t from an integer count, not a running sum, so sample positions carry no drift.
     for (uint k = 0u; ; ++k) {
         float t;
@@ -189,11 +206,18 @@ vec4 march_composite(vec3 ro_w, vec3 rd_w, float t0, float t_end, float step, ve
             t = t0 + float(k) * step;
             if (t > t_end) break;
             bool visible = false;
-#define PROBE_SAMPLE(i) visible = probe_sample(i, t) || visible
+            uint k_skip = 0xffffffffu;
+#define PROBE_SAMPLE(i) visible = probe_sample(i, t, k, t0, step, k_skip) || visible
             MV_EACH(PROBE_SAMPLE)
             if (visible) {
                 event = true;
                 break;
+            }
+            // Every volume shows nothing up to sample k_skip (past every span: none is left). The
+            // samples jumped over would all have been invisible, so the image is the same.
+            if (MV_SKIP) {
+                if (k_skip == 0xffffffffu) break;
+                k = max(k, k_skip);
             }
         }
         if (!event) break;

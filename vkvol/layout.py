@@ -486,8 +486,9 @@ MULTIVOLUME = ShaderLayout("multivolume", (
     Binding("MV_OUTPUT", 1, Kind.STORAGE_IMAGE),
     *(Binding(f"MV_VOLUME{i}", 2 + i, Kind.SAMPLED) for i in range(MV_MAX_VOLUMES)),
     *(Binding(f"MV_TF{i}", 2 + MV_MAX_VOLUMES + i, Kind.SAMPLED) for i in range(MV_MAX_VOLUMES)),
-    # Every volume's BRICKS entries one after the other (MultiVolumeItem.brick_offset).
-    Binding("MV_BRICKS", 2 + 2 * MV_MAX_VOLUMES, Kind.STORAGE_BUFFER),
+    # Every volume's BRICKS entries one after the other (MultiVolumeItem.brick_offset), at RAYCAST's
+    # BRICKS binding: bricks.glsl declares that buffer, and multivolume.comp includes it for its walk.
+    Binding("MV_BRICKS", RAYCAST["BRICKS"].binding, Kind.STORAGE_BUFFER),
 ))
 
 SHADER_LAYOUTS = [RAYCAST, PRECOMPUTE, BRICK_MINMAX, PROBE, GRADIENT_ORACLE, LIGHT_SWEEP]
