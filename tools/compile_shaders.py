@@ -48,6 +48,7 @@ TARGETS = {
     "pathtrace.spv": ("pathtrace.comp", {}),
     "label_mask.spv": ("label_mask.comp", {}),
     "gradient_probe.spv": ("gradient_probe.comp", {}),
+    "multivolume.spv": ("multivolume.comp", {}),
 }
 
 
