@@ -40,6 +40,7 @@ layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME0) uniform sampler3D light_
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME1) uniform sampler3D light_volume1;
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME2) uniform sampler3D light_volume2;
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME3) uniform sampler3D light_volume3;
+layout(set = SET_MAIN, binding = BINDING_CHANNEL_TF) uniform sampler2D channel_tf;
 
 // Halvings of an iso crossing's bracket before its final linear interpolation (refine_crossing).
 const int ISO_BISECTIONS = 5;
@@ -68,6 +69,7 @@ uint n_shaded_fetch = 0u;
 #include "shadows.glsl"
 #include "scattering.glsl"
 #include "clip.glsl"
+#include "channels.glsl"
 
 // Private copies of the parameter groups the loops read, made once per invocation by
 // load_params() at the top of main(): reading a storage buffer inside the loops costs lavapipe
@@ -81,6 +83,7 @@ EnvParams E;       // P.env (ENV_LIGHTING only)
 ShadowParams Sh;   // P.shadow (SHADOWS or AO only)
 ScatterParams Sc;  // P.scatter
 ClipParams C;      // P.clip (CLIP_COUNT > 0 or CROP only)
+ChannelParams Ch;  // P.channels (MULTI_CHANNEL only)
 mat3 env_to_env;   // its rotation, world -> environment
 
 void load_params()
@@ -104,6 +107,7 @@ void load_params()
     if (SHADOWS || AO_SAMPLES > 0) Sh = P.shadow;
     if (SCATTERING != SCATTER_SURFACE || AO_SAMPLES > 0) Sc = P.scatter;
     if (CLIP_COUNT > 0 || CROP != CROP_NONE) C = P.clip;
+    if (MULTI_CHANNEL) Ch = P.channels;
 }
 
 // This shader's images bound to the includes' arguments.
@@ -115,6 +119,21 @@ vec4 sample_at(vec3 p)
 vec3 gradient_at(vec3 p, vec4 s)
 {
     return estimate_gradient(volume_tex, gradient_tex, tf_tex, V, G, p, s);
+}
+
+// A multi-channel sample's colour (channels.glsl) from its channels' u values uc, and, when it
+// is visible and will be lit or make an AOV, its shading gradient into g.
+vec4 classify_multi(vec3 p, vec4 uc, inout vec3 g, inout bool have_g)
+{
+    vec4 opacity_w;
+    vec4 c = classify_channels(channel_tf, tf_tex, Ch, uc, opacity_w);
+    if (c.a >= ALPHA_EPS && GRADIENT_MODE != GRADIENT_NONE && (LIGHTING || ENV_LIGHTING || AOV)) {
+        uint fetch_before = n_fetch;
+        g = channel_gradient(volume_tex, V, G, Ch, p, opacity_w);
+        have_g = true;
+        n_shaded_fetch += n_fetch - fetch_before;
+    }
+    return c;
 }
 
 // The first sample that makes a surface (iso hit, or DVR alpha passing 0.5) fills the AOVs.
@@ -458,9 +477,9 @@ vec4 march_composite(vec4 acc, vec3 ro, vec3 rd, float t0, float t_end, float st
                     continue;
                 }
             }
-            s = sample_at(p);
+            s = MULTI_CHANNEL ? channel_sample(volume_tex, V, Ch, p) : sample_at(p);
             n_samples += 1u;
-            bool visible = RENDER_MODE == RENDER_DVR && may_be_visible(s.w);
+            bool visible = RENDER_MODE == RENDER_DVR && (MULTI_CHANNEL ? channels_may_be_visible(Ch, s) : may_be_visible(s.w));
             bool crossing = ISO && k > 0u && crosses_iso(u_prev, s.w, live0, live1);
             if (visible || crossing) {
                 event = true;
@@ -488,6 +507,8 @@ vec4 march_composite(vec4 acc, vec3 ro, vec3 rd, float t0, float t_end, float st
                 have_g = true;
                 n_shaded_fetch += n_fetch - fetch_before;
                 c = classify2d(tf2d_tex, G.tf2d_max, s.w, length(g));
+            } else if (MULTI_CHANNEL) {
+                c = classify_multi(p, s, g, have_g);
             } else {
                 c = classify(tf_tex, s.w);
             }
@@ -534,6 +555,25 @@ void march_project(vec3 ro, vec3 rd, float t0, float t_end, float step,
         } else {
             u_acc += u;
         }
+    }
+}
+
+// The additive projection (channels.glsl's additive_add) of the samples of [t0, t_end].
+void march_additive(vec3 ro, vec3 rd, float t0, float t_end, float step, inout vec4 acc)
+{
+    for (uint k = 0u; ; ++k) {
+        float t = t0 + float(k) * step;
+        if (t > t_end) break;
+        vec3 p = ro + t * rd;
+        vec4 c;
+        if (MULTI_CHANNEL) {
+            vec4 opacity_w;
+            c = classify_channels(channel_tf, tf_tex, Ch, channel_sample(volume_tex, V, Ch, p), opacity_w);
+        } else {
+            c = classify(tf_tex, sample_at(p).w);
+        }
+        n_samples += 1u;
+        additive_add(acc, c, step);
     }
 }
 
@@ -631,6 +671,9 @@ void main()
             if (span0.x <= span0.y) acc = march_composite(acc, ro, rd, span0.x + jitter * step, span0.y, step, v);
             if (CROP == CROP_INVERT && span1.x <= span1.y && acc.a < M.ert)
                 acc = march_composite(acc, ro, rd, span1.x + jitter * step, span1.y, step, v);
+        } else if (RENDER_MODE == RENDER_ADDITIVE) {
+            march_additive(ro, rd, span0.x + jitter * step, span0.y, step, acc);
+            if (CROP == CROP_INVERT) march_additive(ro, rd, span1.x + jitter * step, span1.y, step, acc);
         } else {
             float u_acc = projection_start(), t_best = 0.0, sum = 0.0;
             uint n_ray = 0u;

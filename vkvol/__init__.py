@@ -15,6 +15,7 @@ __version__ = "0.1.0"
 
 from .errors import DeviceError, VkvolError
 from .phantoms import phantom
+from .channels import Channel
 from .classification import Classification
 from .renderer import Renderer, RenderResult, default_camera
 from .scene import Camera, Iso, Light, Plane, Shading
@@ -61,6 +62,6 @@ def __getattr__(name):
     raise AttributeError(f"module 'vkvol' has no attribute {name!r}")
 
 
-__all__ = ["Camera", "Classification", "DeviceError", "Environment", "Iso", "Light", "Plane", "Renderer", "RenderResult", "RenderSettings", "Shading",
+__all__ = ["Camera", "Channel", "Classification", "DeviceError", "Environment", "Iso", "Light", "Plane", "Renderer", "RenderResult", "RenderSettings", "Shading",
            "TransferFunction", "Volume", "VkvolError", "Viewer", "default_camera", "load", "phantom", "render", "save",
            "__version__"]

@@ -90,6 +90,8 @@ RENDER_MODES: dict[str, RenderModeInfo] = {m.name: m for m in (
     RenderModeInfo("iso", RenderMode.ISO, True, True, True, True, "isosurfaces only"),
     RenderModeInfo("pathtrace", RenderMode.PATHTRACE, False, False, False, False,
                    "progressive Monte-Carlo path tracing of the TF's medium (multiple scattering)", progressive=True),
+    RenderModeInfo("additive", RenderMode.ADDITIVE, False, False, False, False,
+                   "additive projection (vispy/napari): 1 - prod(1 - c)^step of every sample's premultiplied colour"),
 )}
 
 @dataclass(frozen=True)

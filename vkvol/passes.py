@@ -22,6 +22,7 @@ import numpy as np
 from . import layout, modes
 from .layout import SpecularModel
 from .scene import Camera
+from .channels import fill_channels
 from .settings import RenderSettings
 from .skipping import event_intervals, screen_rect
 from .upload import Upload, gradient_scale
@@ -45,6 +46,8 @@ class VolumeFacts:
     s_offset: float
     _volume: object = None           # weak reference: the gradient scale is computed on demand
     _gradient_scale: float | None = None
+    channels: int | None = None      # a multi-channel volume's channel count (vkvol.channels)
+    channel_ranges: tuple = ()       # (min, max) of each channel
 
     @classmethod
     def of(cls, volume: Volume, upload: Upload) -> "VolumeFacts":
@@ -52,7 +55,8 @@ class VolumeFacts:
         t_lo, t_hi = upload.texel_of(lo), upload.texel_of(hi)
         s_scale = 1.0 / (t_hi - t_lo) if t_hi > t_lo else 1.0
         return cls(volume.dims, volume.spacing, volume.origin, volume.value_range, upload, s_scale,
-                   -t_lo * s_scale, weakref.ref(volume))
+                   -t_lo * s_scale, weakref.ref(volume), channels=volume.channels,
+                   channel_ranges=volume.channel_ranges if volume.channels is not None else ())
 
     def gradient_scale(self) -> float:
         """The 99th-percentile |grad v| (see :func:`vkvol.upload.gradient_scale`), computed once."""
@@ -412,13 +416,17 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     march["event_lo"], march["event_hi"] = event_intervals(alpha, layout.MAX_EVENTS)
     if s.env is not None:
         _fill_env(p["env"], s.env)
-    skip = bool(s.skip_empty) and rmode.skips
+    channel_constants, channel_rows = fill_channels(p["channels"], s, facts, table[:, 3])
+    # The bricks hold the range of the value image's first component only.
+    skip = bool(s.skip_empty) and rmode.skips and channel_rows is None
     tracing = rmode.name == "pathtrace"
     if tracing:
         _fill_path(p["path"], s, table[:, 3])
     passes = [Pass("tf", writes=("tf",), args={"rows": tf_rows})]
     if table2d is not None:
         passes.append(Pass("tf2d", writes=("tf2d",), args={"table": table2d}))
+    if channel_rows is not None:
+        passes.append(Pass("channel_tf", writes=("channel_tf",), args={"rows": channel_rows}))
     if g.precomputed_format and not tracing:
         passes.append(Pass("gradients", reads=("volume",), writes=(f"gradient_{g.precomputed_format}",),
                            args={"format": g.precomputed_format}))
@@ -443,6 +451,7 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     constants.update(_fill_scatter(p["scatter"], s))
     constants.update(fill_clip(p["clip"], s, facts))
     constants[layout.spec_id("ATTENUATED_MIP")] = 1 if s.attenuation is not None else 0
+    constants.update(channel_constants)
     outputs = ("rgba",) + (("aov",) if s.aov else ()) + (("counters",) if s.count else ())
     passes.append(Pass("pathtrace" if tracing else "raycast", reads=tuple(sorted({r for q in passes for r in q.writes})),
                        writes=outputs, args={"groups": groups, "rect": rect, "spp": s.spp}))

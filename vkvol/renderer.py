@@ -44,7 +44,7 @@ class _GpuVolume:
         check_extent(volume)  # a box without thickness shows nothing: refuse it in words
         gpu.check_extent_3d(ctx, volume.dims)
         upload = Upload.choose(volume.data, precision, volume.value_range)
-        need = int(np.prod(volume.data.shape, dtype=np.int64)) * upload.texel_dtype.itemsize
+        need = int(np.prod(volume.data.shape[:3], dtype=np.int64)) * upload.texel_bytes
         budget = ctx.device_local_heap_bytes() * VOLUME_BUDGET
         if need > budget:
             raise VkvolError(f"volume needs {need / 2**20:.0f} MiB of device memory, over the "
@@ -244,6 +244,8 @@ class Renderer:
         self._tf_bytes = b""
         self.tf2d_image = None  # created on the first render with a 2D TF
         self._tf2d_bytes = b""
+        self.channel_tf_image = None  # created on the first render of a multi-channel volume
+        self._channel_tf_bytes = b""
         self._create_dummies()
         # The BRICKS grid of the volume being rendered: one device-local buffer owned by the
         # renderer, grown when a grid needs more room and rewritten when the TF, iso values,
@@ -258,7 +260,8 @@ class Renderer:
         # the pass's ``writes``, and the raycast pass (render()'s own) binds those.
         self._executors = {"tf": self._run_tf, "tf2d": self._run_tf2d, "gradients": self._run_gradients,
                            "brick_ranges": self._run_brick_ranges, "bricks": self._run_bricks,
-                           "env": self._run_env, "light_volume": self._run_light_volume}
+                           "env": self._run_env, "light_volume": self._run_light_volume,
+                           "channel_tf": self._run_channel_tf}
         # Light volumes by slot (one per shadowed light): (key, image), remade only when the
         # volume, the light's direction, the TF, the iso set or the resolution change.
         self._light_volumes: dict[int, tuple] = {}
@@ -354,6 +357,18 @@ class Renderer:
             self.tf2d_image.upload(self.submitter, [p.args["table"]])
             self._tf2d_bytes = raw
         return {"tf2d": self.tf2d_image}
+
+    def _run_channel_tf(self, p: Pass, gv: _GpuVolume) -> dict:
+        """The channels' TF rows (vkvol.channels), re-uploaded only when they change."""
+        if self.channel_tf_image is None:
+            self.channel_tf_image = self._gpu.Image(self.ctx, (layout.TF_WIDTH, layout.MAX_CHANNELS, 1), "rgba32f",
+                                                    self._gpu.SAMPLED)
+        raw = p.args["rows"].tobytes()
+        if raw != self._channel_tf_bytes:
+            self._channel_tf_bytes = b""
+            self.channel_tf_image.upload(self.submitter, [p.args["rows"]])
+            self._channel_tf_bytes = raw
+        return {"channel_tf": self.channel_tf_image}
 
     def _run_gradients(self, p: Pass, gv: _GpuVolume) -> dict:
         fmt = p.args["format"]
@@ -492,10 +507,12 @@ class Renderer:
         env = written.get("env", (self.dummy_cube, self.dummy_cube))
         grad = written.get(f"gradient_{fmt}", self.dummy3d)
         tf2d = written.get("tf2d", self.dummy2d)
+        channel_tf = written.get("channel_tf", self.dummy2d)
         lights = {f"LIGHT_VOLUME{i}": (written.get(f"light_volume{i}", self.dummy3d), self.sampler)
                   for i in range(layout.MAX_SHADOW_VOLUMES)}
         return {**lights, "PARAMS": (self.params,), "VOLUME": (gv.image, self.sampler), "COUNTERS": (self.counters,),
                 "GRADIENT": (grad, self.sampler), "TF": (written["tf"], self.sampler), "TF2D": (tf2d, self.sampler),
+                "CHANNEL_TF": (channel_tf, self.sampler),
                 "BRICKS": (written.get("bricks", self.bricks),), "OUTPUT": (out[0],),
                 "AOV_NZ": (images[1][0],) if settings.aov else storage, "AOV_P": (images[2][0],) if settings.aov else storage,
                 "ENV_IRRADIANCE": (env[0], self.sampler), "ENV_REFLECTION": (env[1], self.sampler)}, images

@@ -16,6 +16,7 @@ from typing import ClassVar
 import numpy as np
 
 from . import layout, modes
+from .channels import check_channels
 from .classification import Classification
 from .errors import VkvolError
 from .scene import Iso, Light, Plane, Shading
@@ -165,6 +166,13 @@ class RenderSettings:
         The box is in world coordinates; keep everything but the box.
     attenuation : float, optional
         ``mode="mip"``: napari's attenuated MIP with attenuation K >= 0 (docs/clipping.md).
+    channels : sequence of Channel
+        A multi-channel volume's per-channel TF, window and weight (:class:`vkvol.channels.Channel`;
+        channels beyond the sequence, and None entries, take the defaults). docs/channels.md.
+    rgba : bool
+        A 3- or 4-channel volume's channels are its colour (RGB, with opacity from ``tf`` at the
+        fourth channel or at the luminance), windowed by ``value_range`` (default 0 to the
+        integer type's maximum, or 0..1).
     """
 
     size: tuple = (256, 256)
@@ -202,6 +210,8 @@ class RenderSettings:
     crop_world: bool = False
     crop_invert: bool = False
     attenuation: float | None = None
+    channels: tuple = ()
+    rgba: bool = False
 
     def __post_init__(self):
         set_ = object.__setattr__.__get__(self)  # frozen: normalize through the base setter
@@ -222,6 +232,8 @@ class RenderSettings:
         set_("background", tuple(float(v) for v in self.background))
         self._check_shadows(set_)
         self._check_clip(set_)
+        set_("channels", check_channels(self.channels))
+        set_("rgba", bool(self.rgba))
         self._check_types()
         self._check_combinations()
 

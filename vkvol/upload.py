@@ -27,12 +27,19 @@ class Upload:
     fmt: str
     scale: float
     offset: float
+    #: Channels of a multi-channel volume (``[z, y, x, c]`` data): 1 (R), 2 (RG), 3 or 4 (RGBA,
+    #: a fourth component of 0 for three); every channel is stored with the same map.
+    channels: int = 1
 
     @staticmethod
     def choose(data, precision: str = "auto", value_range: tuple[float, float] | None = None) -> "Upload":
         """The storage of ``data`` (an array or array-like: only its dtype is read, and for 32-bit
         integers its range, ``value_range`` when given, else computed slab by slab)."""
         dt = data.dtype
+        if data.ndim == 4:  # [z, y, x, c]: the scalar choice, with one component per channel
+            if dt.kind in "iu" and dt.itemsize == 4 and value_range is None:
+                value_range = data_range(data)  # of every channel
+            return Upload.choose(data[..., 0], precision, value_range).with_channels(int(data.shape[3]))
         # 8-bit data goes into R16 UNORM (v * 257, exact): lavapipe filters R8 to 8-bit results,
         # which makes gradients staircase, and samples R16 faster than R8 anyway.
         if dt == np.uint8:
@@ -50,16 +57,32 @@ class Upload:
             return Upload("r32f", 1.0, 0.0)
         return Upload("r16f" if precision == "half" else "r32f", 1.0, 0.0)
 
+    def with_channels(self, n: int) -> "Upload":
+        """The same map for an ``n``-channel volume: one image component per channel."""
+        prefix = {1: "r", 2: "rg", 3: "rgba", 4: "rgba"}[n]
+        return Upload(prefix + self.fmt[1:], self.scale, self.offset, n)
+
+    @property
+    def components(self) -> int:
+        """Components of one texel (3 channels take 4)."""
+        return 4 if self.channels == 3 else self.channels
+
+    @property
+    def texel_bytes(self) -> int:
+        return self.texel_dtype.itemsize * self.components
+
     @property
     def texel_dtype(self) -> np.dtype:
-        return np.dtype({"r16": np.uint16, "r16f": np.float16, "r32f": np.float32}[self.fmt])
+        """The dtype of one component."""
+        return np.dtype({"16": np.uint16, "16f": np.float16, "32f": np.float32}[self.fmt.lstrip("rgba")])
 
     def texels(self, data: np.ndarray) -> np.ndarray:
         """The texels of an in-memory array, whole (tests and small volumes; the renderer
         streams through :meth:`texels_into`)."""
         if self.fmt == "r16" and data.dtype == np.uint16:
             return data
-        out = np.empty(data.shape, self.texel_dtype)
+        shape = data.shape[:3] + ((self.components,) if data.ndim == 4 else ())
+        out = np.empty(shape, self.texel_dtype)
         self.texels_into(np.asarray(data), out)
         return out
 
@@ -71,7 +94,12 @@ class Upload:
         ``v - offset`` (int8/int16 shift by flipping the sign bit), 32-bit integers ``v - lo``.
         Floats are rounded to the format as numpy's cast does.
         """
-        if self.fmt != "r16":
+        if data.ndim == 4 and out.ndim == 3:  # one channel: an R image
+            data = data[..., 0]
+        if self.channels == 3:  # RGBA texels: the fourth component is 0
+            out[..., 3] = 0
+            out = out[..., :3]
+        if not self.fmt.endswith("16"):
             np.copyto(out, data, casting="unsafe")
             return
         dt = data.dtype
@@ -99,7 +127,7 @@ class Upload:
             if mapped is not None:
                 release_pages(mapped)
 
-        return fill, slab_depth(data.shape, max(data.dtype.itemsize, self.texel_dtype.itemsize),
+        return fill, slab_depth(data.shape, max(data.dtype.itemsize, self.texel_dtype.itemsize) * self.components,
                                 UPLOAD_SLAB_BYTES)
 
     def texel_of(self, value: float) -> float:

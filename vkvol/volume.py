@@ -2,7 +2,9 @@
 
 Conventions (the README repeats them):
 
-* ``Volume.data`` is indexed ``[z, y, x]`` (x fastest, the order a GPU 3D image lays out texels).
+* ``Volume.data`` is indexed ``[z, y, x]`` (x fastest, the order a GPU 3D image lays out texels);
+  a multi-channel volume's is ``[z, y, x, c]`` (``channel_axis`` 3: a voxel's channels side by
+  side, as the GPU image stores them; see :mod:`vkvol.channels`).
 * The centre of voxel ``(x, y, z)`` lies at world position ``origin + spacing * (x, y, z)``.
 * The volume's world box is the hull of voxel centres: ``[origin, origin + spacing * (dims - 1)]``.
 * Volumes read from files that record a patient frame are in RAS+ world coordinates (x to the
@@ -85,6 +87,12 @@ class Volume:
     orientation : Orientation, optional
         How a file's voxel axes became the world axes; None for arrays, phantoms and files that
         record no patient frame (their axes are kept as given).
+    channel_axis : int, optional
+        A multi-channel volume (fluorescence microscopy, RGB data): ``data`` is 4D and this axis
+        holds up to :data:`MAX_CHANNELS` channels, e.g. ``Volume(stack, channel_axis=0)`` for a
+        ``[c, z, y, x]`` array. The channels are moved last (``data`` becomes ``[z, y, x, c]``,
+        and ``channel_axis`` 3). Each channel has its own transfer function, window and weight
+        (``RenderSettings.channels``), or is a colour component (``RenderSettings.rgba``).
     """
 
     data: np.ndarray
@@ -96,12 +104,15 @@ class Volume:
     # Cached statistics; computed lazily because a 512^3 scan makes them cost a second.
     _range: tuple[float, float] | None = field(default=None, repr=False)
     orientation: Orientation | None = None
+    channel_axis: int | None = None
 
     def __post_init__(self):
         data = self.data if is_lazy(self.data) else np.asarray(self.data)
-        if data.ndim != 3:
+        if self.channel_axis is not None:
+            data = self._channels_last(data)
+        if data.ndim != 3 + (self.channel_axis is not None):
             raise VkvolError(f"volume '{self.name}' must be a 3D array, got shape {data.shape}")
-        if min(data.shape) < 1:
+        if data.ndim == 3 and self.channel_axis is None and min(data.shape) < 1:
             raise VkvolError(f"volume '{self.name}' is empty (shape {data.shape})")
         if data.dtype == np.bool_ and is_lazy(data) and not hasattr(data, "compute"):
             raise VkvolError(f"volume '{self.name}' is a bool zarr array; store it as uint8")
@@ -118,10 +129,47 @@ class Volume:
         self.spacing = _triple("spacing", self.spacing, positive=True)
         self.origin = _triple("origin", self.origin, positive=False)
 
+    def _channels_last(self, data):
+        """``data`` with its channel axis last, checked (channel_axis becomes 3)."""
+        from .channels import MAX_CHANNELS
+        if is_lazy(data):
+            raise VkvolError(f"volume '{self.name}': multi-channel volumes must be in memory (numpy), "
+                             "not lazy arrays")
+        axis = self.channel_axis
+        if isinstance(axis, bool) or not isinstance(axis, (int, np.integer)):
+            raise VkvolError(f"channel_axis must be an integer, got {axis!r}")
+        if data.ndim != 4:
+            raise VkvolError(f"volume '{self.name}' with a channel axis must be a 4D array, got shape {data.shape}")
+        if not -4 <= axis < 4:
+            raise VkvolError(f"channel_axis must be between -4 and 3 for a 4D array, got {axis}")
+        data = np.moveaxis(data, int(axis), -1)
+        if not 1 <= data.shape[-1] <= MAX_CHANNELS:
+            raise VkvolError(f"volume '{self.name}' has {data.shape[-1]} channels along axis {axis}; vkvol "
+                             f"renders 1 to {MAX_CHANNELS} (is channel_axis the right axis?)")
+        if min(data.shape) < 1:
+            raise VkvolError(f"volume '{self.name}' is empty (shape {data.shape})")
+        object.__setattr__(self, "channel_axis", 3)
+        return data
+
+    @property
+    def channels(self) -> int | None:
+        """The number of channels of a multi-channel volume (``channel_axis`` given), else None."""
+        return None if self.channel_axis is None else int(self.data.shape[3])
+
+    def channel(self, k: int) -> np.ndarray:
+        """Channel ``k`` as a 3D ``[z, y, x]`` view (a scalar volume's data for ``k = 0``)."""
+        if self.channel_axis is None:
+            if k != 0:
+                raise VkvolError(f"volume '{self.name}' is a scalar volume: it has no channel {k}")
+            return self.data
+        if not 0 <= k < self.channels:
+            raise VkvolError(f"volume '{self.name}' has {self.channels} channels: no channel {k}")
+        return self.data[..., k]
+
     @property
     def dims(self) -> tuple[int, int, int]:
         """Voxel counts ``(nx, ny, nz)`` in x, y, z order."""
-        nz, ny, nx = self.data.shape
+        nz, ny, nx = self.data.shape[:3]
         return (nx, ny, nz)
 
     @property
@@ -142,6 +190,13 @@ class Volume:
         if self._range is None:
             self._range = data_range(self.data)
         return self._range
+
+    @property
+    def channel_ranges(self) -> tuple[tuple[float, float], ...]:
+        """``(min, max)`` of each channel (one entry for a scalar volume)."""
+        if self.channel_axis is None:
+            return (self.value_range,)
+        return tuple((float(c.min()), float(c.max())) for c in (self.data[..., k] for k in range(self.channels)))
 
     @property
     def nbytes(self) -> int:

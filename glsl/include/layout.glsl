@@ -8,6 +8,7 @@
 #define MAX_SHADOW_VOLUMES 4
 #define MAX_EVENTS 4
 #define MAX_CLIP_PLANES 6
+#define MAX_CHANNELS 4
 #define TF_WIDTH 256
 #define TF_ROWS 2
 #define TF2D_WIDTH 256
@@ -34,6 +35,7 @@
 #define BINDING_LIGHT_VOLUME1 13
 #define BINDING_LIGHT_VOLUME2 14
 #define BINDING_LIGHT_VOLUME3 15
+#define BINDING_CHANNEL_TF 20
 
 // bindings of precompute
 #define BINDING_GP_PARAMS 0
@@ -90,6 +92,8 @@
 #define SPEC_CLIP_COUNT 23
 #define SPEC_CROP 24
 #define SPEC_ATTENUATED_MIP 25
+#define SPEC_CHANNELS 34
+#define SPEC_DEPENDENT 35
 
 #define RENDER_DVR 0
 #define RENDER_MIP 1
@@ -97,6 +101,7 @@
 #define RENDER_AVERAGE 3
 #define RENDER_ISO 4
 #define RENDER_PATHTRACE 5
+#define RENDER_ADDITIVE 6
 
 #define GRADIENT_NONE 0
 #define GRADIENT_CENTRAL 1
@@ -255,6 +260,16 @@ struct ClipParams {
     vec3 crop_hi;  // offset 112  // its high corner
 };
 
+// Multi-channel volumes: independent channels (CHANNELS) or dependent RGB(A) colour (DEPENDENT).
+struct ChannelParams {
+    vec4 scale;  // offset 0  // u_k = t_k * scale[k] + offset[k] for component k of a value texel t (its window); 0 for channels the volume lacks
+    vec4 offset;  // offset 16
+    vec4 weight;  // offset 32  // channel weight (opacity and colour scale, VTK's component weight); 0 unused
+    vec4 event_lo;  // offset 48  // per channel: the u interval [lo, hi] outside which its TF opacity is below ALPHA_EPS (lo > hi: never visible)
+    vec4 event_hi;  // offset 64
+    vec4 luminance;  // offset 80  // DEPENDENT == 3: the weights of r, g, b whose sum is the u of the opacity TF
+};
+
 // Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
 struct RenderParams {
     CameraParams camera;  // offset 0
@@ -269,6 +284,7 @@ struct RenderParams {
     ScatterParams scatter;  // offset 1024
     PathParams path;  // offset 1040
     ClipParams clip;  // offset 1072
+    ChannelParams channels;  // offset 1200
 };
 
 // gradient_probe.comp: the gradient estimators at given points.
