@@ -185,3 +185,246 @@ def test_additive_matches_numpy_along_orthographic_rays(renderer, channels):
                      for j in range(ny)])[::-1]
     assert want[..., 3].min() > 0.5
     np.testing.assert_allclose(res.rgba, want, atol=1e-4)
+
+
+def _stack(channels=2, shape=(5, 4, 6), dtype=np.uint16):
+    """A [c, z, y, x] array whose every voxel and channel differ."""
+    n = channels * int(np.prod(shape))
+    return (np.arange(n, dtype=np.int64) % 60000).astype(dtype).reshape((channels,) + shape)
+
+
+def _check_loaded(vol, want_czyx, spacing=(1.0, 1.0, 1.0)):
+    assert vol.channels == want_czyx.shape[0]
+    assert vol.dims == want_czyx.shape[1:][::-1]
+    np.testing.assert_array_equal(vol.data, np.moveaxis(want_czyx, 0, -1))
+    np.testing.assert_allclose(vol.spacing, spacing)
+
+
+def test_numpy_channels_load_and_refuse_more_than_four(tmp_path):
+    """numpy [c, z, y, x]: Volume(..., channel_axis=0) and a 4D .npy file give [z, y, x, c] with the
+    same voxels; channel_axis may name any axis; 5 channels, a 3D array with a channel axis and a
+    bad axis are refused in words."""
+    a = _stack(3)
+    _check_loaded(vkvol.Volume(a, channel_axis=0), a)
+    _check_loaded(vkvol.Volume(np.moveaxis(a, 0, 2), channel_axis=2), a)
+    np.save(tmp_path / "c.npy", a)
+    _check_loaded(vkvol.load(tmp_path / "c.npy"), a)
+    with pytest.raises(VkvolError, match="5 channels"):
+        vkvol.Volume(_stack(5), channel_axis=0)
+    with pytest.raises(VkvolError, match="4D"):
+        vkvol.Volume(a[0], channel_axis=0)
+    with pytest.raises(VkvolError, match="between -4 and 3"):
+        vkvol.Volume(a, channel_axis=7)
+    assert vkvol.Volume(a[0]).channels is None
+
+
+@pytest.mark.parametrize("axes", ["ZCYX", "CZYX"])
+def test_ome_tiff_channel_axis_round_trips(tmp_path, axes):
+    """An OME-TIFF whose axes metadata names C (either order) loads as a multi-channel volume with
+    the voxels written (memory-mapped, uncompressed); an RGB stack (samples S) likewise."""
+    tifffile = pytest.importorskip("tifffile")
+    a = _stack(2)
+    stored = a if axes == "CZYX" else np.swapaxes(a, 0, 1)
+    tifffile.imwrite(tmp_path / "c.ome.tif", stored, metadata={"axes": axes}, ome=True, photometric="minisblack")
+    _check_loaded(vkvol.load(tmp_path / "c.ome.tif"), a)
+    rgb = _stack(3, dtype=np.uint8)
+    tifffile.imwrite(tmp_path / "rgb.tif", np.moveaxis(rgb, 0, -1), photometric="rgb")
+    _check_loaded(vkvol.load(tmp_path / "rgb.tif"), rgb)
+
+
+@pytest.mark.parametrize("first", [True, False])
+def test_nrrd_vector_round_trips(tmp_path, first):
+    """A NRRD with a vector axis (kinds vector domain domain domain, the usual fastest axis, or a
+    list axis slowest) loads its channels and the spatial spacing of the other three axes."""
+    nrrd = pytest.importorskip("nrrd")
+    a = _stack(2)
+    data = np.moveaxis(a, 0, -1) if first else a  # C order: NRRD axis 0 is the last numpy axis
+    nan = [np.nan] * 3
+    steps = [[2.0, 0, 0], [0, 3.0, 0], [0, 0, 4.0]]
+    kinds = ["vector", "domain", "domain", "domain"] if first else ["domain", "domain", "domain", "list"]
+    directions = [nan] + steps if first else steps + [nan]
+    nrrd.write(str(tmp_path / "v.nrrd"), data, {"kinds": kinds, "space": "RAS",
+                                                "space directions": np.array(directions)}, index_order="C")
+    vol = vkvol.load(tmp_path / "v.nrrd")
+    _check_loaded(vol, a, spacing=(2.0, 3.0, 4.0))
+    info = vkvol.formats.describe(vol)
+    assert "channels:" in info and "2 (0: " in info
+
+
+def test_nifti_vector_and_rgb_round_trip(tmp_path):
+    """NIfTI vectors along dimension 5 (x, y, z, 1, c) and the RGB24 colour type load as
+    multi-channel volumes with the voxels written (identity affine: RAS as stored)."""
+    nib = pytest.importorskip("nibabel")
+    a = _stack(3, dtype=np.float32)
+    xyz1c = np.transpose(a, (3, 2, 1, 0))[:, :, :, None, :]
+    img = nib.Nifti1Image(xyz1c, np.eye(4))
+    img.header.set_intent("vector")
+    nib.save(img, tmp_path / "v.nii")
+    _check_loaded(vkvol.load(tmp_path / "v.nii"), a)
+    rgb = _stack(3, dtype=np.uint8)
+    records = np.zeros(rgb.shape[1:][::-1], dtype=[("R", "u1"), ("G", "u1"), ("B", "u1")])
+    for k, name in enumerate("RGB"):
+        records[name] = rgb[k].T
+    nib.save(nib.Nifti1Image(records, np.eye(4)), tmp_path / "rgb.nii")
+    _check_loaded(vkvol.load(tmp_path / "rgb.nii"), rgb)
+
+
+@pytest.mark.parametrize("options,words", [
+    (dict(mode="mip"), "dvr or additive"),
+    (dict(gradient="forward"), "central or none"),
+    (dict(shadows="rays"), "shadows"),
+    (dict(channels=[Channel()] * 3), "for 3 channels, but the volume has 2"),
+    (dict(rgba=True), "3 or 4 channels"),
+    (dict(clip_cap=True, clip=[vkvol.Plane((1, 0, 0))]), "capping"),
+])
+def test_frames_refuse_what_channels_cannot_do(options, words):
+    """pack_frame (no device) refuses a multi-channel frame it cannot draw, in the library's words;
+    a scalar volume refuses channel settings and rgba."""
+    from vkvol.passes import VolumeFacts, pack_frame
+    from vkvol.upload import Upload
+    vol = vkvol.Volume(_balls(8), channel_axis=0)
+    facts = VolumeFacts.of(vol, Upload.choose(vol.data))
+    with pytest.raises(VkvolError, match=words):
+        pack_frame(RenderSettings(**options), facts, vkvol.default_camera(vol))
+    scalar = vkvol.Volume(_balls(8)[0])
+    sfacts = VolumeFacts.of(scalar, Upload.choose(scalar.data))
+    for bad in (dict(channels=[Channel()]), dict(rgba=True)):
+        with pytest.raises(VkvolError, match="scalar volume"):
+            pack_frame(RenderSettings(**bad), sfacts, vkvol.default_camera(scalar))
+
+
+def test_frame_packs_each_channel():
+    """pack_frame's ChannelParams: each channel's window as u = t * scale + offset (uint16 in R16
+    UNORM: t = v / 65535), its weight, its TF row, CHANNELS = 2, the channels' own bricks; a
+    never-visible channel (weight 0) has an empty event interval."""
+    from vkvol.passes import VolumeFacts, pack_frame
+    from vkvol.upload import Upload
+    vol = vkvol.phantom("cells", 16)
+    facts = VolumeFacts.of(vol, Upload.choose(vol.data))
+    assert facts.upload.fmt == "rg16" and facts.channels == 2
+    s = RenderSettings(channels=[Channel("cyan", window=(100, 2100)), Channel(weight=0.0)])
+    frame = pack_frame(s, facts, vkvol.default_camera(vol))
+    ch = frame.params["channels"]
+    v = 1100.0
+    assert abs(v / 65535 * ch["scale"][0] + ch["offset"][0] - 0.5) < 1e-6
+    lo1, hi1 = vol.channel_ranges[1]
+    assert abs(hi1 / 65535 * ch["scale"][1] + ch["offset"][1] - 1.0) < 1e-6
+    np.testing.assert_allclose(ch["weight"], [1, 0, 0, 0])
+    assert ch["event_lo"][1] > ch["event_hi"][1] and ch["event_lo"][0] <= ch["event_hi"][0]
+    assert frame.constants[layout.spec_id("CHANNELS")] == 2 and frame.constants[layout.spec_id("SKIP")] == 1
+    assert [p.name for p in frame.passes if "brick" in p.name] == ["channel_bricks"]
+    rows = next(p for p in frame.passes if p.name == "channel_tf").args["rows"]
+    np.testing.assert_allclose(rows[0, -1], [0, 1, 1, 1])
+
+
+def test_channel_flags_parse_and_refuse_in_words():
+    tf = channels_from_text("0=green,2=magenta", "1=-5:10.5", "0=0.5", resolve_tf)
+    assert len(tf) == 3 and tf[0].weight == 0.5 and tf[1].window == (-5.0, 10.5) and tf[1].tf is None
+    assert tf[2].tf.name == "magenta"
+    assert channels_from_text(None, None, None, resolve_tf) == ()
+    for args, words in ((("0=nocolour", None, None), "unknown transfer function"),
+                        ((None, "0=1", None), "LO:HI"), ((None, None, "4=1"), "CHANNEL 0 to 3"),
+                        ((None, None, "0=-1"), ">= 0"), (("0=green,0=cyan", None, None), "twice"),
+                        ((None, "0=3:1", None), "lo < hi")):
+        with pytest.raises(VkvolError, match=words):
+            channels_from_text(*args, resolve_tf)
+
+
+def _cli(*args, cwd, command="render"):
+    return subprocess.run([sys.executable, "-m", "vkvol", command, *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=300, env=dict(os.environ))
+
+
+def test_cli_scene_round_trip_and_info(tmp_path):
+    """--channel-tf, --channel-window, --channel-weight and --mode additive reach the render and the
+    saved scene, and the scene renders the same image again; --rgba on a 3-channel .npy; `vkvol
+    info` shows the channels of a file."""
+    from vkvol.imageio import read_image
+    flags = ("phantom:cells:16", "--size", "16x16", "--channel-tf", "0=cyan,1=yellow", "--channel-window",
+             "0=100:3000", "--channel-weight", "1=0.5", "--mode", "additive", "--gradient", "none")
+    p = _cli(*flags, "-o", "a.exr", "--save-scene", "a.toml", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    text = (tmp_path / "a.toml").read_text()
+    assert 'channel_tf = "0=cyan,1=yellow"' in text and 'channel_weight = "1=0.5"' in text
+    assert 'mode = "additive"' in text
+    p = _cli("--scene", "a.toml", "-o", "b.exr", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    a, b = read_image(tmp_path / "a.exr"), read_image(tmp_path / "b.exr")
+    np.testing.assert_array_equal(a, b)
+    assert a[..., 3].max() > 0.2
+    default = _cli("phantom:cells:16", "--size", "16x16", "--mode", "additive", "--gradient", "none", "-o", "c.exr",
+                   cwd=tmp_path)
+    assert default.returncode == 0 and np.abs(read_image(tmp_path / "c.exr") - a).max() > 0.05
+    rgb = np.zeros((3, 6, 6, 6), np.uint8)
+    rgb[0] = 255
+    np.save(tmp_path / "rgb.npy", rgb)
+    p = _cli("rgb.npy", "--rgba", "--tf", "grayscale", "--opacity", "0:0.5,1:0.5", "--size", "8x8", "--gradient",
+             "none", "-o", "r.exr", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    img = read_image(tmp_path / "r.exr")
+    seen = img[..., 3] > 0.1
+    assert seen.any() and np.abs(img[seen][:, 1:3]).max() < 1e-6 and img[seen][:, 0].min() > 0.1
+    p = _cli("rgb.npy", cwd=tmp_path, command="info")
+    assert p.returncode == 0, p.stderr
+    assert "channels:     3 (0: 255..255, 1: 0..0, 2: 0..0)" in p.stdout
+
+
+@pytest.mark.parametrize("args,words", [
+    (("--channel-tf", "2=green"), "for 3 channels, but the volume has 2"),
+    (("--channel-window", "0=1"), "LO:HI"),
+    (("--channel-weight", "0=-2"), ">= 0"),
+    (("--channel-tf", "0=plaid"), "unknown transfer function"),
+    (("--rgba",), "3 or 4 channels"),
+    (("--mode", "mip"), "dvr or additive"),
+])
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, args, words):
+    p = _cli("phantom:cells:8", "--size", "8x8", *args, "-o", "x.png", cwd=tmp_path)
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    lines = [line for line in p.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert words.lower() in lines[0].lower(), lines[0]
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_cli_five_channel_file_is_one_line_and_exit_2(tmp_path):
+    """A 5-channel NRRD (vector axis of 5) and a 5D .npy: one line, exit 2, no image."""
+    nrrd = pytest.importorskip("nrrd")
+    nrrd.write(str(tmp_path / "five.nrrd"), np.zeros((4, 4, 4, 5), np.float32),
+               {"kinds": ["vector", "domain", "domain", "domain"]}, index_order="C")
+    np.save(tmp_path / "five.npy", np.zeros((5, 4, 4, 4, 2), np.float32))
+    for name, words in (("five.nrrd", "5 channels"), ("five.npy", "3d volume")):
+        p = _cli(name, "--size", "8x8", "-o", "x.png", cwd=tmp_path)
+        assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+        assert words in p.stderr.lower() and "Traceback" not in p.stderr and not (tmp_path / "x.png").exists()
+
+
+def test_channel_brick_ranges_are_the_reference_per_channel():
+    """channels.brick_ranges equals reference.brick_ranges (brick_minmax.comp's contract: each
+    brick with a one-voxel apron) channel by channel, on a volume whose sides are not multiples
+    of the brick size."""
+    from vkvol.channels import brick_ranges
+    from vkvol.reference import brick_ranges as reference
+    rng = np.random.default_rng(2)
+    data = rng.random((19, 11, 26, 3)).astype(np.float32)
+    got = brick_ranges(data)
+    for k in range(3):
+        np.testing.assert_array_equal(got[..., k, :], reference(data[..., k]))
+
+
+@pytest.mark.parametrize("rgba", [False, True])
+def test_empty_space_skipping_keeps_the_multi_channel_image(renderer, rgba):
+    """Skipping bricks that no channel (or the dependent opacity) can make visible leaves the
+    image as without skipping, to 1e-6, lit, and the march samples fewer points."""
+    if rgba:
+        data = np.zeros((3, 32, 32, 32), np.float32)
+        data[:, 10:20, 12:22, 8:18] = np.array([0.9, 0.5, 0.2])[:, None, None, None]
+        vol = vkvol.Volume(data, channel_axis=0)
+        kw = dict(rgba=True, tf=color_tf("gray", "0:0,0.1:0,1:0.6"))
+    else:
+        vol = vkvol.phantom("cells", 32)
+        kw = dict(channels=[Channel("green", window=(100, 4100)), Channel("magenta", window=(100, 4100))])
+    kw.update(size=(32, 32), count=True)
+    a = renderer.render(vol, **kw)
+    b = renderer.render(vol, skip_empty=False, **kw)
+    np.testing.assert_allclose(a.rgba, b.rgba, atol=1e-6)
+    assert a.rgba[..., 3].max() > 0.3 and a.counters["samples"] < 0.9 * b.counters["samples"]

@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import vkvol  # noqa: E402
+from vkvol.channels import color_tf  # noqa: E402
 from vkvol.envmap import load_environment  # noqa: E402
 from vkvol.modes import GRADIENTS  # noqa: E402
 from vkvol.renderer import default_camera  # noqa: E402
@@ -82,6 +83,14 @@ def main() -> int:
                                                                                [[0, 0], [0.3, 0], [1, 0.25]]),
                 (256, 256), mode="pathtrace", spp=256, bounces=16, lights=[vkvol.Light("directional", vector=(0.3, -0.5, 0.8))],
                 env=court_bg, albedo=(0.95, 0.95, 0.95), phase=0.5, value_range=(0, 1))
+        # two channels (docs/channels.md): nuclei in green, translucent membranes in magenta
+        cells = vkvol.phantom("cells", 64)
+        cells_cam = default_camera(cells, zoom=1.2)
+        cells_channels = [vkvol.Channel(color_tf("green", "0:0,0.15:0,1:0.9")),
+                          vkvol.Channel(color_tf("magenta", "0:0,0.15:0,1:0.25"))]
+        jobs["cells.png"] = lambda: r.render(cells, cells_cam, size=(256, 256), channels=cells_channels, lights=lights)
+        jobs["cells-additive.png"] = lambda: r.render(cells, cells_cam, size=(256, 256), channels=cells_channels,
+                                                      mode="additive", gradient="none")
         for mode in GRADIENTS:
             jobs[f"gradient-{mode}.png"] = (lambda m=mode: r.render(
                 ml, ml_cam, tf("iso-like"), (160, 160), mode="iso", iso=[vkvol.Iso(0.5)], gradient=m, jitter=False))

@@ -28,8 +28,8 @@ from .transfer import TransferFunction
 
 MAX_CHANNELS = layout.MAX_CHANNELS
 
-#: Colour names a channel's TF may be given as: that colour, with an opacity ramp 0 -> 1 over the
-#: window (the look of a fluorescence channel). napari's and Fiji's channel colours.
+#: Colour names a channel's TF may be given as: that colour, with the opacity :data:`COLOR_RAMP`
+#: (the look of a fluorescence channel). napari's and Fiji's channel colours.
 CHANNEL_COLORS = {
     "green": (0.0, 1.0, 0.0), "magenta": (1.0, 0.0, 1.0), "cyan": (0.0, 1.0, 1.0), "yellow": (1.0, 1.0, 0.0),
     "red": (1.0, 0.0, 0.0), "blue": (0.0, 0.0, 1.0), "gray": (1.0, 1.0, 1.0), "white": (1.0, 1.0, 1.0),
@@ -39,12 +39,16 @@ CHANNEL_COLORS = {
 DEFAULT_COLORS = ("green", "magenta", "cyan", "yellow")
 #: Linear Rec. 709 luminance weights: the opacity TF's input for three-component colour data.
 LUMINANCE = (0.2126, 0.7152, 0.0722)
+#: The opacity of a colour name's TF: clear over the bottom 5 % of the window, where a channel's
+#: background and camera offset lie (so those bricks are skipped), then a ramp to 1.
+COLOR_RAMP = "0:0,0.05:0,1:1"
 #: A never-visible event interval (lo > hi).
 _NEVER = (1.0e30, -1.0e30)
 
 
-def color_tf(name: str, opacity="0:0,1:1") -> TransferFunction:
-    """A TF of one colour of :data:`CHANNEL_COLORS` with an opacity ramp (or ``opacity`` points)."""
+def color_tf(name: str, opacity=COLOR_RAMP) -> TransferFunction:
+    """A TF of one colour of :data:`CHANNEL_COLORS` with the :data:`COLOR_RAMP` opacity (or
+    ``opacity`` points: a ``x:a,...`` string or rows)."""
     key = str(name).strip().lower()
     if key not in CHANNEL_COLORS:
         raise VkvolError(f"unknown channel colour {name!r}; choose one of {', '.join(CHANNEL_COLORS)}")
@@ -61,8 +65,8 @@ class Channel:
     Parameters
     ----------
     tf : TransferFunction or str, optional
-        The channel's colour and opacity; a name of :data:`CHANNEL_COLORS` is that colour with an
-        opacity ramp. Default: :data:`DEFAULT_COLORS` by channel index.
+        The channel's colour and opacity; a name of :data:`CHANNEL_COLORS` is that colour with the
+        :data:`COLOR_RAMP` opacity. Default: :data:`DEFAULT_COLORS` by channel index.
     window : (lo, hi), optional
         Data values that u = 0 and u = 1 stand for. Default: the TF's domain, else the channel's
         data range.
@@ -203,6 +207,67 @@ def fill_channels(rec, s, facts, tf_alpha) -> tuple[dict, np.ndarray | None]:
     rec["scale"], rec["offset"], rec["weight"] = scale, offset, weight
     rec["event_lo"], rec["event_hi"] = lo_e, hi_e
     return constants, rows
+
+
+def opacity_inputs(s, facts, rec, tf_alpha, rows) -> list:
+    """What decides each brick's visibility (``skip_bricks``): per opacity TF, the channel
+    combination it reads (non-negative weights over the channels), the u map of that combination
+    (u = v * scale + offset in data units) and the TF's opacity row."""
+    up, n = facts.upload, facts.channels
+    # the record's maps are of texels t = (v - up.offset) / up.scale; back to data units v
+    scale = np.asarray(rec["scale"], np.float64) / up.scale
+    offset = np.asarray(rec["offset"], np.float64) - scale * up.offset
+    if s.rgba:
+        w = np.zeros(n)
+        if n == 4:
+            w[3] = 1.0
+        else:
+            w[:3] = LUMINANCE
+        return [(w, float(scale[0]), float(offset[0]), np.asarray(tf_alpha, np.float32))]
+    out = []
+    for k in range(n):
+        if rec["weight"][k] > 0:
+            w = np.zeros(n)
+            w[k] = 1.0
+            out.append((w, float(scale[k]), float(offset[k]), rows[k, :, 3].copy()))
+    return out
+
+
+def brick_ranges(data: np.ndarray) -> np.ndarray:
+    """Per brick and channel, the min and max of the voxels a sample in it may read (the brick and
+    a one-voxel apron, as brick_minmax.comp's contract; reference.brick_ranges per channel), in
+    data units: shape (grid z, grid y, grid x, channels, 2). Separable: min and max over the
+    window along z, then y, then x."""
+    b = layout.BRICK_SIZE
+    lo = hi = np.asarray(data)
+    for axis in range(3):
+        n = lo.shape[axis]
+        grid = -(-n // b)
+        los, his = [], []
+        for i in range(grid):
+            sl = [slice(None)] * lo.ndim
+            sl[axis] = slice(max(i * b - 1, 0), min(i * b + b + 2, n))
+            los.append(lo[tuple(sl)].min(axis=axis))
+            his.append(hi[tuple(sl)].max(axis=axis))
+        lo, hi = np.stack(los, axis=axis), np.stack(his, axis=axis)
+    return np.stack([lo, hi], axis=-1).astype(np.float32)
+
+
+def skip_bricks(ranges: np.ndarray, inputs) -> np.ndarray:
+    """The BRICKS buffer of a multi-channel frame: a brick is occupied when any opacity input
+    (``opacity_inputs``) may be visible over the range its channel combination takes there (a
+    superset for a combination of several channels: the sum of their ranges)."""
+    from .skipping import brick_values, empty_radius
+    occupied = np.zeros(ranges.shape[:3], bool)
+    r = ranges.astype(np.float64)
+    for w, scale, offset, alpha in inputs:
+        combined = np.stack([r[..., 0] @ w, r[..., 1] @ w], axis=-1)
+        values = brick_values(combined, scale, offset, 0.0, alpha)
+        occupied |= values[..., 0] >= layout.BRICK_OCCUPIED
+    out = np.empty(ranges.shape[:3] + (2,), np.float32)
+    out[..., 0] = np.where(occupied, layout.BRICK_OCCUPIED_VALUE, 0.0)
+    out[..., 1] = empty_radius(~occupied)
+    return out
 
 
 def default_rgba_window(upload) -> tuple[float, float]:

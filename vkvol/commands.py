@@ -53,7 +53,7 @@ def load_volume(args) -> Volume:
         vol = phantom(name, size)
         if args.spacing or args.origin:
             vol = Volume(vol.data, spacing=args.spacing or vol.spacing, origin=args.origin or vol.origin,
-                         name=vol.name, analytic=None)
+                         name=vol.name, analytic=None, channel_axis=vol.channel_axis)
         return vol
     from .formats import load
     return load(spec, spacing=args.spacing, origin=args.origin, shape=args.shape, dtype=args.dtype,
@@ -164,7 +164,15 @@ def render_settings(args, volume: Volume, aov: bool = False) -> RenderSettings:
                           ao_samples=args.ao_samples, spp=args.spp, bounces=args.bounces, albedo=args.albedo,
                           clip=[Plane.parse(t) for t in args.clip or []], clip_cap=args.clip_cap,
                           crop=parse_crop(args.crop) if args.crop else None, crop_world=args.crop_world,
-                          crop_invert=args.crop_invert, attenuation=args.attenuation)
+                          crop_invert=args.crop_invert, attenuation=args.attenuation,
+                          channels=_channels(args), rgba=args.rgba)
+
+
+def _channels(args) -> tuple:
+    """The per-channel settings of --channel-tf, --channel-window and --channel-weight."""
+    from .channels import channels_from_text
+    from .cli_parsers import resolve_tf
+    return channels_from_text(args.channel_tf, args.channel_window, args.channel_weight, resolve_tf)
 
 
 def _is_path(key: str, value: str) -> bool:
@@ -220,10 +228,14 @@ def warn_if_blank(args, settings: RenderSettings, volume: Volume) -> None:
     CLI keeps to at most one line on stderr); with --strict that line is the error instead (exit
     2, nothing written). See :mod:`vkvol.diagnostics`."""
     from .cli import one_line
+    from .channels import check_combination
     from .diagnostics import blank_reasons, check_extent
     from .passes import VolumeFacts
     from .upload import Upload
     check_extent(volume)
+    check_combination(settings, volume.channels)  # before any device work: one line, exit 2
+    if volume.channels is not None:
+        return  # the reasons read the scalar TF and window; a channel's are its own
     reasons = blank_reasons(settings, VolumeFacts.of(volume, Upload.choose(volume.data, args.precision)))
     if not reasons:
         return

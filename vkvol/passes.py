@@ -22,7 +22,7 @@ import numpy as np
 from . import layout, modes
 from .layout import SpecularModel
 from .scene import Camera
-from .channels import fill_channels
+from .channels import fill_channels, opacity_inputs
 from .settings import RenderSettings
 from .skipping import event_intervals, screen_rect
 from .upload import Upload, gradient_scale
@@ -417,8 +417,7 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     if s.env is not None:
         _fill_env(p["env"], s.env)
     channel_constants, channel_rows = fill_channels(p["channels"], s, facts, table[:, 3])
-    # The bricks hold the range of the value image's first component only.
-    skip = bool(s.skip_empty) and rmode.skips and channel_rows is None
+    skip = bool(s.skip_empty) and rmode.skips
     tracing = rmode.name == "pathtrace"
     if tracing:
         _fill_path(p["path"], s, table[:, 3])
@@ -430,7 +429,12 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     if g.precomputed_format and not tracing:
         passes.append(Pass("gradients", reads=("volume",), writes=(f"gradient_{g.precomputed_format}",),
                            args={"format": g.precomputed_format}))
-    if skip:
+    if skip and facts.channels is not None:
+        # Multi-channel bricks: every channel's range (vkvol.channels.skip_bricks), on the host.
+        march["bricks"] = facts.brick_grid
+        passes.append(Pass("channel_bricks", reads=("volume",), writes=("bricks",), args={
+            "inputs": opacity_inputs(s, facts, p["channels"], table[:, 3], channel_rows)}))
+    elif skip:
         march["bricks"] = facts.brick_grid
         vol = p["volume"]
         # precomputed modes sample the stored value, quantized: widen each brick's u range by it

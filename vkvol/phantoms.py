@@ -100,9 +100,33 @@ ANALYTIC = {
     "marschner-lobb": (_ml_value, _ml_gradient, 0.5),
     "torus": (_torus_value, _torus_gradient, 0.5),
 }
-NAMES = ("head", "sphere", "marschner-lobb", "torus")
+NAMES = ("head", "sphere", "marschner-lobb", "torus", "cells")
 DEFAULT = "head"
 MAX_PHANTOM_SIZE = 1024
+
+
+# The cells phantom: (centre in q, nucleus radius) of each cell; fixed, so its images are stable.
+CELLS = (((-0.45, -0.35, -0.2), 0.17), ((0.35, -0.4, 0.15), 0.15), ((0.0, 0.35, -0.3), 0.18),
+         ((-0.4, 0.45, 0.35), 0.14), ((0.45, 0.3, 0.4), 0.16), ((0.05, -0.05, 0.45), 0.13))
+#: The membrane's radius over the nucleus's, and its half-thickness in q.
+MEMBRANE_SCALE, MEMBRANE_HALF = 1.9, 0.035
+CELLS_PEAK = 4000.0  # uint16 counts of a nucleus's centre and a membrane's middle (a 12-bit camera)
+
+
+def cells(size: int = 64) -> Volume:
+    """A two-channel fluorescence-microscopy-like phantom (uint16, ``[z, y, x, c]``): channel 0
+    holds six nuclei (smooth balls, a DAPI-like stain), channel 1 each cell's membrane (a thin
+    shell around its nucleus, a membrane dye). The two channels nearly never overlap."""
+    q = np.linspace(-1.0, 1.0, size)
+    z, y, x = np.meshgrid(q, q, q, indexing="ij")
+    nuclei = np.zeros((size,) * 3)
+    membranes = np.zeros((size,) * 3)
+    for (cx, cy, cz), r in CELLS:
+        d = np.sqrt((x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2)
+        nuclei = np.maximum(nuclei, np.clip(1.0 - (d / r) ** 2, 0.0, 1.0))
+        membranes = np.maximum(membranes, np.clip(1.0 - np.abs(d - MEMBRANE_SCALE * r) / MEMBRANE_HALF, 0.0, 1.0))
+    data = np.stack([nuclei, membranes], axis=-1) * CELLS_PEAK + 100.0  # a camera's dark offset
+    return Volume(np.round(data).astype(np.uint16), name="cells", channel_axis=3)
 
 
 def analytic_field(name: str, size: int) -> AnalyticField:
@@ -118,7 +142,8 @@ def phantom(name: str = DEFAULT, size: int | None = None) -> Volume:
     name : str
         ``head`` (the MRI scan shipped with vkvol; ``size`` ignored), ``sphere`` (distance
         field ``1 - |q|``: iso 0.5 is a sphere of radius 0.5), ``marschner-lobb`` (Marschner &
-        Lobb 1994, fM = 6, alpha = 0.25) or ``torus``.
+        Lobb 1994, fM = 6, alpha = 0.25), ``torus``, or ``cells`` (two channels, see
+        :func:`cells`).
     size : int
         Voxels per axis of an analytic phantom (default 64).
     """
@@ -131,6 +156,11 @@ def phantom(name: str = DEFAULT, size: int | None = None) -> Volume:
         # so that world +z is up like every other built-in scene.
         data = np.ascontiguousarray(np.transpose(data, (1, 2, 0))[::-1, ::-1, :])
         return Volume(data, name="head")
+    if name == "cells":
+        size = 64 if size is None else int(size)
+        if not 8 <= size <= 512:
+            raise VkvolError(f"the cells phantom's size must be between 8 and 512, got {size}")
+        return cells(size)
     if name not in ANALYTIC:
         raise VkvolError(f"unknown phantom {name!r}; choose one of {', '.join(NAMES)}")
     size = 64 if size is None else int(size)

@@ -62,6 +62,7 @@ class _GpuVolume:
         self.gradients: dict[str, object] = {}
         self.precompute_ms: dict[str, float] = {}
         self.brick_ranges: np.ndarray | None = None  # (gz, gy, gx, 2) texel min, max
+        self.channel_brick_ranges: np.ndarray | None = None  # (gz, gy, gx, c, 2), data units (vkvol.channels)
 
     def memory_bytes(self) -> dict[str, int]:
         out = {"value": self.image.memory_bytes}
@@ -261,7 +262,7 @@ class Renderer:
         self._executors = {"tf": self._run_tf, "tf2d": self._run_tf2d, "gradients": self._run_gradients,
                            "brick_ranges": self._run_brick_ranges, "bricks": self._run_bricks,
                            "env": self._run_env, "light_volume": self._run_light_volume,
-                           "channel_tf": self._run_channel_tf}
+                           "channel_tf": self._run_channel_tf, "channel_bricks": self._run_channel_bricks}
         # Light volumes by slot (one per shadowed light): (key, image), remade only when the
         # volume, the light's direction, the TF, the iso set or the resolution change.
         self._light_volumes: dict[int, tuple] = {}
@@ -416,6 +417,24 @@ class Renderer:
         gv.brick_ranges = decode_ordered(got["BM_OUT"])
         return {"brick_ranges": gv.brick_ranges}
 
+    def _run_channel_bricks(self, p: Pass, gv: _GpuVolume) -> dict:
+        """The BRICKS buffer of a multi-channel frame, from every channel's brick ranges (computed
+        on the host once per volume)."""
+        from .channels import brick_ranges, skip_bricks
+        inputs = p.args["inputs"]
+        key = ("channels", gv.image.uid, tuple((w.tobytes(), scale, offset, alpha.tobytes())
+                                                for w, scale, offset, alpha in inputs))
+        if key == self._bricks_key:
+            return {"bricks": self.bricks}
+        if gv.channel_brick_ranges is None:
+            volume = gv.facts._volume()
+            if volume is None:
+                raise VkvolError("the volume was released while it was being rendered")
+            t0 = time.perf_counter()
+            gv.channel_brick_ranges = brick_ranges(volume.data)
+            gv.precompute_ms["bricks"] = (time.perf_counter() - t0) * 1e3
+        return self._store_bricks(key, skip_bricks(gv.channel_brick_ranges, inputs))
+
     def _run_bricks(self, p: Pass, gv: _GpuVolume) -> dict:
         """Fill the BRICKS buffer for this volume, mode, TF, window and iso set."""
         a = p.args
@@ -424,6 +443,10 @@ class Renderer:
         if key == self._bricks_key:
             return {"bricks": self.bricks}
         values = brick_values(gv.brick_ranges, a["u_scale"], a["u_offset"], a["margin"], a["alpha"], a["iso_u"])
+        return self._store_bricks(key, values)
+
+    def _store_bricks(self, key, values: np.ndarray) -> dict:
+        """Upload BRICKS values (growing the buffer when they need more room) and remember their key."""
         self._bricks_key = None  # until the buffer holds this key's values
         if self.bricks.size < values.nbytes:  # the new buffer first: self.bricks is never a destroyed one
             bricks = self._gpu.Buffer(self.ctx, values.nbytes, self._gpu.buffer_usage("storage"), location="device")

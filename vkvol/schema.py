@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .modes import GRADIENT_OF, GRADIENTS, RENDER_MODES, SHADOW_RESOLUTIONS, SHADOWS, SPECULAR_MODELS
+from .channels import CHANNEL_COLORS
 from .layout import MAX_CLIP_PLANES
 from .settings import MAX_AO_SAMPLES, MAX_BOUNCES, MAX_IMAGE_SIDE, MAX_SPP, STEP_RANGE, Environment  # the library's limits, written once
 
@@ -272,7 +273,7 @@ RENDER_FIELDS: tuple[Field, ...] = (
 
     # volume
     Field("volume", "str", "volume file (.npy/.npz/.nrrd/.nii/.vti/.raw/.tif or a DICOM folder) or "
-          "phantom:NAME[:SIZE] (head, sphere, marschner-lobb, torus); default: the MRI head",
+          "phantom:NAME[:SIZE] (head, sphere, marschner-lobb, torus, cells: two channels); default: the MRI head",
           flags=(), path=True, group="volume"),
     _vec3("spacing", "voxel spacing (overrides the file)", metavar="SX,SY,SZ", range=POSITIVE, group="volume"),
     _vec3("origin", "world position of voxel 0,0,0", group="volume"),
@@ -318,6 +319,18 @@ RENDER_FIELDS: tuple[Field, ...] = (
           range=NON_NEGATIVE, group="classification"),
     Field("no_jitter", "bool", "no ray-start jitter: each ray's samples sit at the middle of each step "
           "segment (j = 0.5) instead of at a random offset per pixel", group="classification"),
+
+    # channels (multi-channel volumes: vkvol.channels, docs/channels.md)
+    Field("channel_tf", "str", "a multi-channel volume's TF per channel: CHANNEL=NAME items, NAME a colour ("
+          + ", ".join(CHANNEL_COLORS) + ": that colour with an opacity ramp), a preset or a ParaView .json file, "
+          "e.g. 0=green,1=magenta (default: green, magenta, cyan, yellow)", metavar="C=TF,...", group="channels"),
+    Field("channel_window", "str", "value window per channel, e.g. 0=100:2000,1=0:500 (default: each channel's "
+          "data range)", metavar="C=LO:HI,...", signed=True, group="channels"),
+    Field("channel_weight", "str", "weight per channel, >= 0 (scales its opacity; 0 hides it), e.g. 0=1,1=0.5 "
+          "(default 1)", metavar="C=W,...", group="channels"),
+    Field("rgba", "bool", "a 3- or 4-channel volume's channels are its RGB(A) colour; the opacity is --tf's at the "
+          "4th channel (or the luminance), the window --range (default 0 to the integer maximum, or 0..1)",
+          group="channels"),
 
     # clipping
     Field("clip", "strings", f"repeatable, up to {MAX_CLIP_PLANES}: a world clipping plane keeping the points p with "

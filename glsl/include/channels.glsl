@@ -26,10 +26,17 @@ layout(constant_id = SPEC_DEPENDENT) const int DEPENDENT = 0;
 const bool MULTI_CHANNEL = CHANNELS > 0 || DEPENDENT > 0;
 
 // The windowed values of every channel at index point p: one fetch of all components.
+// Only the components the volume has are mapped: lavapipe runs a vec4 multiply-add as four
+// scalar ones per lane, and the fetch loop pays for every one.
 vec4 channel_sample(sampler3D vol_tex, VolumeParams vol, ChannelParams ch, vec3 p)
 {
     n_fetch += 1u;
-    return texture(vol_tex, index_to_texture(vol, p)) * ch.scale + ch.offset;
+    vec4 t = texture(vol_tex, index_to_texture(vol, p));
+    int n = DEPENDENT > 0 ? DEPENDENT : CHANNELS;
+    if (n == 1) return vec4(t.r * ch.scale.r + ch.offset.r, 0.0, 0.0, 0.0);
+    if (n == 2) return vec4(t.rg * ch.scale.rg + ch.offset.rg, 0.0, 0.0);
+    if (n == 3) return vec4(t.rgb * ch.scale.rgb + ch.offset.rgb, 0.0);
+    return t * ch.scale + ch.offset;
 }
 
 // The u the opacity TF reads in the dependent reading.
@@ -46,8 +53,10 @@ bool channels_may_be_visible(ChannelParams ch, vec4 uc)
         float u = dependent_u(ch, uc);
         return u >= ch.event_lo.x && u <= ch.event_hi.x;
     }
-    // step(lo, u) * step(u, hi) is 1 where lo <= u <= hi (a bvec has no componentwise &&)
-    return dot(step(ch.event_lo, uc) * step(uc, ch.event_hi), vec4(1.0)) > 0.0;
+    bool inside = false;
+    for (int k = 0; k < CHANNELS; ++k)  // unrolled: the channels the volume has
+        inside = inside || (uc[k] >= ch.event_lo[k] && uc[k] <= ch.event_hi[k]);
+    return inside;
 }
 
 // Channel k's TF row at u (as classify(): two texel fetches and a mix).

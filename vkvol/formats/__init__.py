@@ -125,8 +125,9 @@ def load(path, *, spacing=None, origin=None, shape=None, dtype=None, endian="lit
         else:
             loaded = module.read(path)
         data = loaded.data
-        if data.ndim != 3:
-            raise fail(path, f"holds an array of shape {data.shape}; vkvol needs a 3D volume")
+        if data.ndim != 3 + (loaded.channel_axis is not None):
+            raise fail(path, f"holds an array of shape {data.shape}; vkvol needs a 3D volume "
+                             "(or a 4D one with a channel axis)")
         if not data.dtype.isnative and not is_lazy(data):
             data = data.astype(data.dtype.newbyteorder("="))  # GPU upload wants host byte order
     except VkvolError:
@@ -139,7 +140,7 @@ def load(path, *, spacing=None, origin=None, shape=None, dtype=None, endian="lit
         return Volume(data,
                       spacing=spacing if spacing is not None else loaded.spacing or (1.0, 1.0, 1.0),
                       origin=origin if origin is not None else loaded.origin or (0.0, 0.0, 0.0),
-                      name=path.name, orientation=loaded.orientation)
+                      name=path.name, orientation=loaded.orientation, channel_axis=loaded.channel_axis)
     except VkvolError as exc:  # dtype, NaN or spacing problems: say which file
         raise fail(path, str(exc)) from None
 
@@ -181,12 +182,18 @@ def describe(volume, **load_options) -> str:
     rows = (("volume", volume.name),
             ("dims", " x ".join(str(n) for n in volume.dims) + " voxels (x, y, z)"),
             ("values", f"{volume.data.dtype}, {lo:g} .. {hi:g}"),
+            *((("channels", _channels(volume)),) if volume.channels is not None else ()),
             ("spacing", " x ".join(f"{v:g}" for v in volume.spacing)),
             ("world origin", _point(volume.world_min) + "  (centre of voxel 0, 0, 0)"),
             ("world max", _point(volume.world_max)),
             ("frame", frame),
             ("axes", axes))
     return "\n".join(f"{key + ':':<14}{value}" for key, value in rows)
+
+
+def _channels(volume) -> str:
+    from ..channels import describe as describe_channels
+    return describe_channels(volume)
 
 
 def _point(xyz) -> str:

@@ -21,10 +21,11 @@ AXIS_TOLERANCE = 1e-4
 class Loaded(NamedTuple):
     """What a reader returns; ``None`` spacing or origin means the file does not record it."""
 
-    data: np.ndarray  # [z, y, x]
+    data: np.ndarray  # [z, y, x], or [z, y, x, c] with channel_axis 3
     spacing: tuple[float, float, float] | None = None
     origin: tuple[float, float, float] | None = None
     orientation: Orientation | None = None  # None: the file records no patient frame
+    channel_axis: int | None = None  # 3: a multi-channel volume, channels last (vkvol.channels)
 
 
 def fail(path, problem: str) -> VkvolError:
@@ -87,14 +88,15 @@ def axis_aligned(path, data: np.ndarray, axes, origin) -> Loaded:
     if sorted(world_axis.tolist()) != [0, 1, 2] or off_axis.max() > AXIS_TOLERANCE:
         raise fail(path, "oblique orientation not supported (voxel axes "
                          f"{np.round(unit.T, 4).tolist()}); resample to an axis-aligned grid first")
-    sizes = data.shape[::-1]                                # per index axis i, j, k
+    # A multi-channel array ([k, j, i, c]) is moved as its first three axes are.
+    sizes = data.shape[:3][::-1]                            # per index axis i, j, k
     for n in range(3):
         if unit[world_axis[n], n] < 0:
             # The far voxel of a flipped axis becomes index 0, so its world position is the new origin.
             origin = origin + axes[:, n] * (sizes[n] - 1)
             data = np.flip(data, axis=2 - n)
     source = [int(np.flatnonzero(world_axis == w)[0]) for w in range(3)]  # index axis along world w
-    data = np.transpose(data, [2 - source[2 - a] for a in range(3)])
+    data = np.transpose(data, [2 - source[2 - a] for a in range(3)] + list(range(3, data.ndim)))
     spacing = tuple(float(norms[source[w]]) for w in range(3))
     return Loaded(data, spacing, tuple(float(v) for v in origin))
 

@@ -1,4 +1,7 @@
-"""NumPy ``.npy`` (memory-mapped) and ``.npz`` files; no spacing or origin is stored."""
+"""NumPy ``.npy`` (memory-mapped) and ``.npz`` files; no spacing or origin is stored.
+
+A 4D array is a multi-channel volume ``[c, z, y, x]`` (numpy's and napari's channel-first order)
+when its first axis holds at most MAX_CHANNELS channels."""
 
 from __future__ import annotations
 
@@ -13,15 +16,23 @@ def read(path) -> Loaded:
     """Read a ``.npy`` array memory-mapped, or the volume array of a ``.npz`` archive."""
     if path.suffix.lower() == ".npy":
         _check_npy_size(path)
-        return Loaded(np.load(path, mmap_mode="r", allow_pickle=False))
+        return _channels(np.load(path, mmap_mode="r", allow_pickle=False))
     with np.load(path, allow_pickle=False) as archive:
         keys = list(archive.files)
         if len(keys) == 1:
-            return Loaded(archive[keys[0]])
+            return _channels(archive[keys[0]])
         for key in _NPZ_KEYS:
             if key in keys:
-                return Loaded(archive[key])
+                return _channels(archive[key])
     raise fail(path, f"holds arrays {keys}; save the volume alone or under the key 'volume' or 'data'")
+
+
+def _channels(data) -> Loaded:
+    """A 4D ``[c, z, y, x]`` array of at most MAX_CHANNELS channels as a multi-channel volume."""
+    from ..channels import MAX_CHANNELS
+    if data.ndim == 4 and data.shape[0] <= MAX_CHANNELS:
+        return Loaded(np.moveaxis(data, 0, -1), channel_axis=3)
+    return Loaded(data)
 
 
 def _check_npy_size(path) -> None:

@@ -7,6 +7,9 @@ Every ``space`` the NRRD spec names is honoured: the patient spaces (RAS, LAS, L
 with directions but no ``space`` keeps its axes as given.
 Raw-encoded data is memory-mapped and gzip data inflated here (so a cut stream is caught);
 pynrrd parses the header and decodes the other encodings (ascii, bzip2).
+A 4D file with one non-spatial axis (its ``kinds`` entry not ``domain``/``space``, e.g.
+``vector``, ``RGB-color``, ``list``; or, without kinds, the axis whose ``space directions`` entry
+is ``none``) of at most MAX_CHANNELS samples is a multi-channel volume.
 """
 
 from __future__ import annotations
@@ -58,8 +61,50 @@ def read(path) -> Loaded:
         data = _read_raw_or_gzip(path, header, fh)
         if data is None:  # ascii, bzip2, line skips: pynrrd decodes those
             data = pynrrd.read_data(header, fh, str(path), index_order="C")
-    if data.ndim != 3:
-        raise fail(path, f"holds a {data.ndim}D array of sizes {list(header['sizes'])}; vkvol needs 3D")
+    channel_axis = None
+    if data.ndim == 4:
+        data, header = _channels_last(path, header, data)
+        channel_axis = 3
+    if data.ndim != 3 + (channel_axis is not None):
+        raise fail(path, f"holds a {data.ndim}D array of sizes {list(header['sizes'])}; vkvol needs 3D "
+                         "(or 4D with one vector/list/colour axis)")
+    loaded = _place(path, header, data)
+    return loaded._replace(channel_axis=channel_axis)
+
+
+#: NRRD kinds of an axis that lies in space (every other kind is a channel axis).
+_SPATIAL_KINDS = ("domain", "space", "time")
+
+
+def _channels_last(path, header, data):
+    """A 4D NRRD's data with its one non-spatial axis last, and the header of the other three."""
+    from ..channels import MAX_CHANNELS
+    kinds = header.get("kinds")
+    directions = header.get("space directions")
+    if kinds is not None and len(kinds) == 4:
+        axes = [n for n, k in enumerate(kinds) if str(k).lower() not in _SPATIAL_KINDS]
+    elif directions is not None and len(directions) == 4:
+        axes = [n for n, row in enumerate(np.asarray(directions, np.float64)) if not np.all(np.isfinite(row))]
+    else:
+        axes = []
+    if len(axes) != 1:
+        raise fail(path, f"holds a 4D array of sizes {list(header['sizes'])} without one non-spatial axis; a "
+                         "multi-channel NRRD names it with kinds (e.g. vector domain domain domain)")
+    n = axes[0]  # NRRD axis n (0 fastest) is data axis 3 - n in C order
+    if not 1 <= data.shape[3 - n] <= MAX_CHANNELS:
+        raise fail(path, f"has {data.shape[3 - n]} channels on axis {n}; vkvol renders 1 to {MAX_CHANNELS}")
+    header = dict(header)
+    header["sizes"] = [s for k, s in enumerate(header["sizes"]) if k != n]
+    if directions is not None:
+        header["space directions"] = np.asarray([r for k, r in enumerate(np.asarray(directions, np.float64))
+                                                 if k != n])
+    if header.get("spacings") is not None:
+        header["spacings"] = [s for k, s in enumerate(header["spacings"]) if k != n]
+    return np.moveaxis(data, 3 - n, -1), header
+
+
+def _place(path, header, data) -> Loaded:
+    """The grid of a 3D (or channels-last 4D) array in vkvol's world, from the header."""
     directions = header.get("space directions")
     if directions is not None:
         space = header.get("space")

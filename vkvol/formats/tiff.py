@@ -1,7 +1,9 @@
 """TIFF stacks with tifffile: a multi-page file (pages are z) or a folder of single-page slices.
 
 TIFF records no 3D spacing vkvol trusts, so spacing and origin come from the caller (default 1, 0).
-Uncompressed contiguous stacks are memory-mapped.
+Uncompressed contiguous stacks are memory-mapped. A 4D series whose axes (OME-XML or ImageJ
+metadata, as tifffile reads them) name a channel axis ``C``, or RGB samples ``S``, is a
+multi-channel volume; its other three axes are z, y, x in the stored order.
 """
 
 from __future__ import annotations
@@ -50,14 +52,21 @@ class _DamageReport(logging.Handler):
 def _read_file(tifffile, path) -> Loaded:
     with tifffile.TiffFile(path) as tif:
         series = _series(path, tif)
-        if len(series.shape) != 3:
+        axes = str(series.axes).upper()
+        channel = next((axes.index(a) for a in "CS" if a in axes), None) if len(series.shape) == 4 else None
+        if len(series.shape) != 3 and channel is None:
             raise fail(path, f"holds an image of shape {tuple(series.shape)} (axes {series.axes}); "
-                             "vkvol needs a stack of single-channel pages")
+                             "vkvol needs a stack of single-channel pages, or a 4D stack whose metadata "
+                             "names a channel axis (C) or RGB samples (S)")
         offset = series.dataoffset
         if offset is not None and tif.pages[0].compression == 1:
             dtype = np.dtype(series.dtype).newbyteorder(tif.byteorder)
-            return Loaded(np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=tuple(series.shape)))
-        return Loaded(series.asarray())
+            data = np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=tuple(series.shape))
+        else:
+            data = series.asarray()
+        if channel is None:
+            return Loaded(data)
+        return Loaded(np.moveaxis(data, channel, -1), channel_axis=3)
 
 
 def _series(path, tif):
