@@ -188,7 +188,8 @@ def fill_channels(rec, s, facts, tf_alpha) -> tuple[dict, np.ndarray | None]:
     scale, offset, weight = np.zeros(4), np.zeros(4), np.zeros(4)
     lo_e, hi_e = np.full(4, _NEVER[0]), np.full(4, _NEVER[1])
     if s.rgba:
-        lo, hi = s.classification.value_range or default_rgba_window(up)
+        c = s.classification  # the window: --range, else a TF's own domain, else the type's
+        lo, hi = c.value_range or (tuple(c.tf.domain) if c.tf.domain is not None else default_rgba_window(up))
         a = 1.0 / (hi - lo)
         scale[:], offset[:] = up.scale * a, (up.offset - lo) * a
         lo_e[0], hi_e[0] = _hull(tf_alpha)
