@@ -213,6 +213,8 @@ def test_numpy_channels_load_and_refuse_more_than_four(tmp_path):
         vkvol.Volume(_stack(5), channel_axis=0)
     with pytest.raises(VkvolError, match="4D"):
         vkvol.Volume(a[0], channel_axis=0)
+    with pytest.raises(VkvolError, match="channel_axis=AXIS"):
+        vkvol.Volume(a)
     with pytest.raises(VkvolError, match="between -4 and 3"):
         vkvol.Volume(a, channel_axis=7)
     assert vkvol.Volume(a[0]).channels is None
@@ -428,3 +430,32 @@ def test_empty_space_skipping_keeps_the_multi_channel_image(renderer, rgba):
     b = renderer.render(vol, skip_empty=False, **kw)
     np.testing.assert_allclose(a.rgba, b.rgba, atol=1e-6)
     assert a.rgba[..., 3].max() > 0.3 and a.counters["samples"] < 0.9 * b.counters["samples"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dtype,channels,precision", [
+    (np.uint8, 2, "auto"), (np.int16, 3, "auto"), (np.uint16, 4, "auto"), (np.float32, 3, "auto"),
+    (np.float32, 2, "half"), (np.float32, 4, "half")])
+def test_every_storage_format_renders_the_float_picture(dtype, channels, precision):
+    """Each storage (RG/RGBA of 16-bit UNORM, float32, and with precision half float16; three
+    channels in RGBA) renders as the same data in float32 with the same windows, unlit: to 2e-3
+    for integer data (their values are exact in 16 bits) and 1e-2 for half floats."""
+    rng = np.random.default_rng(9)
+    base = rng.random((channels, 12, 12, 12))
+    if dtype == np.float32:
+        data, exact = base.astype(np.float32), base.astype(np.float32)
+    else:
+        info = np.iinfo(dtype)
+        data = (info.min + base * (min(info.max, 30000) - info.min)).astype(dtype)
+        exact = data.astype(np.float32)
+    windows = [(float(exact[k].min()), float(exact[k].max())) for k in range(channels)]
+    chans = [Channel(color_tf(name, "0:0,1:0.4"), window=w) for name, w in zip(("green", "magenta", "cyan", "yellow"),
+                                                                               windows)]
+    kw = dict(size=(12, 12), channels=chans, gradient="none", lights=[], jitter=False)
+    with vkvol.Renderer(validation=True, precision=precision) as r:
+        got = r.render(vkvol.Volume(data, channel_axis=0), **kw).rgba
+        ref = r.render(vkvol.Volume(exact, channel_axis=0), **kw).rgba
+        fmt = r.upload(vkvol.Volume(data, channel_axis=0)).image.fmt
+    assert fmt.startswith("rg" if channels == 2 else "rgba")
+    assert ref[..., 3].max() > 0.3
+    np.testing.assert_allclose(got, ref, atol=1e-2 if precision == "half" else 2e-3)

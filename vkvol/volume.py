@@ -111,7 +111,8 @@ class Volume:
         if self.channel_axis is not None:
             data = self._channels_last(data)
         if data.ndim != 3 + (self.channel_axis is not None):
-            raise VkvolError(f"volume '{self.name}' must be a 3D array, got shape {data.shape}")
+            hint = " (a multi-channel one: Volume(data, channel_axis=AXIS))" if data.ndim == 4 else ""
+            raise VkvolError(f"volume '{self.name}' must be a 3D array{hint}, got shape {data.shape}")
         if data.ndim == 3 and self.channel_axis is None and min(data.shape) < 1:
             raise VkvolError(f"volume '{self.name}' is empty (shape {data.shape})")
         if data.dtype == np.bool_ and is_lazy(data) and not hasattr(data, "compute"):
