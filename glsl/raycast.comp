@@ -674,6 +674,14 @@ void main()
         } else if (RENDER_MODE == RENDER_ADDITIVE) {
             march_additive(ro, rd, span0.x + jitter * step, span0.y, step, acc);
             if (CROP == CROP_INVERT) march_additive(ro, rd, span1.x + jitter * step, span1.y, step, acc);
+        } else if (MULTI_CHANNEL) {  // channel by channel (channels.glsl)
+            vec4 uc_acc = vec4(projection_start());
+            uint n_ray = 0u;
+            channels_project(volume_tex, V, Ch, RENDER_MODE, ro, rd, span0.x + jitter * step, span0.y, step, uc_acc, n_ray);
+            if (CROP == CROP_INVERT)
+                channels_project(volume_tex, V, Ch, RENDER_MODE, ro, rd, span1.x + jitter * step, span1.y, step, uc_acc, n_ray);
+            n_samples += n_ray;
+            acc = channels_projection_color(channel_tf, tf_tex, Ch, RENDER_MODE, uc_acc, n_ray);
         } else {
             float u_acc = projection_start(), t_best = 0.0, sum = 0.0;
             uint n_ray = 0u;

@@ -131,6 +131,40 @@ def test_dependent_rgba_of_a_constant_colour_is_that_colour(renderer, components
                                                                                   (n, n, 3)), atol=1e-5)
 
 
+@pytest.mark.parametrize("mode", ["mip", "minip", "average"])
+def test_projections_project_each_channel(renderer, mode):
+    """MIP, MinIP and average of a two-channel volume along voxel columns: each channel's own
+    max / min / mean of u (numpy's interpolation of the column), classified by its TF and the two
+    combined by the channel rule, premultiplied, to 1e-4."""
+    rng = np.random.default_rng(5)
+    data = (rng.random((2, 12, 9, 7)) * 0.9 + 0.05).astype(np.float32)
+    vol = vkvol.Volume(data, channel_axis=0)
+    chans = [Channel(color_tf("green", "0:0,1:0.7"), window=(0.0, 1.0)),
+             Channel(color_tf("magenta", "0:0.1,1:0.5"), window=(0.2, 0.8), weight=0.6)]
+    nx, ny, nz = vol.dims
+    cam = Camera(position=((nx - 1) / 2, (ny - 1) / 2, 100.0), target=((nx - 1) / 2, (ny - 1) / 2, 0.0),
+                 up=(0, 1, 0), ortho_height=float(ny))
+    step = 0.5
+    res = renderer.render(vol, cam, size=(nx, ny), mode=mode, channels=chans, gradient="none", jitter=False, step=step)
+    zs = _column_samples(nz - 1, 0, step)
+    reduce = {"mip": np.max, "minip": np.min, "average": np.mean}[mode]
+    xs = np.linspace(0, 1, layout.TF_WIDTH)
+    want = np.zeros((ny, nx, 4))
+    for j in range(ny):
+        for i in range(nx):
+            prem, alpha = np.zeros(3), 0.0
+            for k, c in enumerate(chans):
+                (lo, hi), table = c.window, c.tf.table(layout.TF_WIDTH)
+                u = reduce((np.interp(zs, np.arange(nz), data[k, :, j, i]) - lo) / (hi - lo))
+                rgba = [np.interp(np.clip(u, 0, 1), xs, table[:, q]) for q in range(4)]
+                prem += c.weight * rgba[3] * np.asarray(rgba[:3])
+                alpha += c.weight * rgba[3]
+            a = min(alpha, 1.0)
+            want[ny - 1 - j, i] = (*(prem / alpha * a), a)
+    assert want[..., 3].min() > 0.1
+    np.testing.assert_allclose(res.rgba, want, atol=1e-4)
+
+
 def _column_samples(z_start, z_stop, step):
     """z of the samples of an interval entered at z_start going down to z_stop (no jitter)."""
     k = np.arange(int(np.ceil((z_start - z_stop) / step)) + 2)
@@ -272,7 +306,8 @@ def test_nifti_vector_and_rgb_round_trip(tmp_path):
 
 
 @pytest.mark.parametrize("options,words", [
-    (dict(mode="mip"), "dvr or additive"),
+    (dict(mode="pathtrace"), "not pathtrace"),
+    (dict(mode="mip", attenuation=0.5), "attenuat"),
     (dict(gradient="forward"), "central or none"),
     (dict(shadows="rays"), "shadows"),
     (dict(channels=[Channel()] * 3), "for 3 channels, but the volume has 2"),
@@ -377,7 +412,7 @@ def test_cli_scene_round_trip_and_info(tmp_path):
     (("--channel-weight", "0=-2"), ">= 0"),
     (("--channel-tf", "0=plaid"), "unknown transfer function"),
     (("--rgba",), "3 or 4 channels"),
-    (("--mode", "mip"), "dvr or additive"),
+    (("--mode", "pathtrace"), "not pathtrace"),
 ])
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, args, words):
     p = _cli("phantom:cells:8", "--size", "8x8", *args, "-o", "x.png", cwd=tmp_path)

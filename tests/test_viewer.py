@@ -170,12 +170,13 @@ def test_snapshot_round_trips_through_vkvol_render(viewer, tmp_path):
 
 def test_keys_switch_mode_gradient_tf_lights_and_reset(viewer):
     """m, g, t, l step through render modes (iso skipped without iso values, the path tracer
-    included), gradient modes, TF presets and lightings; r returns to the first camera exactly."""
+    and the additive projection included), gradient modes, TF presets and lightings; r returns
+    to the first camera exactly."""
     seen = set()
-    for _ in range(5):
+    for _ in range(6):
         viewer.key("m")
         seen.add(viewer.settings.mode)
-    assert seen == {"dvr", "mip", "minip", "average", "pathtrace"}
+    assert seen == {"dvr", "mip", "minip", "average", "pathtrace", "additive"}
     viewer.key("g")
     assert viewer.settings.gradient != "central"
     tf0 = viewer.state.args.tf
@@ -196,7 +197,7 @@ def test_iso_mode_keeps_its_values_across_mode_switches(renderer):
     """A scene with iso values visits iso mode; the values leave with MIP and come back."""
     with vkvol.Viewer(VOLUME, canvas="offscreen", size=(W, H), renderer=renderer, mode="iso", iso=["0.5"]) as v:
         modes = []
-        for _ in range(6):
+        for _ in range(7):  # pathtrace, additive, dvr, mip, minip, average, iso
             v.key("m")
             modes.append(v.settings.mode)
             assert bool(v.settings.iso) == (v.settings.mode in ("dvr", "iso"))
@@ -365,7 +366,7 @@ def test_shadows_and_ao_wait_aside_for_projections(viewer):
     assert (viewer.settings.mode, viewer.settings.shadows, viewer.settings.ao) == ("mip", "none", False)
     viewer.key("h")
     assert viewer.settings.shadows == "none" and "shaded render mode" in viewer.stats["message"]
-    for _ in range(4):  # minip, average, pathtrace, dvr
+    for _ in range(5):  # minip, average, pathtrace, additive, dvr
         viewer.key("m")
     assert (viewer.settings.mode, viewer.settings.shadows, viewer.settings.ao) == ("dvr", "volume", True)
 

@@ -149,8 +149,10 @@ def check_combination(s, n_channels: int | None) -> None:
         if s.channels:
             raise VkvolError("rgba colour comes from the data: drop the per-channel settings (the opacity is "
                              "the transfer function's)")
-    if s.mode not in ("dvr", "additive"):
-        raise VkvolError(f"multi-channel volumes render in mode dvr or additive, not {s.mode}")
+    if s.mode not in ("dvr", "additive", "mip", "minip", "average"):
+        raise VkvolError(f"multi-channel volumes render in mode dvr, mip, minip, average or additive, not {s.mode}")
+    if s.attenuation is not None:
+        raise VkvolError("attenuated MIP of a multi-channel volume is not done yet; drop the attenuation")
     if s.gradient not in ("central", "none"):
         raise VkvolError(f"multi-channel volumes are shaded by central differences of their channels: use gradient "
                          f"mode central or none, not {s.gradient}")

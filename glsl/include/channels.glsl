@@ -112,6 +112,33 @@ vec3 channel_gradient(sampler3D vol_tex, VolumeParams vol, GradientParams grad, 
     return g / (2.0 * h) * (vec3(vol.min_spacing) / vol.spacing);
 }
 
+// MIP, MinIP and average of a multi-channel volume, channel by channel (napari's channels as
+// separate layers): uc_acc holds each channel's running max / min / sum of u over the samples of
+// [t0, t_end] (mode: the RENDER_ enum of raycast.comp's RENDER_MODE); n_ray counts them.
+void channels_project(sampler3D vol_tex, VolumeParams vol, ChannelParams ch, int mode, vec3 ro, vec3 rd,
+                      float t0, float t_end, float step, inout vec4 uc_acc, inout uint n_ray)
+{
+    for (uint k = 0u; ; ++k) {
+        float t = t0 + float(k) * step;
+        if (t > t_end) break;
+        vec4 uc = channel_sample(vol_tex, vol, ch, ro + t * rd);
+        n_ray += 1u;
+        if (mode == RENDER_MIP) uc_acc = max(uc_acc, uc);
+        else if (mode == RENDER_MINIP) uc_acc = min(uc_acc, uc);
+        else uc_acc += uc;
+    }
+}
+
+// The projection's premultiplied colour: each channel's projected u classified by its own TF
+// and the channels combined by the rule at the top (as one sample of them).
+vec4 channels_projection_color(sampler2D rows, sampler2D tf, ChannelParams ch, int mode, vec4 uc_acc, uint n_ray)
+{
+    if (n_ray == 0u) return vec4(0.0);
+    vec4 opacity_w;
+    vec4 c = classify_channels(rows, tf, ch, mode == RENDER_AVERAGE ? uc_acc / float(n_ray) : uc_acc, opacity_w);
+    return vec4(c.rgb * c.a, c.a);
+}
+
 // Additive projection (vispy's "additive", napari's additive volumes): every sample's
 // premultiplied colour e = (a c, a) is let through as 1 - (1 - e)^step per component, and
 // the ray's colour is I = 1 - prod (1 - e')  (vispy: I = 1 - (1 - I)(1 - colour) per sample,
