@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import vkvol  # noqa: E402
+from vkvol.channels import color_tf  # noqa: E402
 from vkvol.envmap import load_environment  # noqa: E402
 from vkvol.modes import GRADIENTS  # noqa: E402
 from vkvol.renderer import default_camera  # noqa: E402
@@ -143,6 +144,14 @@ def main() -> int:
         seg = head_segmentation(head)
         jobs["head-overlay.png"] = lambda: r.render(head, head_cam, tf("default"), (256, 256), lights=lights,
                                                     overlay=seg, overlay_opacity=0.6)
+        # two channels (docs/channels.md): nuclei in green, translucent membranes in magenta
+        cells = vkvol.phantom("cells", 64)
+        cells_cam = default_camera(cells, zoom=1.2)
+        cells_channels = [vkvol.Channel(color_tf("green", "0:0,0.15:0,1:0.9")),
+                          vkvol.Channel(color_tf("magenta", "0:0,0.15:0,1:0.25"))]
+        jobs["cells.png"] = lambda: r.render(cells, cells_cam, size=(256, 256), channels=cells_channels, lights=lights)
+        jobs["cells-additive.png"] = lambda: r.render(cells, cells_cam, size=(256, 256), channels=cells_channels,
+                                                      mode="additive", gradient="none")
         for mode in GRADIENTS:
             jobs[f"gradient-{mode}.png"] = (lambda m=mode: r.render(
                 ml, ml_cam, tf("iso-like"), (160, 160), mode="iso", iso=[vkvol.Iso(0.5)], gradient=m, jitter=False))

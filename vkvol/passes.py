@@ -22,6 +22,7 @@ import numpy as np
 from . import layout, modes
 from .layout import SpecularModel
 from .scene import Camera
+from .channels import fill_channels, opacity_inputs
 from .settings import RenderSettings
 from .skipping import event_intervals, screen_rect
 from .labels import label_events
@@ -46,6 +47,8 @@ class VolumeFacts:
     s_offset: float
     _volume: object = None           # weak reference: the gradient scale is computed on demand
     _gradient_scale: float | None = None
+    channels: int | None = None      # a multi-channel volume's channel count (vkvol.channels)
+    channel_ranges: tuple = ()       # (min, max) of each channel
 
     @classmethod
     def of(cls, volume: Volume, upload: Upload) -> "VolumeFacts":
@@ -53,7 +56,8 @@ class VolumeFacts:
         t_lo, t_hi = upload.texel_of(lo), upload.texel_of(hi)
         s_scale = 1.0 / (t_hi - t_lo) if t_hi > t_lo else 1.0
         return cls(volume.dims, volume.spacing, volume.origin, volume.value_range, upload, s_scale,
-                   -t_lo * s_scale, weakref.ref(volume))
+                   -t_lo * s_scale, weakref.ref(volume), channels=volume.channels,
+                   channel_ranges=volume.channel_ranges if volume.channels is not None else ())
 
     def gradient_scale(self) -> float:
         """The 99th-percentile |grad v| (see :func:`vkvol.upload.gradient_scale`), computed once."""
@@ -450,6 +454,7 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
         p["labels"]["event_lo"], p["labels"]["event_hi"] = label_events(label_alpha, layout.MAX_EVENTS)
     if s.env is not None:
         _fill_env(p["env"], s.env)
+    channel_constants, channel_rows = fill_channels(p["channels"], s, facts, table[:, 3])
     skip = bool(s.skip_empty) and rmode.skips
     tracing = rmode.name == "pathtrace"
     if tracing:
@@ -457,10 +462,17 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     passes = [Pass("tf", writes=("tf",), args={"rows": tf_rows})]
     if table2d is not None:
         passes.append(Pass("tf2d", writes=("tf2d",), args={"table": table2d}))
+    if channel_rows is not None:
+        passes.append(Pass("channel_tf", writes=("channel_tf",), args={"rows": channel_rows}))
     if g.precomputed_format and not tracing:
         passes.append(Pass("gradients", reads=("volume",), writes=(f"gradient_{g.precomputed_format}",),
                            args={"format": g.precomputed_format}))
-    if skip:
+    if skip and facts.channels is not None:
+        # Multi-channel bricks: every channel's range (vkvol.channels.skip_bricks), on the host.
+        march["bricks"] = facts.brick_grid
+        passes.append(Pass("channel_bricks", reads=("volume",), writes=("bricks",), args={
+            "inputs": opacity_inputs(s, facts, p["channels"], table[:, 3], channel_rows)}))
+    elif skip:
         march["bricks"] = facts.brick_grid
         vol = p["volume"]
         # precomputed modes sample the stored value, quantized: widen each brick's u range by it
@@ -501,6 +513,7 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     if s.label_source == "volume":  # every slot tested: hiding a label must not need a new pipeline
         constants[layout.spec_id("EVENT_COUNT")] = layout.MAX_EVENTS
     constants[layout.spec_id("NEAREST")] = 1 if s.sampling == "nearest" else 0
+    constants.update(channel_constants)
     outputs = ("rgba",) + (("aov",) if s.aov else ()) + (("counters",) if s.count else ())
     passes.append(Pass("pathtrace" if tracing else "raycast", reads=tuple(sorted({r for q in passes for r in q.writes})),
                        writes=outputs, args={"groups": groups, "rect": rect, "spp": s.spp}))

@@ -45,7 +45,7 @@ class _GpuVolume:
         check_extent(volume)  # a box without thickness shows nothing: refuse it in words
         gpu.check_extent_3d(ctx, volume.dims)
         upload = Upload.choose(volume.data, precision, volume.value_range)
-        need = int(np.prod(volume.data.shape, dtype=np.int64)) * upload.texel_dtype.itemsize
+        need = int(np.prod(volume.data.shape[:3], dtype=np.int64)) * upload.texel_bytes
         budget = ctx.device_local_heap_bytes() * VOLUME_BUDGET
         if need > budget:
             raise VkvolError(f"volume needs {need / 2**20:.0f} MiB of device memory, over the "
@@ -64,6 +64,7 @@ class _GpuVolume:
         self.precompute_ms: dict[str, float] = {}
         self.brick_ranges: np.ndarray | None = None  # (gz, gy, gx, 2) texel min, max
         self.label_mask = None  # (visible-label key, r32f image): a label volume's visibility mask
+        self.channel_brick_ranges: np.ndarray | None = None  # (gz, gy, gx, c, 2), data units (vkvol.channels)
 
     def memory_bytes(self) -> dict[str, int]:
         out = {"value": self.image.memory_bytes}
@@ -253,6 +254,8 @@ class Renderer:
         self._tf2d_bytes = b""
         self.label_image = None  # the label table, (re)made for the label count of the render
         self._label_bytes = b""
+        self.channel_tf_image = None  # created on the first render of a multi-channel volume
+        self._channel_tf_bytes = b""
         self._create_dummies()
         # The BRICKS grid of the volume being rendered: one device-local buffer owned by the
         # renderer, grown when a grid needs more room and rewritten when the TF, iso values,
@@ -269,7 +272,8 @@ class Renderer:
                            "brick_ranges": self._run_brick_ranges, "bricks": self._run_bricks,
                            "env": self._run_env, "light_volume": self._run_light_volume,
                            "labels": self._run_labels, "overlay": self._run_overlay,
-                           "label_mask": self._run_label_mask}
+                           "label_mask": self._run_label_mask,
+                           "channel_tf": self._run_channel_tf, "channel_bricks": self._run_channel_bricks}
         # Light volumes by slot (one per shadowed light): (key, image), remade only when the
         # volume, the light's direction, the TF, the iso set or the resolution change.
         self._light_volumes: dict[int, tuple] = {}
@@ -410,6 +414,17 @@ class Renderer:
     def _run_overlay(self, p: Pass, gv: _GpuVolume) -> dict:
         """The overlay's label volume, resident as any volume (uploaded once)."""
         return {"overlay": self.upload(p.args["volume"]).image}
+    def _run_channel_tf(self, p: Pass, gv: _GpuVolume) -> dict:
+        """The channels' TF rows (vkvol.channels), re-uploaded only when they change."""
+        if self.channel_tf_image is None:
+            self.channel_tf_image = self._gpu.Image(self.ctx, (layout.TF_WIDTH, layout.MAX_CHANNELS, 1), "rgba32f",
+                                                    self._gpu.SAMPLED)
+        raw = p.args["rows"].tobytes()
+        if raw != self._channel_tf_bytes:
+            self._channel_tf_bytes = b""
+            self.channel_tf_image.upload(self.submitter, [p.args["rows"]])
+            self._channel_tf_bytes = raw
+        return {"channel_tf": self.channel_tf_image}
 
     def _run_gradients(self, p: Pass, gv: _GpuVolume) -> dict:
         fmt = p.args["format"]
@@ -457,6 +472,24 @@ class Renderer:
         gv.brick_ranges = decode_ordered(got["BM_OUT"])
         return {"brick_ranges": gv.brick_ranges}
 
+    def _run_channel_bricks(self, p: Pass, gv: _GpuVolume) -> dict:
+        """The BRICKS buffer of a multi-channel frame, from every channel's brick ranges (computed
+        on the host once per volume)."""
+        from .channels import brick_ranges, skip_bricks
+        inputs = p.args["inputs"]
+        key = ("channels", gv.image.uid, tuple((w.tobytes(), scale, offset, alpha.tobytes())
+                                                for w, scale, offset, alpha in inputs))
+        if key == self._bricks_key:
+            return {"bricks": self.bricks}
+        if gv.channel_brick_ranges is None:
+            volume = gv.facts._volume()
+            if volume is None:
+                raise VkvolError("the volume was released while it was being rendered")
+            t0 = time.perf_counter()
+            gv.channel_brick_ranges = brick_ranges(volume.data)
+            gv.precompute_ms["bricks"] = (time.perf_counter() - t0) * 1e3
+        return self._store_bricks(key, skip_bricks(gv.channel_brick_ranges, inputs))
+
     def _run_bricks(self, p: Pass, gv: _GpuVolume) -> dict:
         """Fill the BRICKS buffer for this volume, mode, TF, window and iso set."""
         a = p.args
@@ -475,6 +508,10 @@ class Renderer:
         if ov is not None:  # the overlay's labels make their bricks occupied too
             ranges = self._run_brick_ranges(p, ov)["brick_ranges"]
             values = overlay_brick_values(values, label_brick_values(ranges, *a["overlay_map"], a["overlay_alpha"]))
+        return self._store_bricks(key, values)
+
+    def _store_bricks(self, key, values: np.ndarray) -> dict:
+        """Upload BRICKS values (growing the buffer when they need more room) and remember their key."""
         self._bricks_key = None  # until the buffer holds this key's values
         if self.bricks.size < values.nbytes:  # the new buffer first: self.bricks is never a destroyed one
             bricks = self._gpu.Buffer(self.ctx, values.nbytes, self._gpu.buffer_usage("storage"), location="device")
@@ -558,12 +595,14 @@ class Renderer:
         env = written.get("env", (self.dummy_cube, self.dummy_cube))
         grad = written.get(f"gradient_{fmt}", self.dummy3d)
         tf2d = written.get("tf2d", self.dummy2d)
+        channel_tf = written.get("channel_tf", self.dummy2d)
         lights = {f"LIGHT_VOLUME{i}": (written.get(f"light_volume{i}", self.dummy3d), self.sampler)
                   for i in range(layout.MAX_SHADOW_VOLUMES)}
         labels = {"LABEL_TABLE": (written.get("label_table", self.dummy2d), self.sampler),
                   "OVERLAY": (written.get("overlay", written.get("label_mask", self.dummy3d)), self.sampler)}
         return {**lights, **labels, "PARAMS": (self.params,), "VOLUME": (gv.image, self.sampler), "COUNTERS": (self.counters,),
                 "GRADIENT": (grad, self.sampler), "TF": (written["tf"], self.sampler), "TF2D": (tf2d, self.sampler),
+                "CHANNEL_TF": (channel_tf, self.sampler),
                 "BRICKS": (written.get("bricks", self.bricks),), "OUTPUT": (out[0],),
                 "AOV_NZ": (images[1][0],) if settings.aov else storage, "AOV_P": (images[2][0],) if settings.aov else storage,
                 "ENV_IRRADIANCE": (env[0], self.sampler), "ENV_REFLECTION": (env[1], self.sampler)}, images

@@ -16,6 +16,7 @@ from typing import ClassVar
 import numpy as np
 
 from . import layout, modes
+from .channels import check_channels
 from .classification import Classification
 from .errors import VkvolError
 from .scene import Iso, Light, Plane, Shading
@@ -177,6 +178,13 @@ class RenderSettings:
         ``auto``); sampled at the same index coordinates, at the nearest voxel.
     overlay_opacity : float
         The label layer's opacity over the intensity sample, 0..1 (times each label's opacity).
+    channels : sequence of Channel
+        A multi-channel volume's per-channel TF, window and weight (:class:`vkvol.channels.Channel`;
+        channels beyond the sequence, and None entries, take the defaults). docs/channels.md.
+    rgba : bool
+        A 3- or 4-channel volume's channels are its colour (RGB, with opacity from ``tf`` at the
+        fourth channel or at the luminance), windowed by ``value_range`` (default 0 to the
+        integer type's maximum, or 0..1).
     """
 
     size: tuple = (256, 256)
@@ -218,6 +226,8 @@ class RenderSettings:
     labels: object = None
     overlay: object = None
     overlay_opacity: float = 0.5
+    channels: tuple = ()
+    rgba: bool = False
 
     def __post_init__(self):
         set_ = object.__setattr__.__get__(self)  # frozen: normalize through the base setter
@@ -239,6 +249,8 @@ class RenderSettings:
         self._check_shadows(set_)
         self._check_clip(set_)
         self._check_labels(set_)
+        set_("channels", check_channels(self.channels))
+        set_("rgba", bool(self.rgba))
         self._check_types()
         self._check_combinations()
 

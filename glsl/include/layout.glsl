@@ -8,6 +8,7 @@
 #define MAX_SHADOW_VOLUMES 4
 #define MAX_EVENTS 4
 #define MAX_CLIP_PLANES 6
+#define MAX_CHANNELS 4
 #define LABEL_TABLE_WIDTH 256
 #define TF_WIDTH 256
 #define TF_ROWS 2
@@ -38,6 +39,7 @@
 #define BINDING_LIGHT_VOLUME3 15
 #define BINDING_LABEL_TABLE 18
 #define BINDING_OVERLAY 19
+#define BINDING_CHANNEL_TF 20
 
 // bindings of precompute
 #define BINDING_GP_PARAMS 0
@@ -115,6 +117,8 @@
 #define SPEC_ATTENUATED_MIP 25
 #define SPEC_LABELS 30
 #define SPEC_NEAREST 31
+#define SPEC_CHANNELS 34
+#define SPEC_DEPENDENT 35
 #define SPEC_MV_COUNT 38
 #define SPEC_MV_LIT 39
 #define SPEC_MV_SKIP 40
@@ -125,6 +129,7 @@
 #define RENDER_AVERAGE 3
 #define RENDER_ISO 4
 #define RENDER_PATHTRACE 5
+#define RENDER_ADDITIVE 6
 
 #define GRADIENT_NONE 0
 #define GRADIENT_CENTRAL 1
@@ -303,6 +308,16 @@ struct LabelMaskParams {
     ivec4 dims;  // offset 48  // voxel counts x, y, z of the label volume
 };
 
+// Multi-channel volumes: independent channels (CHANNELS) or dependent RGB(A) colour (DEPENDENT).
+struct ChannelParams {
+    vec4 scale;  // offset 0  // u_k = t_k * scale[k] + offset[k] for component k of a value texel t (its window); 0 for channels the volume lacks
+    vec4 offset;  // offset 16
+    vec4 weight;  // offset 32  // channel weight (opacity and colour scale, VTK's component weight); 0 unused
+    vec4 event_lo;  // offset 48  // per channel: the u interval [lo, hi] outside which its TF opacity is below ALPHA_EPS (lo > hi: never visible)
+    vec4 event_hi;  // offset 64
+    vec4 luminance;  // offset 80  // DEPENDENT == 3: the weights of r, g, b whose sum is the u of the opacity TF
+};
+
 // Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
 struct RenderParams {
     CameraParams camera;  // offset 0
@@ -318,6 +333,7 @@ struct RenderParams {
     PathParams path;  // offset 1040
     ClipParams clip;  // offset 1072
     LabelParams labels;  // offset 1200
+    ChannelParams channels;  // offset 1248
 };
 
 // gradient_probe.comp: the gradient estimators at given points.
