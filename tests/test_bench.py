@@ -18,7 +18,7 @@ SCENES = ["marschner-lobb", "sphere", "head"]
 # Fetches per shaded sample, the sample's own fetch included, with one headlight (Blinn).
 EXPECTED_FETCHES = {"central": 7, "forward": 4, "backward": 4, "central4": 13, "precomputed": 1,
                     "precomputed16": 1, "directional-forward": 3, "directional-backward": 3,
-                    "directional-central": 5}
+                    "directional-central": 5, "trilinear": 9}
 ROW_KEYS = {"scene", "mode", "gpu_ms", "wall_ms", "counters", "samples_per_second", "shaded_samples_per_second",
             "fetches_per_shaded_sample", "memory", "precompute_ms", "accuracy", "efficiency"}
 
@@ -93,7 +93,7 @@ def test_schema_and_settings(quick):
 
 def test_fetches_per_shaded_sample_are_exact(quick):
     """The shader's counters give exactly the formula's fetches per shaded sample for every mode
-    and scene (central 7, forward/backward 4, central4 13, precomputed 1, directional 3 or 5 with a
+    and scene (central 7, forward/backward 4, central4 13, precomputed 1, trilinear 9, directional 3 or 5 with a
     headlight); mode none shades nothing and reports null."""
     report, _ = quick
     for (scene, mode), row in _rows(report).items():

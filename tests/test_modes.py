@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 # l and one along the Blinn half vector (two each for the central form).
 FORMULA_FETCHES = {"none": None, "central": 1 + 6, "forward": 1 + 3, "backward": 1 + 3, "central4": 1 + 12,
                    "precomputed": 1, "precomputed16": 1, "directional-forward": 1 + 2,
-                   "directional-backward": 1 + 2, "directional-central": 1 + 4}
+                   "directional-backward": 1 + 2, "directional-central": 1 + 4, "trilinear": 1 + 8}
 
 
 def test_table_holds_every_shader_enum_once():

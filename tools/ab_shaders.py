@@ -11,6 +11,10 @@ this tree's for both, so the builds must share layout.py's contract. Interleavin
 is what makes a few per cent visible on a shared machine: separate runs vary by 10-20 %.
 Scenes: the bench's (head, sphere, marschner-lobb[:dvr|:iso]) and ``reference``,
 ``reference-iso`` (tools/peers.py's scene).
+
+A new mode against an old one in the same build: ``--b-gradient`` makes B render with that
+gradient mode where A renders each of ``--modes``
+(``python tools/ab_shaders.py spv spv --modes central --b-gradient trilinear``).
 """
 
 from __future__ import annotations
@@ -51,6 +55,7 @@ def main(argv=None) -> int:
     ap.add_argument("--size", default="512x512")
     ap.add_argument("--volume-size", type=int, default=256)
     ap.add_argument("--no-skip", action="store_true", help="also time without empty-space skipping")
+    ap.add_argument("--b-gradient", default=None, help="B renders with this gradient mode (A: each of --modes)")
     args = ap.parse_args(argv)
     size = bench.parse_size(args.size)
     renderers = {}
@@ -75,14 +80,16 @@ def main(argv=None) -> int:
             for mode in args.modes.split(","):
                 for skip in skips:
                     call = dict(kw, size=size, step=bench.DEFAULT_STEP, gradient=mode, skip_empty=skip)
+                    calls = {"a": call, "b": dict(call, gradient=args.b_gradient or mode)}
                     times = {k: [] for k in renderers}
-                    for r in renderers.values():  # warm-up: pipelines, brick pass
-                        r.render(volume, **call)
+                    for k, r in renderers.items():  # warm-up: pipelines, brick pass
+                        r.render(volume, **calls[k])
                     for _ in range(args.frames):
                         for k, r in renderers.items():
-                            times[k].append(r.render(volume, **call).gpu_ms)
+                            times[k].append(r.render(volume, **calls[k]).gpu_ms)
                     a, b = statistics.median(times["a"]), statistics.median(times["b"])
-                    print(f"{name:16s} {mode:22s} {'on' if skip else 'off':5s} {a:8.1f} {b:8.1f}  {b / a:.3f}",
+                    label = f"{mode}/{args.b_gradient}" if args.b_gradient else mode
+                    print(f"{name:16s} {label:22s} {'on' if skip else 'off':5s} {a:8.1f} {b:8.1f}  {b / a:.3f}",
                           flush=True)
             for r in renderers.values():
                 r.release(volume)

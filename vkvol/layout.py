@@ -307,6 +307,7 @@ class GradientMode(IntEnum):
     DIRECTIONAL_FORWARD = 7
     DIRECTIONAL_BACKWARD = 8
     DIRECTIONAL_CENTRAL = 9
+    TRILINEAR = 10
 
 
 class SpecularModel(IntEnum):

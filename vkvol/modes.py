@@ -64,6 +64,9 @@ GRADIENTS: dict[str, GradientInfo] = {g.name: g for g in (
                  directional=True, magnitude=False),
     GradientInfo("directional-central", GradientMode.DIRECTIONAL_CENTRAL, "(f(x + h l) - f(x - h l)) / 2h", 1, 2,
                  directional=True, magnitude=False),
+    # The exact gradient of the trilinear interpolant of the sample's cell: 8 texelFetch (each
+    # about half a filtered fetch on lavapipe), first order, and discontinuous across cell faces.
+    GradientInfo("trilinear", GradientMode.TRILINEAR, "d/dx of the trilinear cell's 8 texels", 9),
 )}
 GRADIENT_BY_ENUM = {g.enum: g for g in GRADIENTS.values()}
 

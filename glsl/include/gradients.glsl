@@ -93,12 +93,46 @@ vec3 gradient_precomputed(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, V
     return s.xyz * 2.0 - 1.0;
 }
 
+// The exact gradient of the trilinear interpolant in the cell holding p (8 texelFetch, clamped at
+// the border as clamp-to-edge sampling is): with c_ijk the cell's corner fields and f = p - floor(p),
+// g_x = lerp_z(lerp_y(c_1jk - c_0jk, f.y), f.z), and the same for y and z. First order; across a
+// cell face the gradient jumps (faceted normals), where central differences stay continuous.
+vec3 gradient_trilinear(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
+                        vec3 p, vec4 s)
+{
+    n_fetch += 8u;
+    vec3 b = floor(p);
+    vec3 f = p - b;
+    ivec3 hi = vol.dims - 1;
+    ivec3 i0 = clamp(ivec3(b), ivec3(0), hi);
+    ivec3 i1 = clamp(ivec3(b) + 1, ivec3(0), hi);
+    float c000 = field_of(tf, texelFetch(vol_tex, ivec3(i0.x, i0.y, i0.z), 0).r * vol.value_scale + vol.value_offset);
+    float c100 = field_of(tf, texelFetch(vol_tex, ivec3(i1.x, i0.y, i0.z), 0).r * vol.value_scale + vol.value_offset);
+    float c010 = field_of(tf, texelFetch(vol_tex, ivec3(i0.x, i1.y, i0.z), 0).r * vol.value_scale + vol.value_offset);
+    float c110 = field_of(tf, texelFetch(vol_tex, ivec3(i1.x, i1.y, i0.z), 0).r * vol.value_scale + vol.value_offset);
+    float c001 = field_of(tf, texelFetch(vol_tex, ivec3(i0.x, i0.y, i1.z), 0).r * vol.value_scale + vol.value_offset);
+    float c101 = field_of(tf, texelFetch(vol_tex, ivec3(i1.x, i0.y, i1.z), 0).r * vol.value_scale + vol.value_offset);
+    float c011 = field_of(tf, texelFetch(vol_tex, ivec3(i0.x, i1.y, i1.z), 0).r * vol.value_scale + vol.value_offset);
+    float c111 = field_of(tf, texelFetch(vol_tex, ivec3(i1.x, i1.y, i1.z), 0).r * vol.value_scale + vol.value_offset);
+    // Edge differences along each axis, then the bilinear weights of the other two.
+    vec4 dx = vec4(c100 - c000, c110 - c010, c101 - c001, c111 - c011);   // (y0z0, y1z0, y0z1, y1z1)
+    vec4 dy = vec4(c010 - c000, c110 - c100, c011 - c001, c111 - c101);   // (x0z0, x1z0, x0z1, x1z1)
+    vec4 dz = vec4(c001 - c000, c101 - c100, c011 - c010, c111 - c110);   // (x0y0, x1y0, x0y1, x1y1)
+    vec2 gx = mix(dx.xz, dx.yw, f.y);
+    vec2 gy = mix(dy.xz, dy.yw, f.x);
+    vec2 gz = mix(dz.xz, dz.yw, f.x);
+    vec3 g = vec3(mix(gx.x, gx.y, f.z), mix(gy.x, gy.y, f.z), mix(gz.x, gz.y, f.y));
+    // A clamped axis (p beyond the outer voxel centres) has equal corners: zero, as clamp-to-edge.
+    return g * axis_scale(vol);
+}
+
 vec3 estimate_gradient(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
                        vec3 p, vec4 s)
 {
     if (GRADIENT_MODE == GRADIENT_FORWARD) return gradient_forward(vol_tex, grad_tex, tf, vol, grad, p, s);
     if (GRADIENT_MODE == GRADIENT_BACKWARD) return gradient_backward(vol_tex, grad_tex, tf, vol, grad, p, s);
     if (GRADIENT_MODE == GRADIENT_CENTRAL4) return gradient_central4(vol_tex, grad_tex, tf, vol, grad, p, s);
+    if (GRADIENT_MODE == GRADIENT_TRILINEAR) return gradient_trilinear(vol_tex, grad_tex, tf, vol, grad, p, s);
     if (GRADIENT_IS_PRECOMPUTED(GRADIENT_MODE)) return gradient_precomputed(vol_tex, grad_tex, tf, vol, grad, p, s);
     return gradient_central(vol_tex, grad_tex, tf, vol, grad, p, s);
 }
