@@ -90,3 +90,75 @@ def test_trilinear_shades_like_central_on_a_sphere(renderer, gradient_of):
         b = renderer.render(vol, cam, gradient="trilinear", **kw).rgba
         assert np.abs(a - b).max() < 0.08
     renderer.release(vol)
+
+
+# --- BC-compressed gradients (tools/bc_probe.py) ---------------------------------------------
+
+def _bc_probe():
+    pytest.importorskip("etcpak", reason="etcpak not installed (vkvol[bc])")
+    pytest.importorskip("texture2ddecoder", reason="texture2ddecoder not installed (vkvol[bc])")
+    from tool_modules import load_tool
+    return load_tool("bc_probe")
+
+
+def test_octahedral_packing_round_trips():
+    """The octahedral map the BC5 variant stores is a bijection on the unit sphere: unquantized,
+    decode(encode(n)) == n to 1e-12; at 8 bits a channel within 0.5 degrees on average (measured
+    0.33) and 1 degree at worst."""
+    bc = _bc_probe()
+    n = np.random.default_rng(5).normal(size=(5000, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    np.testing.assert_allclose(bc.octahedral_decode(bc.octahedral_encode(n)), n, atol=1e-12)
+    q = np.rint(bc.octahedral_encode(n) * 255) / 255
+    assert bc.angles_deg(bc.octahedral_decode(q), n).max() < 1.0
+    assert bc.angles_deg(bc.octahedral_decode(q), n).mean() < 0.5
+
+
+def test_bc_gradient_angular_error_bounds():
+    """Central-difference normals of the 32^3 sphere distance field, packed as the precomputed
+    mode packs them and BC-compressed slice by slice (etcpak), decoded independently
+    (texture2ddecoder): BC7 within 3 degrees mean and 6 at p95 (measured 2.1 / 4.5), BC5 of the
+    octahedral map within 2.5 / 5 (measured 1.6 / 3.5); both worse than uncompressed RGBA8
+    (0.16 / 0.29), so the blocks really were lossy-compressed."""
+    bc = _bc_probe()
+    data = vkvol.phantom("sphere", 32).data.astype(np.float64)
+    n, m = bc.unit_gradients(data)
+    keep = m > 1e-4 * m.max()
+    rgba8 = np.concatenate([np.clip(np.rint((n + 1) * 0.5 * 255), 0, 255).astype(np.uint8),
+                            np.clip(np.rint(data * 255), 0, 255).astype(np.uint8)[..., None]], -1)
+    a8 = bc.angles_deg(rgba8[..., :3] / 255 * 2 - 1, n)[keep]
+    bc7 = bc.compress_slices(rgba8, "bc7")
+    a7 = bc.angles_deg(bc7[..., :3] / 255 * 2 - 1, n)[keep]
+    oct8 = np.clip(np.rint(bc.octahedral_encode(n) * 255), 0, 255).astype(np.uint8)
+    bc5 = bc.compress_slices(np.concatenate([oct8, np.zeros_like(oct8)], -1), "bc5")
+    a5 = bc.angles_deg(bc.octahedral_decode(bc5[..., :2] / 255), n)[keep]
+    assert a7.mean() < 3.0 and np.percentile(a7, 95) < 6.0, (a7.mean(), np.percentile(a7, 95))
+    assert a5.mean() < 2.5 and np.percentile(a5, 95) < 5.0, (a5.mean(), np.percentile(a5, 95))
+    assert a8.mean() < 0.3 and a7.mean() > 2 * a8.mean() and a5.mean() > 2 * a8.mean()
+
+
+# --- time to first pixel (vkvol bench --ttfp) -------------------------------------------------
+
+def test_ttfp_report_keys_and_partition(tmp_path):
+    """``vkvol bench --ttfp``'s report has its documented keys, one figure per step, and the steps
+    partition the process: their sum is the process's wall time (within 5 % + 50 ms); the first
+    pixel comes before the process ends, and the command really wrote its PNG. Not timed."""
+    from vkvol.bench_ttfp import REPORT_KEYS, STAGES, run_ttfp
+    out = tmp_path / "t.png"
+    report = run_ttfp(runs=1, argv=["render", "phantom:sphere:16", "--size", "32x32", "-o", str(out)])
+    assert tuple(report) == REPORT_KEYS
+    assert tuple(report["stages_s"]) == STAGES and tuple(report["stages_cpu_s"]) == STAGES
+    assert all(v >= 0 for v in report["stages_s"].values())
+    assert report["stages_cpu_s"]["exit"] is None and report["stages_cpu_s"]["pipelines"] > 0
+    process = report["process_s"]["median"]
+    assert abs(sum(report["stages_s"].values()) - process) < 0.05 * process + 0.05
+    assert 0 < report["first_pixel_s"]["median"] <= process
+    assert report["met"] == (report["first_pixel_s"]["median"] <= report["target_s"])
+    assert out.stat().st_size > 0 and report["device"]
+
+
+def test_ttfp_failing_command_is_one_clear_error(tmp_path):
+    from vkvol.bench_ttfp import run_ttfp
+    from vkvol.errors import VkvolError
+    with pytest.raises(VkvolError, match="--ttfp"):
+        run_ttfp(runs=1, argv=["render", "phantom:nosuch", "-o", str(tmp_path / "t.png")])

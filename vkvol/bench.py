@@ -488,6 +488,10 @@ def add_arguments(p) -> None:
     p.add_argument("--shadows", action="store_true",
                    help="instead: time --shadows none/rays/volume on the head and measure light volumes "
                         "against shadow rays (docs/shadows.md)")
+    p.add_argument("--ttfp", action="store_true",
+                   help="instead: time `vkvol render` (the default scene) from launch to the written PNG in "
+                        "--repeat fresh processes (default 5) on a warm Mesa shader cache, step by step "
+                        "(docs/performance.md)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--validate", action="store_true", help="run with the Vulkan validation layer")
 
@@ -530,6 +534,13 @@ def bench_command(args) -> int:
         check_output_path(args.sheet, "--sheet")
     if args.plot:
         require_matplotlib()
+    if args.ttfp:
+        from .bench_ttfp import format_ttfp, run_ttfp
+        report = run_ttfp(runs=_positive_int(args.repeat, "--repeat") if args.repeat is not None else 5)
+        sys.stdout.write(format_ttfp(report))
+        if args.json:
+            write_json(args.json, {"ttfp": report})
+        return 0
     if args.shadows:
         from .bench_shadows import format_shadow_table, run_shadow_bench
         report = run_shadow_bench(size=size, repeat=repeat, validation=True if args.validate else None,
