@@ -3,8 +3,13 @@
 // Pre-computed gradients: one invocation per voxel, central differences of the value image at
 // full float precision (neighbours clamped at the border, as clamp-to-edge sampling does).
 // OUT_FORMAT is rgba8 (classic packing: rgb = (g/|g| + 1) / 2, a = value) or rgba16f
-// (rgb = g unnormalized, a = value); tools/compile_shaders.py builds one SPIR-V per format.
+// (rgb = g unnormalized, a = value), or r16 with PACK_OCTAHEDRAL (the `encoded` mode: the unit
+// direction as a 16-bit octahedral index, ENCODED_ZERO for a zero gradient; the value is not
+// stored); tools/compile_shaders.py builds one SPIR-V per format.
 #include "layout.glsl"
+#ifdef PACK_OCTAHEDRAL
+#include "octahedral.glsl"
+#endif
 
 layout(local_size_x = 4, local_size_y = 4, local_size_z = 4) in;
 
@@ -27,7 +32,10 @@ void main()
                         stored(i + ivec3(0, 1, 0)) - stored(i - ivec3(0, 1, 0)),
                         stored(i + ivec3(0, 0, 1)) - stored(i - ivec3(0, 0, 1))) * G.scale.xyz;
     float s = stored(i);
-#ifdef PACK_UNIT
+#if defined(PACK_OCTAHEDRAL)
+    float m = length(g);
+    imageStore(out_image, i, vec4(float(m > 0.0 ? octahedral_index(g / m) : ENCODED_ZERO) / 65535.0));
+#elif defined(PACK_UNIT)
     float m = length(g);
     vec3 rgb = m > 0.0 ? (g / m + 1.0) * 0.5 : vec3(0.5);
     imageStore(out_image, i, vec4(rgb, s));

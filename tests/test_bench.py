@@ -18,7 +18,7 @@ SCENES = ["marschner-lobb", "sphere", "head"]
 # Fetches per shaded sample, the sample's own fetch included, with one headlight (Blinn).
 EXPECTED_FETCHES = {"central": 7, "forward": 4, "backward": 4, "central4": 13, "precomputed": 1,
                     "precomputed16": 1, "directional-forward": 3, "directional-backward": 3,
-                    "directional-central": 5, "trilinear": 9}
+                    "directional-central": 5, "trilinear": 9, "encoded": 2}
 ROW_KEYS = {"scene", "mode", "gpu_ms", "wall_ms", "counters", "samples_per_second", "shaded_samples_per_second",
             "fetches_per_shaded_sample", "memory", "precompute_ms", "accuracy", "efficiency"}
 
@@ -93,7 +93,7 @@ def test_schema_and_settings(quick):
 
 def test_fetches_per_shaded_sample_are_exact(quick):
     """The shader's counters give exactly the formula's fetches per shaded sample for every mode
-    and scene (central 7, forward/backward 4, central4 13, precomputed 1, trilinear 9, directional 3 or 5 with a
+    and scene (central 7, forward/backward 4, central4 13, precomputed 1, trilinear 9, encoded 2, directional 3 or 5 with a
     headlight); mode none shades nothing and reports null."""
     report, _ = quick
     for (scene, mode), row in _rows(report).items():
@@ -156,15 +156,16 @@ def test_image_error_is_the_rmse_of_the_measured_frames(quick_run):
 def test_memory_and_precompute(quick):
     """Precomputed gradients add an RGBA8 image (4 bytes per voxel) or an RGBA16F one (8) to the
     value image, exactly where the driver does not pad the value image (48^3 float phantoms) and at
-    least that otherwise; other modes add nothing. Only precomputed modes report a positive
+    least that otherwise; encoded adds an R16 image (at least 2 bytes per voxel: lavapipe pads
+    16-bit 3D images); other modes add nothing. Only precomputed modes report a positive
     precomputation time."""
     report, _ = quick
     for (scene, mode), row in _rows(report).items():
         mem, voxels = row["memory"], report["scenes"][scene]["voxels"]
-        per_voxel = {"precomputed": 4, "precomputed16": 8}.get(mode, 0)
+        per_voxel = {"precomputed": 4, "precomputed16": 8, "encoded": 2}.get(mode, 0)
         assert mem["volume_bytes"] == mem["value_bytes"] + mem["gradient_bytes"]
         assert mem["tf_bytes"] > 0 and mem["output_bytes"] >= 16 * QUICK["size"][0] * QUICK["size"][1]
-        if mem["value_bytes"] == 4 * voxels:  # unpadded float32
+        if mem["value_bytes"] == 4 * voxels and mode != "encoded":  # unpadded float32
             assert mem["gradient_bytes"] == per_voxel * voxels, (scene, mode)
             assert mem["volume_bytes_per_voxel"] == 4 + per_voxel
         else:

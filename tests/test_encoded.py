@@ -162,3 +162,70 @@ def test_ttfp_failing_command_is_one_clear_error(tmp_path):
     from vkvol.errors import VkvolError
     with pytest.raises(VkvolError, match="--ttfp"):
         run_ttfp(runs=1, argv=["render", "phantom:nosuch", "-o", str(tmp_path / "t.png")])
+
+
+# --- encoded normals (gradient mode `encoded`) ------------------------------------------------
+
+def _octahedral_index(n: np.ndarray) -> np.ndarray:
+    """numpy twin of glsl/include/octahedral.glsl's octahedral_index (65535 -> 0)."""
+    p = n[:, :2] / np.abs(n).sum(1, keepdims=True)
+    neg = n[:, 2] < 0
+    p = np.where(neg[:, None], (1 - np.abs(p[:, ::-1])) * np.where(p >= 0, 1.0, -1.0), p)
+    q = np.rint(np.clip(p * 0.5 + 0.5, 0, 1) * 255).astype(np.int64)
+    k = q[:, 0] + 256 * q[:, 1]
+    return np.where(k == 65535, 0, k)
+
+
+def _octahedral_direction(k: np.ndarray) -> np.ndarray:
+    f = np.stack([k & 255, k >> 8], -1) / 255.0 * 2 - 1
+    v = np.concatenate([f, 1 - np.abs(f).sum(1, keepdims=True)], 1)
+    t = np.clip(-v[:, 2], 0, None)
+    v[:, :2] += np.where(v[:, :2] >= 0, -t[:, None], t[:, None])
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def test_encoded_is_the_quantized_central_difference_of_the_nearest_voxel(renderer):
+    """On a random 12^3 field with anisotropic spacing, the shader's `encoded` direction at
+    random points equals, to 1e-5, the numpy octahedral quantization (8 bits a coordinate) of the
+    central-difference gradient (clamped at the border) of the nearest voxel; the quantization
+    itself is within 1 degree of the unquantized direction (measured 0.87 at worst)."""
+    rng = np.random.default_rng(4)
+    data = rng.uniform(0, 1, (12, 12, 12)).astype(np.float32)
+    spacing = np.array([0.5, 1.0, 2.0])
+    vol = vkvol.Volume(data, spacing=tuple(spacing))
+    p = rng.uniform(-0.4, 11.4, (400, 3))
+    g, _ = renderer.sample_gradients(vol, p * spacing, "encoded", value_range=(0, 1))
+    pad = np.pad(data.astype(np.float64), 1, mode="edge")
+    i = np.clip(np.floor(p + 0.5).astype(int), 0, 11) + 1
+    diff = [pad[i[:, 2], i[:, 1], i[:, 0] + 1] - pad[i[:, 2], i[:, 1], i[:, 0] - 1],
+            pad[i[:, 2], i[:, 1] + 1, i[:, 0]] - pad[i[:, 2], i[:, 1] - 1, i[:, 0]],
+            pad[i[:, 2] + 1, i[:, 1], i[:, 0]] - pad[i[:, 2] - 1, i[:, 1], i[:, 0]]]
+    exact = np.stack(diff, 1) / spacing
+    exact /= np.linalg.norm(exact, axis=1, keepdims=True)
+    expected = _octahedral_direction(_octahedral_index(exact))
+    np.testing.assert_allclose(g, expected, atol=1e-5)
+    ang = np.degrees(np.arccos(np.clip(np.sum(expected * exact, 1), -1, 1)))
+    assert ang.max() < 1.0
+    renderer.release(vol)
+
+
+def test_encoded_sphere_normals_and_memory(renderer):
+    """Iso surface 0.5 of the 48^3 sphere with AOVs: `encoded` normals (nearest voxel, 16-bit
+    direction) within 2.5 degrees of the analytic normal on average and 5 at the 99th percentile
+    (measured 1.85 / 3.7; precomputed RGBA8, filtered, 0.26 / 0.6); the stored directions take less memory than `precomputed`'s RGBA8
+    (2 bytes a voxel; lavapipe pads this 48^3 R16 image to 48x48x64)."""
+    from vkvol import Iso, TransferFunction
+    from vkvol.renderer import default_camera
+    vol = vkvol.phantom("sphere", 48)
+    cam = default_camera(vol, zoom=3.0)
+    res = renderer.render(vol, cam, TransferFunction.preset("iso-like"), size=(48, 48), mode="iso", iso=[Iso(0.5)],
+                          gradient="encoded", aov=True, jitter=False)
+    n, p = res.aov["N"], res.aov["P"]
+    hit = np.isfinite(n[..., 0])
+    assert hit.sum() > 800
+    ang = np.degrees(np.arccos(np.clip(np.sum(n[hit] * vol.analytic.normal(p[hit]), axis=1), -1, 1)))
+    assert ang.mean() < 2.5 and np.percentile(ang, 99) < 5.0, (ang.mean(), np.percentile(ang, 99))
+    renderer.render(vol, cam, size=(8, 8), gradient="precomputed")
+    mem = renderer.memory_bytes(vol)
+    assert 2 * vol.data.size <= mem["gradient_r16"] < mem["gradient_rgba8"] == 4 * vol.data.size
+    renderer.release(vol)

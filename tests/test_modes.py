@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 # l and one along the Blinn half vector (two each for the central form).
 FORMULA_FETCHES = {"none": None, "central": 1 + 6, "forward": 1 + 3, "backward": 1 + 3, "central4": 1 + 12,
                    "precomputed": 1, "precomputed16": 1, "directional-forward": 1 + 2,
-                   "directional-backward": 1 + 2, "directional-central": 1 + 4, "trilinear": 1 + 8}
+                   "directional-backward": 1 + 2, "directional-central": 1 + 4, "trilinear": 1 + 8, "encoded": 1 + 1}
 
 
 def test_table_holds_every_shader_enum_once():
@@ -59,7 +59,7 @@ def test_glsl_predicates_are_generated_from_the_table():
     directional, precomputed = _macro(text, "GRADIENT_IS_DIRECTIONAL"), _macro(text, "GRADIENT_IS_PRECOMPUTED")
     for g in modes.GRADIENTS.values():
         assert directional(g.enum) == g.directional
-        assert precomputed(g.enum) == (g.precomputed_format is not None)
+        assert precomputed(g.enum) == (g.precomputed_format is not None and not g.encoded)
     composites = _macro(text, "RENDER_COMPOSITES")
     for m in modes.RENDER_MODES.values():
         assert composites(m.enum) == m.composites

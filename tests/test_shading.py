@@ -38,14 +38,15 @@ def test_linear_ramp_gradient_is_exact(renderer, mode, spacing):
     """On f = a.x every estimator (through the shader's own functions) recovers a: direction to
     1e-3 degrees and value to 1e-5 relative in float precision, also for anisotropic spacing;
     precomputed RGBA8 keeps only a direction quantized to 8 bits per component (stated limit
-    0.5 degrees); precomputed16 stores half floats (0.1 degrees, 1e-3 relative)."""
+    0.5 degrees); precomputed16 stores half floats (0.1 degrees, 1e-3 relative); encoded keeps a
+    direction on a 256x256 octahedral grid (0.8 degrees; measured 0.63)."""
     vol = _ramp(spacing=spacing)
     pts = np.random.default_rng(0).uniform(3, 12, (300, 3)) * np.asarray(spacing)
     g, _ = renderer.sample_gradients(vol, pts, mode)
     ang = _angle_deg(g, RAMP_A)
-    limit = {"precomputed": 0.5, "precomputed16": 0.1}.get(mode, 1e-3)
+    limit = {"precomputed": 0.5, "precomputed16": 0.1, "encoded": 0.8}.get(mode, 1e-3)
     assert ang.max() < limit
-    if mode != "precomputed":
+    if mode not in ("precomputed", "encoded"):
         rel = np.linalg.norm(g - RAMP_A, axis=1) / np.linalg.norm(RAMP_A)
         assert rel.max() < (1e-3 if mode == "precomputed16" else 1e-5)
 

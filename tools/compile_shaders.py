@@ -42,6 +42,7 @@ TARGETS = {
     "raycast.spv": ("raycast.comp", {}),
     "precompute_gradients_rgba8.spv": ("precompute_gradients.comp", {"OUT_FORMAT": "rgba8", "PACK_UNIT": "1"}),
     "precompute_gradients_rgba16f.spv": ("precompute_gradients.comp", {"OUT_FORMAT": "rgba16f"}),
+    "precompute_gradients_r16.spv": ("precompute_gradients.comp", {"OUT_FORMAT": "r16", "PACK_OCTAHEDRAL": "1"}),
     "brick_minmax.spv": ("brick_minmax.comp", {}),
     "fetch_probe.spv": ("fetch_probe.comp", {}),
     "light_volume.spv": ("light_volume.comp", {}),

@@ -256,7 +256,7 @@ def _bench_mode(r, volume, kwargs, mode, size, step, repeat, reference, probes, 
     shaded = counters["shaded"]
     measured = counters["shaded_fetches"] / shaded if shaded else None
     # Precomputed modes fetch only their gradient texture: compare with that format's probe.
-    probe = probes.get(fmt or value_format)
+    probe = probes.get(value_format if gradient_info(mode).encoded else fmt or value_format)
     return {
         "mode": mode,
         "gpu_ms": gpu,

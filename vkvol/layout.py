@@ -308,6 +308,7 @@ class GradientMode(IntEnum):
     DIRECTIONAL_BACKWARD = 8
     DIRECTIONAL_CENTRAL = 9
     TRILINEAR = 10
+    ENCODED = 11
 
 
 class SpecularModel(IntEnum):

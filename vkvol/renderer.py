@@ -662,7 +662,7 @@ class Renderer:
 
         Returns ``(gradient, u)``: the world-space gradient of the data value, ``(n, 3)``, and the
         windowed value u at each point. Directional modes give their derivatives along the three
-        axes; ``precomputed`` (RGBA8) keeps only a unit direction, so it returns that.
+        axes; ``precomputed`` (RGBA8) and ``encoded`` keep only a unit direction, so they return that.
         """
         from .classification import Classification
         g = modes.gradient(gradient)
@@ -695,7 +695,7 @@ class Renderer:
             ((len(pts) + 63) // 64, 1, 1), read=["GO_RESULTS"])
         out = got["GO_RESULTS"].astype(np.float64)
         grad = out[:, :3]
-        if g.enum != layout.GradientMode.PRECOMPUTED and gradient_of == "value":
+        if not (g.precomputed_format and not g.magnitude) and gradient_of == "value":  # unit directions stay
             grad = grad / (min(gv.facts.spacing) * a)  # u per min-spacing length -> data value per world unit
         return grad, out[:, 3]
 

@@ -15,6 +15,7 @@
 #include "modes.glsl"
 #include "sampling.glsl"
 #include "transfer.glsl"
+#include "octahedral.glsl"
 
 layout(constant_id = SPEC_GRADIENT_OF) const int GRADIENT_OF = GRADIENT_OF_VALUE;
 
@@ -126,6 +127,16 @@ vec3 gradient_trilinear(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, Vol
     return g * axis_scale(vol);
 }
 
+// The stored direction of the nearest voxel (index from glsl/include/octahedral.glsl in the R16
+// image bound as grad_tex): one unfiltered fetch, a unit vector (the magnitude is not stored).
+vec3 gradient_encoded(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
+                      vec3 p, vec4 s)
+{
+    n_fetch += 1u;
+    ivec3 i = clamp(ivec3(floor(p + 0.5)), ivec3(0), vol.dims - 1);
+    return octahedral_direction(uint(texelFetch(grad_tex, i, 0).r * 65535.0 + 0.5));
+}
+
 vec3 estimate_gradient(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, VolumeParams vol, GradientParams grad,
                        vec3 p, vec4 s)
 {
@@ -133,6 +144,7 @@ vec3 estimate_gradient(sampler3D vol_tex, sampler3D grad_tex, sampler2D tf, Volu
     if (GRADIENT_MODE == GRADIENT_BACKWARD) return gradient_backward(vol_tex, grad_tex, tf, vol, grad, p, s);
     if (GRADIENT_MODE == GRADIENT_CENTRAL4) return gradient_central4(vol_tex, grad_tex, tf, vol, grad, p, s);
     if (GRADIENT_MODE == GRADIENT_TRILINEAR) return gradient_trilinear(vol_tex, grad_tex, tf, vol, grad, p, s);
+    if (GRADIENT_MODE == GRADIENT_ENCODED) return gradient_encoded(vol_tex, grad_tex, tf, vol, grad, p, s);
     if (GRADIENT_IS_PRECOMPUTED(GRADIENT_MODE)) return gradient_precomputed(vol_tex, grad_tex, tf, vol, grad, p, s);
     return gradient_central(vol_tex, grad_tex, tf, vol, grad, p, s);
 }
