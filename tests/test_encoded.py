@@ -229,3 +229,17 @@ def test_encoded_sphere_normals_and_memory(renderer):
     mem = renderer.memory_bytes(vol)
     assert 2 * vol.data.size <= mem["gradient_r16"] < mem["gradient_rgba8"] == 4 * vol.data.size
     renderer.release(vol)
+
+
+@pytest.mark.parametrize("gradient", ["trilinear", "encoded"])
+@pytest.mark.parametrize("mode", ["dvr", "iso"])
+def test_new_modes_skip_without_changing_a_pixel(renderer, gradient, mode):
+    """Empty-space skipping gives exactly the plain march's image in the two new gradient
+    modes too (DVR with the iso-like TF, and an iso surface), on Marschner-Lobb 48^3."""
+    from vkvol import Iso, TransferFunction
+    vol = vkvol.phantom("marschner-lobb", 48)
+    kw = dict(tf=TransferFunction.preset("iso-like")) if mode == "dvr" else dict(mode="iso", iso=[Iso(0.5)])
+    on = renderer.render(vol, size=(48, 48), gradient=gradient, skip_empty=True, **kw).rgba
+    off = renderer.render(vol, size=(48, 48), gradient=gradient, skip_empty=False, **kw).rgba
+    assert on.max() > 0.5 and np.array_equal(on, off)
+    renderer.release(vol)
