@@ -381,6 +381,8 @@ class GradientMode(IntEnum):
     DIRECTIONAL_FORWARD = 7
     DIRECTIONAL_BACKWARD = 8
     DIRECTIONAL_CENTRAL = 9
+    TRILINEAR = 10
+    ENCODED = 11
 
 
 class SpecularModel(IntEnum):
