@@ -117,13 +117,13 @@ def _plane_scene(renderer, mode, light, shading, color=(0.8, 0.5, 0.2), sign=1.0
 @pytest.mark.parametrize("specular", ["blinn", "phong"])
 def test_plane_lit_head_on_is_ka_plus_kd_plus_ks(renderer, mode, specular):
     """A plane-like isosurface lit head-on by a headlight: I = ka*M + kd*M + ks (n.l = n.h =
-    r.v = 1), to 1e-4 (5e-3 for the 8-bit precomputed normal); every gradient mode, both
+    r.v = 1), to 1e-4 (5e-3 for the 8-bit precomputed and octahedral-encoded normals); every gradient mode, both
     specular models (the directional modes' unnormalized dot products equal the normalized ones
     on a ramp, whose |grad| is its own percentile scale)."""
     sh = Shading(ka=0.1, kd=0.7, ks=0.2, shininess=32, specular=specular)
     rgba, m = _plane_scene(renderer, mode, Light.headlight(), sh)
     expected = 0.1 * m + 0.7 * m + 0.2
-    tol = 5e-3 if mode == "precomputed" else 1e-4
+    tol = 5e-3 if mode in ("precomputed", "encoded") else 1e-4
     np.testing.assert_allclose(rgba[..., :3], np.broadcast_to(expected, rgba[..., :3].shape), atol=tol)
     np.testing.assert_allclose(rgba[..., 3], 1.0, atol=1e-6)
 

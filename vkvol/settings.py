@@ -427,10 +427,10 @@ class RenderSettings:
             raise VkvolError(f"iso values work with render mode dvr or iso, not {rmode.name}")
         if self.gradient_of == "opacity" and g.precomputed_format:
             raise VkvolError("gradients of opacity cannot be precomputed (the stored gradients are the "
-                             "value's); use gradient mode central, forward, backward or central4")
+                             "value's); use gradient mode central, forward, backward, central4 or trilinear")
         if self.env is not None and g.directional:
             raise VkvolError(f"environment lighting needs a normal, and gradient mode {g.name} estimates "
-                             "none; use central, forward, backward, central4 or precomputed")
+                             "none; use central, forward, backward, central4, trilinear, precomputed or encoded")
         c = self.classification
         if c.gradient_opacity is not None and not g.estimates_gradient:
             raise VkvolError("gradient-magnitude opacity needs a gradient mode that estimates a gradient")
@@ -441,7 +441,7 @@ class RenderSettings:
             raise VkvolError(f"scattering and ambient occlusion need a shaded render mode (dvr or iso), not {rmode.name}")
         if self.scattering_blend is not None and not (g.estimates_gradient and g.magnitude):
             raise VkvolError("the scattering blend weighs by the gradient's magnitude: use gradient mode central, "
-                             "forward, backward, central4 or precomputed16")
+                             "forward, backward, central4, trilinear or precomputed16")
         if rmode.name == "pathtrace":
             if c.tf2d is not None or c.gradient_opacity is not None:
                 raise VkvolError("the path tracer's medium comes from a 1D transfer function; drop the 2D TF "
