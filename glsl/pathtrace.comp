@@ -13,6 +13,15 @@
 // Russian roulette ends weak paths), picks a direction from the Henyey-Greenstein phase
 // function, and each light is reached by next-event estimation with ratio-tracked
 // transmittance. A path that leaves the volume sees the environment (or nothing).
+//
+// The environment as a light (ENV_LIGHTING): at every collision a direction is drawn from the
+// environment's luminance (ENV_SAMPLING, envsample.glsl) and its radiance, ratio-tracked
+// transmittance and phase function scored, weighted by the power heuristic against the phase
+// function's density; the path then goes on in a phase-sampled direction, and where it leaves
+// the volume the environment it sees is weighted by the heuristic the other way. At the last
+// collision (bounce == bounces) the phase-sampled direction is not tracked on: its transmittance
+// is ratio-tracked instead, so the environment, like the lights, reaches paths of up to
+// bounces + 1 scattering events. Without ENV_SAMPLING the phase-sampled strategy alone, weight 1.
 #include "layout.glsl"
 
 layout(local_size_x_id = SPEC_LOCAL_SIZE_X, local_size_y_id = SPEC_LOCAL_SIZE_Y) in;
@@ -31,10 +40,12 @@ layout(constant_id = SPEC_ENV_LIGHTING) const bool ENV_LIGHTING = false;
 #include "transfer.glsl"
 #include "shading.glsl"
 #include "scattering.glsl"
+#include "envsample.glsl"
 
 VolumeParams V;
 LightingParams S;
 PathParams T;
+EnvSampleParams ES;
 mat3 env_to_env;
 
 // A random stream per pixel and sample: a PCG state stepped by each draw.
@@ -116,6 +127,19 @@ float box_exit(vec3 o, vec3 d)
     return intersect_box(o, d, vec3(0.0), vec3(V.dims - 1)).y;
 }
 
+// The environment's radiance toward world direction w (the reflection cube's full-resolution
+// level, as the camera rays see it).
+vec3 env_radiance(vec3 w)
+{
+    return textureLod(env_reflection, env_to_env * w, 0.0).rgb * P.env.intensity;
+}
+
+// The HG phase function's density (over solid angle) of scattering the propagation d into w, world.
+float phase_pdf(vec3 d, vec3 w)
+{
+    return hg_phase4pi(T.g, dot(d, w)) / (4.0 * SCATTER_PI);
+}
+
 void main()
 {
     uint row = gl_WorkGroupID.y * uint(P.image.tile_stride) % uint(P.image.tile_rows);
@@ -126,6 +150,7 @@ void main()
     S = P.lighting;
     T = P.path;
     if (ENV_LIGHTING) env_to_env = mat3(P.env.world_to_env);
+    if (ENV_SAMPLING) ES = P.env_sample;
     rng_state = pcg_hash(uint(pix.y * P.image.size.x + pix.x) ^ pcg_hash(sample_index + pcg_hash(uint(P.image.seed))));
 
     // A camera ray through a random point of the pixel.
@@ -148,6 +173,7 @@ void main()
     vec3 throughput = vec3(1.0);
     bool inside = tb.x <= tb.y && tb.y > 0.0;
     if (inside) o += max(tb.x, 0.0) * d;
+    float escape_pdf = 0.0;  // the phase density of the direction the path goes on in (0: a camera ray)
     for (int bounce = 0; inside && bounce <= T.bounces; ++bounce) {
         vec3 albedo;
         float t = free_path(o, d, box_exit(o, d), albedo);
@@ -172,18 +198,43 @@ void main()
             float phase = hg_phase4pi(T.g, dot(-l, wo_world)) / (4.0 * SCATTER_PI);
             radiance += throughput * lc * phase * transmittance(o, li, t_max);
         }
-        if (bounce == T.bounces) break;
+        if (ENV_LIGHTING && ENV_SAMPLING) {
+            // the environment by its own density, MIS-weighted against the phase function's
+            float pdf_env;
+            vec3 we = transpose(env_to_env) * env_sample(ES, vec4(rand01(), rand01(), rand01(), rand01()), pdf_env);
+            if (pdf_env > 0.0) {
+                float phase = phase_pdf(-wo_world, we);
+                vec3 wi = to_index(we);
+                radiance += throughput * env_radiance(we) * (phase / pdf_env * power_heuristic(pdf_env, phase)
+                                                             * transmittance(o, wi, box_exit(o, wi)));
+            }
+        }
+        if (bounce == T.bounces) {
+            if (ENV_LIGHTING) {
+                // the phase-sampled strategy's share, its transmittance ratio-tracked (no bounce left)
+                vec3 w_next = sample_hg(-wo_world, T.g);
+                float phase = phase_pdf(-wo_world, w_next);
+                float weight = ENV_SAMPLING ? power_heuristic(phase, env_pdf(ES, env_to_env * w_next)) : 1.0;
+                vec3 wi = to_index(w_next);
+                radiance += throughput * env_radiance(w_next) * (weight * transmittance(o, wi, box_exit(o, wi)));
+            }
+            break;
+        }
         // Russian roulette on weak paths, unbiased.
         float keep = clamp(max(throughput.r, max(throughput.g, throughput.b)), 0.05, 1.0);
         if (keep < 1.0) {
             if (rand01() >= keep) break;
             throughput /= keep;
         }
-        d = to_index(sample_hg(-wo_world, T.g));
+        vec3 w_next = sample_hg(-wo_world, T.g);
+        escape_pdf = phase_pdf(-wo_world, w_next);
+        d = to_index(w_next);
     }
     if (!inside && ENV_LIGHTING && (hit > 0.0 || P.env.background != 0)) {
         // the environment where the path left (index direction back to world)
-        radiance += throughput * textureLod(env_reflection, env_to_env * to_world(d), 0.0).rgb * P.env.intensity;
+        vec3 w = to_world(d);
+        float weight = ENV_SAMPLING && escape_pdf > 0.0 ? power_heuristic(escape_pdf, env_pdf(ES, env_to_env * w)) : 1.0;
+        radiance += throughput * env_radiance(w) * weight;
     }
     if (!inside && ENV_LIGHTING && hit == 0.0 && P.env.background != 0) hit = 1.0;
     imageStore(out_image, pix, imageLoad(out_image, pix) + vec4(radiance, hit));

@@ -64,6 +64,7 @@ uint n_shaded_fetch = 0u;
 #include "gradients.glsl"
 #include "shading.glsl"
 #include "envmap.glsl"
+#include "envsample.glsl"  // declares ENV_CDF and ENV_SAMPLING: this shader declares every RAYCAST binding and constant (tests/test_layout.py); pathtrace.comp reads them
 #include "bricks.glsl"
 #include "shadows.glsl"
 #include "scattering.glsl"

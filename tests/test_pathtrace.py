@@ -68,13 +68,30 @@ def test_single_scattering_of_a_slab(renderer, g):
     assert abs(got - expected) < bound, (got, expected)
 
 
-def test_white_furnace(renderer):
+def _furnace(renderer, spp: int, **kw) -> np.ndarray:
     rng = np.random.default_rng(1)
     cloud = Volume(rng.random((24, 24, 24)).astype(np.float32))
-    r = renderer.render(cloud, vkvol.default_camera(cloud), size=(24, 24), mode="pathtrace", spp=8, bounces=1000,
-                        albedo=(1, 1, 1), tf=TransferFunction([[0, 1, 1, 1], [1, 1, 1, 1]], [[0, 0], [1, 0.6]]),
-                        value_range=(0, 1), lights=[], env=_white())
-    np.testing.assert_allclose(r.rgba[..., :3], 1.0, rtol=1e-5)
+    return renderer.render(cloud, vkvol.default_camera(cloud), size=(24, 24), mode="pathtrace", spp=spp,
+                           bounces=1000, albedo=(1, 1, 1), value_range=(0, 1), lights=[], env=_white(),
+                           tf=TransferFunction([[0, 1, 1, 1], [1, 1, 1, 1]], [[0, 0], [1, 0.6]]), **kw).rgba
+
+
+def test_white_furnace(renderer):
+    """Phase-sampled escapes only: every path ends in the environment with its throughput
+    unchanged, so every pixel is exactly 1."""
+    np.testing.assert_allclose(_furnace(renderer, 8, env_sampling="phase")[..., :3], 1.0, rtol=1e-5)
+
+
+@pytest.mark.parametrize("g", [0.0, 0.7])
+def test_white_furnace_with_environment_sampling(renderer, g):
+    """With environment next-event estimation the furnace is 1 in expectation only (each
+    collision scores a ratio-tracked transmittance): the MIS weights of the two strategies must
+    add up to 1 for every direction, or the mean leaves 1. Mean over the pixels within 5
+    standard errors, and the noise is there (so the test would see a path that skips NEE)."""
+    img = _furnace(renderer, 16, phase=g)[..., 0]
+    stderr = img.std() / np.sqrt(img.size)
+    assert 0 < stderr < 0.01
+    assert abs(img.mean() - 1.0) < 5 * stderr, (img.mean(), stderr)
 
 
 def test_error_falls_as_inverse_square_root(renderer):
@@ -134,3 +151,96 @@ def test_scattered_directions_follow_the_phase_function(renderer):
         ratio = renderer.render(_slab(), CAMERA, phase=g, **kw).rgba[..., 0].mean() / iso
         # thin: the way out lets ~0.9 through whichever way it goes up, so the ratio is ~P_up / 0.5
         assert abs(ratio / (_hg_up_fraction(g) / 0.5) - 1) < 0.15, (g, ratio)
+
+
+# --- the environment as a light: a small bright patch ----------------------------------------
+
+PATCH_N = 32                       # cube face size
+PATCH_ROWS, PATCH_COLS = slice(15, 17), slice(24, 26)   # 2x2 texels of the +Y face, ~35 degrees off its centre
+PATCH_RADIANCE = 400.0
+PATCH_CAMERA = Camera(position=(32, 32, 300), target=(32, 32, 0), up=(0, 1, 0), ortho_height=16)
+
+
+def _patch_env() -> Environment:
+    from vkvol.envmap import CubeMap
+    faces = np.zeros((6, PATCH_N, PATCH_N, 3), np.float32)
+    faces[2, PATCH_ROWS, PATCH_COLS] = PATCH_RADIANCE
+    return Environment(CubeMap(faces), up=(0, 0, 1))  # environment +y is world +z: the patch is overhead
+
+
+def _patch_single_scattering(albedo: float, sigma: float, depth: float, g: float, sub: int = 16) -> float:
+    """Single scattering toward a camera looking straight down onto a slab of thickness depth,
+    lit by the patch: the integral over directions w (toward the patch, mu = w.z) of
+    albedo L(w) p(-mu) mu / (1 + mu) (1 - exp(-sigma depth (1 + mu) / mu)), the depth integral of
+    sigma exp(-sigma t) (to the collision) exp(-sigma t / mu) (out toward w) done in closed form.
+    L is the cube's bilinear radiance (CubeMap.sample; the patch is far from the face's edges),
+    integrated on a grid of sub x sub points per texel over the patch and a texel around it,
+    each point's solid angle dA / r^3 on the face plane."""
+    from vkvol.envmap import CubeMap
+    from vkvol.math3d import world_to_env
+    env = _patch_env()
+    cube: CubeMap = env.cube
+    n = PATCH_N
+    cols = np.arange((PATCH_COLS.start - 1) * sub, (PATCH_COLS.stop + 1) * sub) + 0.5
+    rows = np.arange((PATCH_ROWS.start - 1) * sub, (PATCH_ROWS.stop + 1) * sub) + 0.5
+    sc = -1 + 2 * cols / (n * sub)
+    tc = -1 + 2 * rows / (n * sub)
+    sc, tc = np.meshgrid(sc, tc)
+    d_env = np.stack([sc, np.ones_like(sc), tc], axis=-1)  # +Y face: sc = +x, tc = +z
+    r = np.linalg.norm(d_env, axis=-1)
+    d_env /= r[..., None]
+    d_omega = (2.0 / (n * sub)) ** 2 / r ** 3
+    radiance = cube.sample(d_env)[..., 0].astype(np.float64)
+    mu = (d_env @ world_to_env(env.up, env.rotate))[..., 2]  # world z of each direction
+    phase = (1 - g * g) / (4 * np.pi * (1 + g * g + 2 * g * mu) ** 1.5)  # cos t = -mu
+    depth_term = mu / (1 + mu) * (1 - np.exp(-sigma * depth * (1 + mu) / mu))
+    return float(np.sum(albedo * radiance * phase * depth_term * d_omega))
+
+
+@pytest.mark.parametrize("g", [0.0, 0.5])
+def test_single_scattering_from_a_small_environment_lamp(renderer, g):
+    """A thin slab under an environment that is black but for a small bright patch overhead,
+    single scattering only (bounces 0), seen from straight above: the mean pixel is the closed
+    form of _patch_single_scattering, within 5 standard errors (of the pixels' means), with
+    environment sampling and with phase-sampled directions alone; environment sampling has far
+    less noise at the same samples per pixel (2.4-4.2x less spread of the pixels here)."""
+    a, depth, albedo = 0.15, 9, 0.8
+    sigma = -np.log(1 - a)
+    expected = _patch_single_scattering(albedo, sigma, depth - 1, g)
+    vol = Volume(np.full((depth, 65, 65), 0.5, np.float32))
+    kw = dict(size=(32, 32), mode="pathtrace", spp=64, bounces=0, albedo=(albedo,) * 3, tf=_flat_tf(a),
+              value_range=(0, 1), phase=g, lights=[], env=_patch_env())
+    spread = {}
+    for sampling in ("mis", "phase"):
+        img = renderer.render(vol, PATCH_CAMERA, env_sampling=sampling, **kw).rgba[..., 0]
+        stderr = img.std() / np.sqrt(img.size)
+        assert abs(img.mean() - expected) < 5 * stderr, (sampling, img.mean(), expected, stderr)
+        spread[sampling] = img.std()
+    # measured: 4.2x (g 0) and 2.4x (g 0.5) less; the collision itself stays random
+    assert 0 < spread["mis"] < spread["phase"] / 2, spread
+
+
+def test_environment_sampling_table_is_a_density():
+    """vkvol.envsample's table (what the shader reads): its density integrates to 1 over the
+    sphere (a grid of 4x4 points per texel, each point's solid angle dA / r^3: the density is
+    P(texel) r^3 / A inside a texel, so the sum is exact up to rounding), and the directions it
+    draws fall on each face as often as the face's share of luminance x solid angle (5 standard
+    errors)."""
+    from vkvol import envsample
+    from vkvol.envmap import _FACE_AXES, direction_to_face_st
+    cube = load_environment("sky", 16)
+    n, sub = cube.size, 4
+    table = envsample.sampling_table(cube)
+    c = -1 + 2 * (np.arange(n * sub) + 0.5) / (n * sub)
+    sc, tc = np.meshgrid(c, c)
+    total = 0.0
+    for face in range(6):
+        d = _FACE_AXES[face, 0] + sc[..., None] * _FACE_AXES[face, 1] + tc[..., None] * _FACE_AXES[face, 2]
+        r = np.linalg.norm(d, axis=-1)
+        total += np.sum(envsample.pdf(table, n, d / r[..., None]) * (2 / (n * sub)) ** 2 / r ** 3)
+    assert abs(total - 1) < 1e-5, total
+    u = np.random.default_rng(3).random((20000, 4))
+    face = direction_to_face_st(envsample.sample(table, n, u))[0]
+    share = envsample.texel_weights(cube).sum(axis=(1, 2)) / envsample.texel_weights(cube).sum()
+    got = np.bincount(face, minlength=6) / len(u)
+    assert np.all(np.abs(got - share) < 5 * np.sqrt(share * (1 - share) / len(u)) + 1e-9), (got, share)

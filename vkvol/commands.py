@@ -162,6 +162,7 @@ def render_settings(args, volume: Volume, aov: bool = False) -> RenderSettings:
                           shadow_resolution=args.shadow_resolution, phase=args.phase,
                           scattering_blend=args.scattering_blend, ao=args.ao, ao_radius=args.ao_radius,
                           ao_samples=args.ao_samples, spp=args.spp, bounces=args.bounces, albedo=args.albedo,
+                          env_sampling=args.env_sampling,
                           clip=[Plane.parse(t) for t in args.clip or []], clip_cap=args.clip_cap,
                           crop=parse_crop(args.crop) if args.crop else None, crop_world=args.crop_world,
                           crop_invert=args.crop_invert, attenuation=args.attenuation)

@@ -229,6 +229,10 @@ PATH_PARAMS = Struct("PathParams", [
     Field("bounces", "int", doc="scattering events after the first that a path may have"),
 ], doc="pathtrace.comp: the medium and the paths.")
 
+ENV_SAMPLE_PARAMS = Struct("EnvSampleParams", [
+    Field("size", "int", doc="face size n of the cube the ENV_CDF table was built from (vkvol/envsample.py)"),
+], doc="pathtrace.comp: importance sampling of the environment (ENV_SAMPLING).")
+
 RENDER_PARAMS = Struct("RenderParams", [
     Field("camera", CAMERA_PARAMS),
     Field("volume", VOLUME_PARAMS),
@@ -242,6 +246,7 @@ RENDER_PARAMS = Struct("RenderParams", [
     Field("scatter", SCATTER_PARAMS),
     Field("path", PATH_PARAMS),
     Field("clip", CLIP_PARAMS),
+    Field("env_sample", ENV_SAMPLE_PARAMS),
 ], doc="Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.")
 
 ORACLE_PARAMS = Struct("OracleParams", [
@@ -279,7 +284,7 @@ PROBE_PARAMS = Struct("ProbeParams", [
 ], doc="fetch_probe.comp: raw trilinear fetch throughput.")
 
 STRUCTS = [LIGHT, CAMERA_PARAMS, VOLUME_PARAMS, IMAGE_PARAMS, MARCH_PARAMS, GRADIENT_PARAMS, LIGHTING_PARAMS,
-           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, PATH_PARAMS, CLIP_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
+           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, PATH_PARAMS, CLIP_PARAMS, ENV_SAMPLE_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
            LIGHT_SWEEP_PARAMS, PROBE_PARAMS]
 
 # --------------------------------------------------------------------------------------------
@@ -409,6 +414,8 @@ RAYCAST = ShaderLayout("raycast", (
     Binding("LIGHT_VOLUME1", 13, Kind.SAMPLED),
     Binding("LIGHT_VOLUME2", 14, Kind.SAMPLED),
     Binding("LIGHT_VOLUME3", 15, Kind.SAMPLED),
+    # The environment's sampling table (vkvol/envsample.py): rows, then texels of each row.
+    Binding("ENV_CDF", 16, Kind.STORAGE_BUFFER),
 ))
 
 LIGHT_SWEEP = ShaderLayout("light_volume", (
@@ -475,6 +482,7 @@ SPEC = {
     "CLIP_COUNT": (23, 0),       # clipping planes used, 0..MAX_CLIP_PLANES (their values are parameters)
     "CROP": (24, int(Crop.NONE)),  # a Crop: the crop box's corners are parameters
     "ATTENUATED_MIP": (25, 0),   # MIP of napari's attenuated values (MarchParams.attenuation)
+    "ENV_SAMPLING": (26, 0),     # pathtrace: environment next-event estimation (ENV_CDF) + MIS with escapes
 }
 
 # Constants of light_volume.comp alone; every other one belongs to raycast.comp (tests/test_layout.py).

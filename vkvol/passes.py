@@ -431,8 +431,13 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
             "u_scale": float(vol["value_scale"]), "u_offset": float(vol["value_offset"]),
             "margin": g.stored_quantum * abs(float(vol["stored_scale"])),
             "alpha": alpha if rmode.name == "dvr" else None, "iso_u": iso_u}))
+    env_sampling = tracing and s.env is not None and s.env_sampling == "mis"
     if s.env is not None:
-        passes.append(Pass("env", writes=("env",), args={"env": s.env}))
+        # the path tracer's environment sampling table (vkvol/envsample.py) comes with the cube maps
+        passes.append(Pass("env", writes=("env", "env_cdf") if env_sampling else ("env",),
+                           args={"env": s.env, "sampling": env_sampling}))
+        if env_sampling:
+            p["env_sample"]["size"] = s.env.cube.size
     shadow_rays, shadow_volumes, light_passes = _fill_shadows(p, s, facts, camera, tf_rows)
     passes.extend(light_passes)
     rect, groups = _dispatch(p, s, facts, camera, workgroup, cpu_device)
@@ -443,6 +448,7 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     constants.update(_fill_scatter(p["scatter"], s))
     constants.update(fill_clip(p["clip"], s, facts))
     constants[layout.spec_id("ATTENUATED_MIP")] = 1 if s.attenuation is not None else 0
+    constants[layout.spec_id("ENV_SAMPLING")] = 1 if env_sampling else 0
     outputs = ("rgba",) + (("aov",) if s.aov else ()) + (("counters",) if s.count else ())
     passes.append(Pass("pathtrace" if tracing else "raycast", reads=tuple(sorted({r for q in passes for r in q.writes})),
                        writes=outputs, args={"groups": groups, "rect": rect, "spp": s.spp}))

@@ -253,6 +253,9 @@ class Renderer:
         self._volumes: "weakref.WeakKeyDictionary[Volume, _GpuVolume]" = weakref.WeakKeyDictionary()
         self._outputs: dict[str, tuple] = {}  # name -> (image, readback buffer)
         self._envs: dict[tuple, tuple] = {}    # (id(cube), irradiance) -> (cube ref, irradiance img, reflection img)
+        # The path tracer's environment sampling table (vkvol/envsample.py): (cube ref, buffer).
+        self._env_cdf: tuple | None = None
+        self.dummy_buffer = gpu.Buffer(ctx, 16, gpu.buffer_usage("storage"), location="device")
         self._programs: dict[str, object] = {}
         # One executor per pass name of vkvol.passes; each returns what it wrote, by the names in
         # the pass's ``writes``, and the raycast pass (render()'s own) binds those.
@@ -447,7 +450,30 @@ class Renderer:
         return {name: img}
 
     def _run_env(self, p: Pass, gv: _GpuVolume) -> dict:
-        return {"env": self._env_images(p.args["env"])}
+        out = {"env": self._env_images(p.args["env"])}
+        if p.args.get("sampling"):
+            out["env_cdf"] = self._env_table(p.args["env"])
+        return out
+
+    def _env_table(self, env: Environment):
+        """The ENV_CDF buffer of ``env``'s cube (made once per cube): the same texels the
+        reflection cube's level 0 holds."""
+        cur = self._env_cdf
+        if cur is not None and cur[0]() is env.cube:
+            return cur[1]
+        from .envsample import sampling_table
+        table = sampling_table(env.cube)
+        buf = self._gpu.Buffer(self.ctx, table.nbytes, self._gpu.buffer_usage("storage"), location="device")
+        try:
+            buf.upload(self.submitter, table.tobytes())
+        except BaseException:
+            buf.destroy()
+            raise
+        self._env_cdf = None
+        if cur is not None:
+            cur[1].destroy()
+        self._env_cdf = (weakref.ref(env.cube), buf)
+        return buf
 
     def _env_images(self, env: Environment):
         key = (id(env.cube), env.irradiance)
@@ -498,7 +524,8 @@ class Renderer:
                 "GRADIENT": (grad, self.sampler), "TF": (written["tf"], self.sampler), "TF2D": (tf2d, self.sampler),
                 "BRICKS": (written.get("bricks", self.bricks),), "OUTPUT": (out[0],),
                 "AOV_NZ": (images[1][0],) if settings.aov else storage, "AOV_P": (images[2][0],) if settings.aov else storage,
-                "ENV_IRRADIANCE": (env[0], self.sampler), "ENV_REFLECTION": (env[1], self.sampler)}, images
+                "ENV_IRRADIANCE": (env[0], self.sampler), "ENV_REFLECTION": (env[1], self.sampler),
+                "ENV_CDF": (written.get("env_cdf", self.dummy_buffer),)}, images
 
     # -- rendering ------------------------------------------------------------------------------
 

@@ -21,7 +21,7 @@ from typing import Any
 
 from .modes import GRADIENT_OF, GRADIENTS, RENDER_MODES, SHADOW_RESOLUTIONS, SHADOWS, SPECULAR_MODELS
 from .layout import MAX_CLIP_PLANES
-from .settings import MAX_AO_SAMPLES, MAX_BOUNCES, MAX_IMAGE_SIDE, MAX_SPP, STEP_RANGE, Environment  # the library's limits, written once
+from .settings import MAX_AO_SAMPLES, MAX_BOUNCES, MAX_IMAGE_SIDE, MAX_SPP, STEP_RANGE, ENV_SAMPLING, Environment  # the library's limits, written once
 
 #: A field's kinds: a switch, one number or string, a fixed-length tuple of numbers
 #: (``count`` of ``element``, written with ``sep``), or a repeatable list of strings.
@@ -395,6 +395,10 @@ RENDER_FIELDS: tuple[Field, ...] = (
           default=8, range=Range(0, MAX_BOUNCES), metavar="N", group="shadows"),
     _vec3("albedo", "--mode pathtrace: single-scattering albedo, 0..1 each (default: the TF colour)",
           metavar="R,G,B", range=UNIT, group="shadows"),
+    Field("env_sampling", "str", "--mode pathtrace with --env: mis: environment light sampled by its luminance "
+          "at every collision too, combined with escaping paths by multiple importance sampling; phase: only "
+          "phase-sampled paths that leave the volume (default mis)", default="mis", choices=ENV_SAMPLING,
+          group="shadows"),
 
     # environment
     Field("env", "str", "environment: sky, studio, white, a lat-long/cross image or a folder of faces",

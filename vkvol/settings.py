@@ -24,6 +24,8 @@ MAX_IMAGE_SIDE = 16384
 MAX_AO_SAMPLES = 32
 MAX_SPP = 1 << 20
 MAX_BOUNCES = 1024
+#: How the path tracer reaches the environment (RenderSettings.env_sampling).
+ENV_SAMPLING = ("mis", "phase")
 STEP_RANGE = (0.01, 64.0)  # voxels
 
 
@@ -151,6 +153,11 @@ class RenderSettings:
         single-scattering albedo (3 floats in [0, 1]; default the TF colour). The medium's
         extinction is ``-ln(1 - a)`` per voxel length for the TF's opacity ``a``; ``phase`` is
         its Henyey-Greenstein anisotropy (default 0).
+    env_sampling : ``mis`` or ``phase``
+        ``mode="pathtrace"`` with ``env``: ``mis`` (default) also draws a direction from the
+        environment's luminance at every collision (next-event estimation) and weights it against
+        the phase-sampled paths that leave the volume by multiple importance sampling;
+        ``phase`` reaches the environment only by phase-sampled paths (docs/shadows.md).
     clip : sequence of Plane
         Up to ``layout.MAX_CLIP_PLANES`` world-space clipping planes; the points on the side each
         normal points to are kept. Rays are cut to the kept interval before they are marched.
@@ -196,6 +203,7 @@ class RenderSettings:
     spp: int = 64
     bounces: int = 8
     albedo: tuple | None = None
+    env_sampling: str = "mis"
     clip: tuple = ()
     clip_cap: bool = False
     crop: tuple | None = None
@@ -310,6 +318,9 @@ class RenderSettings:
             if len(albedo) != 3 or not all(0 <= v <= 1 for v in albedo):
                 raise VkvolError(f"albedo must be three numbers from 0 to 1, got {self.albedo!r}")
             set_("albedo", albedo)
+        if str(self.env_sampling) not in ENV_SAMPLING:
+            raise VkvolError(f"env sampling must be one of {', '.join(ENV_SAMPLING)}, got {self.env_sampling!r}")
+        set_("env_sampling", str(self.env_sampling))
 
     def _check_types(self) -> None:
         checks = (("classification", Classification), ("shading", Shading))

@@ -34,6 +34,7 @@
 #define BINDING_LIGHT_VOLUME1 13
 #define BINDING_LIGHT_VOLUME2 14
 #define BINDING_LIGHT_VOLUME3 15
+#define BINDING_ENV_CDF 16
 
 // bindings of precompute
 #define BINDING_GP_PARAMS 0
@@ -90,6 +91,7 @@
 #define SPEC_CLIP_COUNT 23
 #define SPEC_CROP 24
 #define SPEC_ATTENUATED_MIP 25
+#define SPEC_ENV_SAMPLING 26
 
 #define RENDER_DVR 0
 #define RENDER_MIP 1
@@ -255,6 +257,11 @@ struct ClipParams {
     vec3 crop_hi;  // offset 112  // its high corner
 };
 
+// pathtrace.comp: importance sampling of the environment (ENV_SAMPLING).
+struct EnvSampleParams {
+    int size;  // offset 0  // face size n of the cube the ENV_CDF table was built from (vkvol/envsample.py)
+};
+
 // Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
 struct RenderParams {
     CameraParams camera;  // offset 0
@@ -269,6 +276,7 @@ struct RenderParams {
     ScatterParams scatter;  // offset 1024
     PathParams path;  // offset 1040
     ClipParams clip;  // offset 1072
+    EnvSampleParams env_sample;  // offset 1200
 };
 
 // gradient_probe.comp: the gradient estimators at given points.
