@@ -53,7 +53,7 @@ float previous_at(int axis, int c_prev, ivec2 plane, vec2 q)
     for (int k = 0; k < 4; ++k) {
         ivec2 i = i0 + ivec2(k & 1, k >> 1);
         bool inside = all(greaterThanEqual(i, ivec2(0))) && all(lessThan(i, plane));
-        t[k] = inside ? imageLoad(light_image, grid_at(axis, i, c_prev)).r : 1.0;
+        t[k] = inside ? imageLoad(light_image, grid_at(axis, i, c_prev) + ivec3(0, 0, L.layer_offset)).r : 1.0;
     }
     return mix(mix(t[0], t[1], w.x), mix(t[2], t[3], w.x), w.y);
 }
@@ -107,5 +107,5 @@ void main()
             }
         }
     }
-    imageStore(light_image, here, vec4(trans));
+    imageStore(light_image, here + ivec3(0, 0, L.layer_offset), vec4(trans));
 }

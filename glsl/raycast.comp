@@ -40,6 +40,7 @@ layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME0) uniform sampler3D light_
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME1) uniform sampler3D light_volume1;
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME2) uniform sampler3D light_volume2;
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME3) uniform sampler3D light_volume3;
+layout(set = SET_MAIN, binding = BINDING_ENV_LIGHT_VOLUMES) uniform sampler3D env_light_volumes;
 
 // Halvings of an iso crossing's bracket before its final linear interpolation (refine_crossing).
 const int ISO_BISECTIONS = 5;
@@ -64,7 +65,7 @@ uint n_shaded_fetch = 0u;
 #include "gradients.glsl"
 #include "shading.glsl"
 #include "envmap.glsl"
-#include "envsample.glsl"  // declares ENV_CDF and ENV_SAMPLING: this shader declares every RAYCAST binding and constant (tests/test_layout.py); pathtrace.comp reads them
+#include "envsample.glsl"  // environment occlusion (it also declares ENV_CDF and ENV_SAMPLING, which pathtrace.comp reads)
 #include "bricks.glsl"
 #include "shadows.glsl"
 #include "scattering.glsl"
@@ -83,6 +84,7 @@ ShadowParams Sh;   // P.shadow (SHADOWS or AO only)
 ScatterParams Sc;  // P.scatter
 ClipParams C;      // P.clip (CLIP_COUNT > 0 or CROP only)
 mat3 env_to_env;   // its rotation, world -> environment
+EnvSampleParams ES;  // P.env_sample (ENV_OCCLUSION_VOLUMES only)
 
 void load_params()
 {
@@ -102,7 +104,8 @@ void load_params()
         E = P.env;
         env_to_env = mat3(E.world_to_env);
     }
-    if (SHADOWS || AO_SAMPLES > 0) Sh = P.shadow;
+    if (SHADOWS || AO_SAMPLES > 0 || ENV_OCCLUSION > 0 || ENV_OCCLUSION_VOLUMES > 0) Sh = P.shadow;
+    if (ENV_OCCLUSION_VOLUMES > 0) ES = P.env_sample;
     if (SCATTERING != SCATTER_SURFACE || AO_SAMPLES > 0) Sc = P.scatter;
     if (CLIP_COUNT > 0 || CROP != CROP_NONE) C = P.clip;
 }
@@ -230,6 +233,16 @@ float occlusion(vec3 p, vec3 n, bool have_n)
     return ambient_occlusion(volume_tex, tf_tex, V, P.iso, ISO_COUNT, RENDER_MODE == RENDER_DVR, Sc, Sh.bias, p, n, have_n);
 }
 
+// Environment occlusion at p with world normal n (envsample.glsl), 1 when off.
+float env_visibility(vec3 p, vec3 n, bool surface)
+{
+    if (ENV_OCCLUSION_VOLUMES > 0)
+        return env_occlusion_volumes(env_light_volumes, ES, V, surface ? Sh.surface_offset : Sh.lookup_offset, p, n);
+    if (ENV_OCCLUSION == 0) return 1.0;
+    return env_occlusion_rays(volume_tex, tf_tex, V, P.iso, ISO_COUNT, RENDER_MODE == RENDER_DVR, Sh, env_reflection,
+                              env_to_env, P.env_sample.occlusion_lod, p, n);
+}
+
 // Shades a sample of base colour `base`; `alpha` may be modulated by gradient opacity.
 // Returns the lit colour. A gradient the caller already estimated comes in g with have_g true
 // (the 2D TF's) and is reused; otherwise g receives the gradient when one is estimated.
@@ -261,7 +274,8 @@ vec3 shade(vec3 base, inout float alpha, vec3 p, vec4 s, vec3 v, inout vec3 g, i
             if (S.two_sided != 0 && dot(n, v) < 0.0) n = -n;
             float ao = occlusion(p, n, true);
             color = LIGHTING ? shade_lit(base, n, p, pw, v, surface, ao) : vec3(0.0);
-            if (ENV_LIGHTING) color += ao * env_light(env_irradiance, env_reflection, E, env_to_env, S, base, n, v);
+            if (ENV_LIGHTING) color += ao * env_light_visible(env_irradiance, env_reflection, E, env_to_env, S, base, n, v,
+                                                              env_visibility(p, n, surface));
         }
     }
     if (SCATTERS) {

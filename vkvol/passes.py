@@ -208,7 +208,7 @@ def _point_sweep_axis(position_index, dims) -> int | None:
 
 
 def _light_sweep(s: RenderSettings, facts: VolumeFacts, vol_rec, iso_rec, vec_world, is_point: bool, voxel: int,
-                 grid, tf_rows) -> dict | None:
+                 grid, tf_rows, layer_offset: int = 0) -> dict | None:
     """The light_volume.comp parameters and constants of one light's sweep: a directional light
     (``vec_world`` toward it), or a point light (``vec_world`` its position) outside the box along
     some axis, swept away from it with each voxel's own direction toward it. None: a point light
@@ -238,6 +238,7 @@ def _light_sweep(s: RenderSettings, facts: VolumeFacts, vol_rec, iso_rec, vec_wo
     # starts at the last slice; w: 1 for a point light (its segments are per voxel).
     rec["segment"] = (seg, s.shadow_step, 1.0 if from_top else 0.0, 1.0 if is_point else 0.0)
     rec["lookback"] = LIGHT_LOOKBACK
+    rec["layer_offset"] = layer_offset
     constants = {layout.spec_id("ISO_COUNT"): len(s.iso),
                  layout.spec_id("TF_OPACITY"): 1 if s.mode == "dvr" else 0}
     plane = [g for k, g in enumerate(grid) if k != axis]
@@ -302,6 +303,75 @@ def _fill_path(pt, s: RenderSettings, alpha) -> None:
     a_max = min(float(np.max(alpha)), MAX_PT_OPACITY)
     pt["majorant"] = max(-np.log1p(-a_max), 1e-6)
     pt["bounces"] = s.bounces
+
+
+#: Environment occlusion's shadow-ray directions per shaded sample (ENV_OCCLUSION): the
+#: cosine-weighted mean of exp(-tau / cos) over 16 spiral directions is within 0.3 % of its
+#: integral 2 E3(tau) for tau 0.25-1 (docs/shadows.md).
+ENV_OCCLUSION_DIRECTIONS = 16
+
+
+def env_volume_directions(env, k: int = layout.MAX_ENV_VOLUMES) -> np.ndarray:
+    """Environment occlusion's light-volume directions: ``(k, 4)``, xyz unit world directions on a
+    Fibonacci sphere about the environment's up (z_j = 1 - (2 j + 1) / k: equal areas, a pole
+    on up so a floor under the sky gets directions symmetric about its normal), w the
+    environment's light from each direction's cell (the directions of a 16x16-per-face copy of
+    the cube nearest it: the sum of luminance x solid angle)."""
+    from .envmap import face_directions, reflection_mips, texel_solid_angles
+    from .envsample import LUMINANCE
+    from .math3d import world_to_env
+    up = np.asarray(env.up, np.float64)
+    up /= np.linalg.norm(up)
+    a = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t1 = np.cross(up, a)
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(up, t1)
+    j = np.arange(k)
+    z = 1.0 - (2.0 * j + 1.0) / k
+    r = np.sqrt(np.maximum(1.0 - z * z, 0.0))
+    phi = j * 2.39996322972865
+    dirs = z[:, None] * up + r[:, None] * (np.cos(phi)[:, None] * t1 + np.sin(phi)[:, None] * t2)
+    mips = reflection_mips(env.cube)
+    small = next((m for m in mips if m.size <= 16), mips[-1])
+    texel_dirs = face_directions(small.size).reshape(-1, 3)
+    light = (np.maximum(small.faces.astype(np.float64) @ LUMINANCE, 0.0) * texel_solid_angles(small.size)).ravel()
+    to_env = world_to_env(env.up, env.rotate)
+    nearest = np.argmax(texel_dirs @ (dirs @ to_env.T).T, axis=1)
+    out = np.zeros((k, 4))
+    out[:, :3] = dirs
+    out[:, 3] = np.bincount(nearest, weights=light, minlength=k) * env.intensity
+    return out
+
+
+def _env_light_volumes(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, tf_rows) -> tuple[int, list]:
+    """--shadows volume with an environment: the ENV_OCCLUSION_VOLUMES constant, the stacked grid
+    in EnvSampleParams, and the pass that sweeps one light volume per direction."""
+    if s.env is None or s.shadows != "volume":
+        return 0, []
+    es = p["env_sample"]
+    voxel = modes.SHADOW_RESOLUTIONS[s.shadow_resolution]
+    grid = light_grid(facts.dims, voxel)
+    dirs = env_volume_directions(s.env)
+    k = len(dirs)
+    es["volume_voxel"] = voxel
+    es["volume_grid"] = (*grid, k)
+    es["volume_dirs"][:k] = dirs
+    sweeps = [_light_sweep(s, facts, p["volume"], p["iso"], d[:3], False, voxel, grid, tf_rows, layer_offset=j * grid[2])
+              for j, d in enumerate(dirs)]
+    args = {"sweeps": sweeps, "grid": (grid[0], grid[1], grid[2] * k), "key": tuple(w["key"] for w in sweeps)}
+    return k, [Pass("env_light_volumes", reads=("volume", "tf"), writes=("env_light_volumes",), args=args)]
+
+
+def _fill_env_occlusion(es, s: RenderSettings) -> int:
+    """The ENV_OCCLUSION constant (shadow rays), and the mip level of the reflection cube whose
+    radiance weighs each direction: a texel of about the 2 pi / K steradians a direction stands for."""
+    if s.env is None or s.shadows != "rays":
+        return 0
+    from .envmap import reflection_mip_count
+    k = ENV_OCCLUSION_DIRECTIONS
+    texels = np.sqrt(k / 3.0)  # 6 n^2 texels of 2 pi / k steradians cover 4 pi
+    es["occlusion_lod"] = float(np.clip(np.log2(s.env.cube.size / texels), 0, reflection_mip_count(s.env.cube) - 1))
+    return k
 
 
 #: Samples per ambient-occlusion direction (ScatterParams.ao_step = ao_radius / AO_STEPS).
@@ -440,6 +510,8 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
             p["env_sample"]["size"] = s.env.cube.size
     shadow_rays, shadow_volumes, light_passes = _fill_shadows(p, s, facts, camera, tf_rows)
     passes.extend(light_passes)
+    env_volumes, env_passes = _env_light_volumes(p, s, facts, camera, tf_rows) if not tracing else (0, [])
+    passes.extend(env_passes)
     rect, groups = _dispatch(p, s, facts, camera, workgroup, cpu_device)
     constants = _constants(s, rmode, g, workgroup, point_mask, skip, int(np.count_nonzero(march["event_lo"] <= march["event_hi"])),
                            opacity_roots(float(march["step"])))
@@ -449,6 +521,8 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     constants.update(fill_clip(p["clip"], s, facts))
     constants[layout.spec_id("ATTENUATED_MIP")] = 1 if s.attenuation is not None else 0
     constants[layout.spec_id("ENV_SAMPLING")] = 1 if env_sampling else 0
+    constants[layout.spec_id("ENV_OCCLUSION")] = _fill_env_occlusion(p["env_sample"], s) if not tracing else 0
+    constants[layout.spec_id("ENV_OCCLUSION_VOLUMES")] = env_volumes
     outputs = ("rgba",) + (("aov",) if s.aov else ()) + (("counters",) if s.count else ())
     passes.append(Pass("pathtrace" if tracing else "raycast", reads=tuple(sorted({r for q in passes for r in q.writes})),
                        writes=outputs, args={"groups": groups, "rect": rect, "spp": s.spp}))

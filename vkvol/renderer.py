@@ -261,11 +261,13 @@ class Renderer:
         # the pass's ``writes``, and the raycast pass (render()'s own) binds those.
         self._executors = {"tf": self._run_tf, "tf2d": self._run_tf2d, "gradients": self._run_gradients,
                            "brick_ranges": self._run_brick_ranges, "bricks": self._run_bricks,
-                           "env": self._run_env, "light_volume": self._run_light_volume}
+                           "env": self._run_env, "light_volume": self._run_light_volume,
+                           "env_light_volumes": self._run_env_light_volumes}
         # Light volumes by slot (one per shadowed light): (key, image), remade only when the
         # volume, the light's direction, the TF, the iso set or the resolution change.
         self._light_volumes: dict[int, tuple] = {}
         self.light_volume_sweeps = 0  # light volumes swept so far (tests check the caching)
+        self._env_light_volumes: tuple | None = None  # (key, image): environment occlusion's stacked light volumes
         self._trace_dset = None  # the path tracer's descriptor set, made on first use
 
     def _create_dummies(self) -> None:
@@ -449,6 +451,38 @@ class Renderer:
         self._light_volumes[a["slot"]] = (key, img)
         return {name: img}
 
+    def _run_env_light_volumes(self, p: Pass, gv: _GpuVolume) -> dict:
+        """Sweep environment occlusion's light volumes, one per direction, into one image stacked
+        along z (kept while the volume, the TF, the iso set, the directions and the grid hold)."""
+        a, gpu = p.args, self._gpu
+        key = (gv.image.uid, a["key"])
+        held = self._env_light_volumes
+        if held is not None and held[0] == key:
+            return {"env_light_volumes": held[1]}
+        self._env_light_volumes = None
+        img = held[1] if held is not None and tuple(held[1].extent) == a["grid"] else None
+        if held is not None and img is None:
+            held[1].destroy()
+        if img is None:
+            img = gpu.Image(self.ctx, a["grid"], "r32f", gpu.STORAGE_SAMPLED, view="3d")
+        program = self._helper_program("light_volume", layout.LIGHT_SWEEP, "light_volume.spv", dispatch_base=True)
+        total = 0.0
+        try:
+            for w in a["sweeps"]:
+                gpu.run_once(self.submitter, program, w["constants"], {
+                    "LS_PARAMS": w["params"], "LS_VOLUME": (gv.image, self.sampler),
+                    "LS_TF": (self.tf_image, self.sampler), "LS_OUT": (img,)},
+                    w["groups"], target=img, slices=w["slices"], timestamps=self.timestamps)
+                t = self.timestamps.read_ns()
+                total += (t[1] - t[0]) / 1e6
+        except Exception:
+            img.destroy()
+            raise
+        self.last_env_light_volumes_ms = total
+        self.light_volume_sweeps += len(a["sweeps"])
+        self._env_light_volumes = (key, img)
+        return {"env_light_volumes": img}
+
     def _run_env(self, p: Pass, gv: _GpuVolume) -> dict:
         out = {"env": self._env_images(p.args["env"])}
         if p.args.get("sampling"):
@@ -525,7 +559,8 @@ class Renderer:
                 "BRICKS": (written.get("bricks", self.bricks),), "OUTPUT": (out[0],),
                 "AOV_NZ": (images[1][0],) if settings.aov else storage, "AOV_P": (images[2][0],) if settings.aov else storage,
                 "ENV_IRRADIANCE": (env[0], self.sampler), "ENV_REFLECTION": (env[1], self.sampler),
-                "ENV_CDF": (written.get("env_cdf", self.dummy_buffer),)}, images
+                "ENV_CDF": (written.get("env_cdf", self.dummy_buffer),),
+                "ENV_LIGHT_VOLUMES": (written.get("env_light_volumes", self.dummy3d), self.sampler)}, images
 
     # -- rendering ------------------------------------------------------------------------------
 

@@ -16,13 +16,21 @@
 
 const float PI = 3.14159265358979;
 
-vec3 env_light(samplerCube irradiance, samplerCube reflection, EnvParams env, mat3 to_env, LightingParams lit,
-               vec3 base, vec3 n, vec3 v)
+// env_light with the irradiance scaled by `visible`, the fraction of it the volume around the
+// sample lets through (environment occlusion, envsample.glsl); the reflection is not attenuated.
+vec3 env_light_visible(samplerCube irradiance, samplerCube reflection, EnvParams env, mat3 to_env, LightingParams lit,
+                       vec3 base, vec3 n, vec3 v, float visible)
 {
-    vec3 e = texture(irradiance, to_env * n).rgb / PI;
+    vec3 e = texture(irradiance, to_env * n).rgb * (visible / PI);
     vec3 r = textureLod(reflection, to_env * reflect(-v, n), env.mip_level).rgb;
     vec3 diffuse_color = env.emission != 0 ? vec3(1.0) : base;
     return env.intensity * (lit.kd * diffuse_color * e + lit.ks * lit.specular_color * r);
+}
+
+vec3 env_light(samplerCube irradiance, samplerCube reflection, EnvParams env, mat3 to_env, LightingParams lit,
+               vec3 base, vec3 n, vec3 v)
+{
+    return env_light_visible(irradiance, reflection, env, to_env, lit, base, n, v, 1.0);
 }
 
 #endif

@@ -16,6 +16,8 @@
 // arguments.
 
 #include "layout.glsl"
+#include "shadows.glsl"
+#include "scattering.glsl"
 
 // Environment next-event estimation in the path tracer, combined with escapes by MIS.
 layout(constant_id = SPEC_ENV_SAMPLING) const bool ENV_SAMPLING = false;
@@ -89,6 +91,66 @@ vec3 env_sample(EnvSampleParams es, vec4 u, out float pdf)
     float len = length(d);
     pdf = env_step(0, r) * env_step(base, j) * float(n * n) * 0.25 * len * len * len;
     return d / len;
+}
+
+// Environment occlusion (--shadows with --env): shadow-ray directions per shaded sample (0: off).
+layout(constant_id = SPEC_ENV_OCCLUSION) const int ENV_OCCLUSION = 0;
+
+const vec3 ENV_LUMINANCE = vec3(0.2126, 0.7152, 0.0722);
+
+// The fraction of the irradiance E(n) = integral of L(w) max(<n, w>, 0) dw at index point p
+// that the volume lets through: ENV_OCCLUSION directions w_k cosine-weighted over the
+// hemisphere of the world normal n (a Fibonacci spiral, as local AO's), each a shadow ray from
+// the bias to the volume's edge, weighted by the environment's luminance toward it at mip
+// level lod: sum L_k T_k / sum L_k, which is 1 where nothing occludes and the cosine-weighted
+// mean transmittance under a uniform environment.
+float env_occlusion_rays(sampler3D volume_tex, sampler2D tf, VolumeParams vol, IsoParams iso, int iso_count,
+                         bool tf_opacity, ShadowParams sh, samplerCube env, mat3 to_env, float lod, vec3 p, vec3 n)
+{
+    vec3 t1, t2;
+    basis_of(n, t1, t2);
+    float sum = 0.0, weight = 0.0;
+    for (int k = 0; k < ENV_OCCLUSION; ++k) {
+        float f = (float(k) + 0.5) / float(ENV_OCCLUSION);
+        float z = sqrt(1.0 - f);
+        float r = sqrt(f);
+        float phi = float(k) * GOLDEN_ANGLE;
+        vec3 w = r * cos(phi) * t1 + r * sin(phi) * t2 + z * n;  // world
+        float lum = dot(textureLod(env, to_env * w, lod).rgb, ENV_LUMINANCE);
+        if (lum <= 0.0) continue;
+        vec3 d = normalize(w / vol.spacing);  // index space
+        sum += lum * shadow_ray(volume_tex, tf, vol, iso, iso_count, tf_opacity, sh.step, sh.bias, p, d, 1.0e30);
+        weight += lum;
+    }
+    return weight > 0.0 ? sum / weight : 1.0;
+}
+
+// Environment occlusion through light volumes (--shadows volume): directions read per shaded sample (0: off).
+layout(constant_id = SPEC_ENV_OCCLUSION_VOLUMES) const int ENV_OCCLUSION_VOLUMES = 0;
+
+// The same fraction from ENV_OCCLUSION_VOLUMES light volumes swept along fixed world directions
+// w_k (es.volume_dirs, a Fibonacci sphere about the environment's up), stacked along z in one
+// image: sum c_k max(<n, w_k>, 0) T_k / sum c_k max(<n, w_k>, 0), with c_k the environment's light
+// from the cell of directions nearest w_k (its irradiance onto a plane facing w_k) and T_k light
+// volume k read `offset` voxels toward w_k (ShadowParams.lookup_offset or surface_offset). 1 where
+// the environment sends nothing onto n.
+float env_occlusion_volumes(sampler3D volumes, EnvSampleParams es, VolumeParams vol, float offset, vec3 p, vec3 n)
+{
+    vec3 grid = vec3(es.volume_grid.xyz);
+    float layers = float(es.volume_grid.w);
+    float sum = 0.0, weight = 0.0;
+    for (int k = 0; k < ENV_OCCLUSION_VOLUMES; ++k) {
+        vec4 dir = es.volume_dirs[k];
+        float w = dir.w * max(dot(n, dir.xyz), 0.0);
+        if (w <= 0.0) continue;
+        vec3 l = normalize(dir.xyz / vol.spacing);  // index space
+        // light voxel j sits at index j * voxel; clamped to the grid so a read never blends layers
+        vec3 q = clamp((p + offset * l) / es.volume_voxel, vec3(0.0), grid - 1.0);
+        vec3 tc = vec3((q.xy + 0.5) / grid.xy, (q.z + 0.5 + float(k) * grid.z) / (grid.z * layers));
+        sum += w * texture(volumes, tc).r;
+        weight += w;
+    }
+    return weight > 0.0 ? sum / weight : 1.0;
 }
 
 // Veach's power heuristic (beta 2): the weight of the strategy of density a against one of b.

@@ -6,6 +6,7 @@
 #define MAX_LIGHTS 8
 #define MAX_ISO 8
 #define MAX_SHADOW_VOLUMES 4
+#define MAX_ENV_VOLUMES 16
 #define MAX_EVENTS 4
 #define MAX_CLIP_PLANES 6
 #define TF_WIDTH 256
@@ -35,6 +36,7 @@
 #define BINDING_LIGHT_VOLUME2 14
 #define BINDING_LIGHT_VOLUME3 15
 #define BINDING_ENV_CDF 16
+#define BINDING_ENV_LIGHT_VOLUMES 17
 
 // bindings of precompute
 #define BINDING_GP_PARAMS 0
@@ -92,6 +94,8 @@
 #define SPEC_CROP 24
 #define SPEC_ATTENUATED_MIP 25
 #define SPEC_ENV_SAMPLING 26
+#define SPEC_ENV_OCCLUSION 27
+#define SPEC_ENV_OCCLUSION_VOLUMES 28
 
 #define RENDER_DVR 0
 #define RENDER_MIP 1
@@ -257,9 +261,13 @@ struct ClipParams {
     vec3 crop_hi;  // offset 112  // its high corner
 };
 
-// pathtrace.comp: importance sampling of the environment (ENV_SAMPLING).
+// Sampling the environment: the path tracer's table (ENV_SAMPLING), environment occlusion's directions (ENV_OCCLUSION).
 struct EnvSampleParams {
     int size;  // offset 0  // face size n of the cube the ENV_CDF table was built from (vkvol/envsample.py)
+    float occlusion_lod;  // offset 4  // environment occlusion: the reflection cube's mip level whose radiance weighs each direction (a texel about the solid angle a direction stands for)
+    float volume_voxel;  // offset 8  // environment light volumes: light voxel size in volume voxels
+    ivec4 volume_grid;  // offset 16  // their grid x, y, z (each direction's); w: the directions, stacked along z
+    vec4 volume_dirs[16];  // offset 32  // xyz: unit world direction toward the environment of each; w: the environment's light from its cell
 };
 
 // Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
@@ -307,6 +315,7 @@ struct LightSweepParams {
     vec4 toward;  // offset 256  // xyz: unit index-space direction toward the light (a point light: its index-space position); w: light voxel size in voxels
     vec4 segment;  // offset 272  // x: segment length in voxels between slices (directional); y: the longest sampling interval along a path, voxels; z: 1 when the light lies toward +axis (the sweep starts at the last slice); w: 1 for a point light
     int lookback;  // offset 288  // slices toward the light a voxel reads back over (fewer near the first)
+    int layer_offset;  // offset 292  // z offset of this grid in the output image (environment light volumes stack one grid per direction along z)
 };
 
 // fetch_probe.comp: raw trilinear fetch throughput.
