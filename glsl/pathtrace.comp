@@ -8,7 +8,8 @@
 // The medium: extinction sigma_t = -ln(1 - a(u)) per voxel length (a: the TF's opacity, at most
 // MAX_PT_OPACITY), so a voxel length lets 1 - a through, as in DVR; single-scattering albedo the
 // TF colour (or PathParams.albedo). Free paths by delta tracking against the majorant
-// PathParams.majorant (the largest sigma_t of the TF); at a collision the path scatters with
+// PathParams.majorant (the largest sigma_t of the TF), or brick by brick against each skipping
+// brick's own (PathParams.brick_majorants); at a collision the path scatters with
 // probability = albedo (here as a weight: the throughput is multiplied by the albedo, and
 // Russian roulette ends weak paths), picks a direction from the Henyey-Greenstein phase
 // function, and each light is reached by next-event estimation with ratio-tracked
@@ -33,6 +34,10 @@ layout(set = SET_MAIN, binding = BINDING_OUTPUT, rgba32f) uniform image2D out_im
 layout(set = SET_MAIN, binding = BINDING_ENV_REFLECTION) uniform samplerCube env_reflection;
 
 layout(constant_id = SPEC_ENV_LIGHTING) const bool ENV_LIGHTING = false;
+
+// PathParams.brick_majorants: the majorant of each BRICK_SIZE^3 brick (x fastest, MarchParams.bricks
+// counts), the TF's largest extinction over the brick's value range (vkvol/majorants.py).
+layout(std430, set = SET_MAIN, binding = BINDING_BRICKS) readonly buffer MajorantBlock { float brick_majorant[]; };
 
 #include "raybox.glsl"
 #include "hash.glsl"
@@ -71,10 +76,99 @@ float extinction_at(vec3 p)
     return -log(1.0 - min(classify(tf_tex, exact_value_at(volume_tex, V, p)).a, T.max_opacity));
 }
 
+// A walk through the brick grid along a ray (a 3D DDA): the brick b it is in, and the ray
+// distances at which it crosses the next brick plane on each axis.
+ivec3 brick_grid;
+struct BrickStep {
+    ivec3 b;
+    ivec3 dir;     // +-1 per axis
+    vec3 next;     // t of the next plane crossing per axis (huge where d = 0)
+    vec3 delta;    // t between planes per axis
+};
+
+BrickStep brick_start(vec3 o, vec3 d)
+{
+    BrickStep w;
+    w.b = clamp(ivec3(floor(o / float(BRICK_SIZE))), ivec3(0), brick_grid - 1);
+    w.dir = ivec3(greaterThanEqual(d, vec3(0.0))) * 2 - 1;
+    vec3 inv = mix(1.0 / d, vec3(1.0e30), equal(d, vec3(0.0)));
+    vec3 plane = vec3(w.b + ivec3(greaterThanEqual(d, vec3(0.0)))) * float(BRICK_SIZE);
+    w.next = mix((plane - o) * inv, vec3(1.0e30), equal(d, vec3(0.0)));
+    w.delta = abs(inv) * float(BRICK_SIZE);
+    return w;
+}
+
+float brick_end(BrickStep w)
+{
+    return min(min(w.next.x, w.next.y), w.next.z);
+}
+
+// Into the next brick; false when the walk leaves the grid.
+bool brick_advance(inout BrickStep w)
+{
+    int axis = w.next.x <= w.next.y && w.next.x <= w.next.z ? 0 : (w.next.y <= w.next.z ? 1 : 2);
+    w.b[axis] += w.dir[axis];
+    w.next[axis] += w.delta[axis];
+    return w.b[axis] >= 0 && w.b[axis] < brick_grid[axis];
+}
+
+float majorant_of(ivec3 b)
+{
+    return brick_majorant[(b.z * brick_grid.y + b.y) * brick_grid.x + b.x];
+}
+
+// Delta tracking brick by brick: within each brick free paths against its own majorant (a
+// brick of majorant 0 is crossed at once); a tentative collision beyond the brick is dropped and
+// drawn again from the brick's end, which the exponential's lack of memory allows.
+float free_path_bricks(vec3 o, vec3 d, float t_max, out vec3 albedo)
+{
+    albedo = vec3(0.0);
+    BrickStep w = brick_start(o, d);
+    float t = 0.0;
+    for (int i = 0; i < 1 << 20; ++i) {
+        float end = min(brick_end(w), t_max);
+        float mu = majorant_of(w.b);
+        if (mu > 0.0) {
+            for (int j = 0; j < 1 << 20; ++j) {
+                t -= log(1.0 - rand01()) / mu;
+                if (t >= end) break;
+                if (rand01() * mu < extinction(o + t * d, albedo)) return t;
+            }
+        }
+        t = end;
+        if (end >= t_max || !brick_advance(w)) break;
+    }
+    return t_max + 1.0;
+}
+
+// Ratio tracking brick by brick, likewise.
+float transmittance_bricks(vec3 o, vec3 d, float t_max)
+{
+    BrickStep w = brick_start(o, d);
+    float tr = 1.0;
+    float t = 0.0;
+    for (int i = 0; i < 1 << 20; ++i) {
+        float end = min(brick_end(w), t_max);
+        float mu = majorant_of(w.b);
+        if (mu > 0.0) {
+            for (int j = 0; j < 1 << 20; ++j) {
+                t -= log(1.0 - rand01()) / mu;
+                if (t >= end) break;
+                tr *= 1.0 - extinction_at(o + t * d) / mu;
+                if (tr < 1e-6) return 0.0;
+            }
+        }
+        t = end;
+        if (end >= t_max || !brick_advance(w)) break;
+    }
+    return tr;
+}
+
 // Delta tracking from o along unit d up to t_max (index space): the distance to the first real
 // collision, or a value above t_max when the path leaves.
 float free_path(vec3 o, vec3 d, float t_max, out vec3 albedo)
 {
+    if (T.brick_majorants != 0) return free_path_bricks(o, d, t_max, albedo);
     float t = 0.0;
     albedo = vec3(0.0);
     for (int i = 0; i < 1 << 20; ++i) {
@@ -88,6 +182,7 @@ float free_path(vec3 o, vec3 d, float t_max, out vec3 albedo)
 // Ratio tracking: the transmittance from o along d over t_max voxels, unbiased.
 float transmittance(vec3 o, vec3 d, float t_max)
 {
+    if (T.brick_majorants != 0) return transmittance_bricks(o, d, t_max);
     float tr = 1.0;
     float t = 0.0;
     for (int i = 0; i < 1 << 20; ++i) {
@@ -151,6 +246,7 @@ void main()
     T = P.path;
     if (ENV_LIGHTING) env_to_env = mat3(P.env.world_to_env);
     if (ENV_SAMPLING) ES = P.env_sample;
+    brick_grid = P.march.bricks;
     rng_state = pcg_hash(uint(pix.y * P.image.size.x + pix.x) ^ pcg_hash(sample_index + pcg_hash(uint(P.image.seed))));
 
     // A camera ray through a random point of the pixel.

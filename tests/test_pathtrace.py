@@ -244,3 +244,40 @@ def test_environment_sampling_table_is_a_density():
     share = envsample.texel_weights(cube).sum(axis=(1, 2)) / envsample.texel_weights(cube).sum()
     got = np.bincount(face, minlength=6) / len(u)
     assert np.all(np.abs(got - share) < 5 * np.sqrt(share * (1 - share) / len(u)) + 1e-9), (got, share)
+
+
+# --- a majorant per brick ----------------------------------------------------------------------
+
+def test_brick_majorants_bound_the_extinction():
+    """vkvol.majorants: each brick's majorant is at least the extinction of the TF (linear
+    between its rows) anywhere in the brick's u range (a dense numpy check), and no more than
+    the largest row the range touches allows; an empty range of the TF gives 0."""
+    from vkvol.majorants import brick_majorants
+    rng = np.random.default_rng(0)
+    alpha = np.where(np.arange(256) < 100, 0.0, rng.random(256) * 0.9)
+    ranges = np.sort(rng.random((64, 2)) * 1.2 - 0.1, axis=1)
+    maj = brick_majorants(ranges, 1.0, 0.0, alpha, 0.999)
+    for (lo, hi), m in zip(ranges, maj):
+        u = np.clip(np.linspace(lo, hi, 2001), 0, 1)
+        sigma = -np.log1p(-np.interp(u * 255, np.arange(256), alpha))
+        assert sigma.max() <= m * (1 + 1e-6)
+        j0, j1 = int(np.floor(np.clip(lo, 0, 1) * 255)), int(np.ceil(np.clip(hi, 0, 1) * 255))
+        assert m <= -np.log1p(-alpha[max(j0 - 1, 0):j1 + 2].max()) * 1.001 + 1e-9
+    assert brick_majorants(np.array([[0.0, 0.3]]), 1.0, 0.0, alpha, 0.999)[0] == 0.0
+
+
+def test_brick_majorants_keep_the_mean_image(renderer):
+    """Delta and ratio tracking brick by brick (skip_empty, the default) and against the TF's one
+    majorant (skip_empty=False) are two unbiased estimators of the same image: on the
+    Marschner-Lobb field with a sparse TF, a light and the sky, every 8x8 block's mean of the
+    difference is within 5 standard errors of 0 (the standard error from the pixels'
+    differences)."""
+    v = vkvol.phantom("marschner-lobb", 32)
+    kw = dict(size=(32, 32), mode="pathtrace", bounces=3, spp=64, tf=TransferFunction.preset("iso-like"),
+              lights=[Light("directional", vector=(1, 0.5, 1))], env=Environment(load_environment("sky", 16)))
+    bricks = renderer.render(v, seed=1, **kw).rgba[..., :3].sum(-1)
+    one = renderer.render(v, seed=2, skip_empty=False, **kw).rgba[..., :3].sum(-1)
+    diff = (bricks - one).reshape(4, 8, 4, 8).transpose(0, 2, 1, 3).reshape(16, 64)
+    stderr = diff.std(axis=1) / np.sqrt(64)
+    assert np.all(np.abs(diff.mean(axis=1)) <= 5 * stderr + 1e-7), (diff.mean(axis=1), stderr)
+    assert bricks.mean() > 0.05

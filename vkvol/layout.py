@@ -230,6 +230,8 @@ PATH_PARAMS = Struct("PathParams", [
     Field("majorant", "float", doc="the largest extinction of the TF, per voxel (delta and ratio tracking)"),
     Field("max_opacity", "float", doc="TF opacity is capped here, so extinction stays finite"),
     Field("bounces", "int", doc="scattering events after the first that a path may have"),
+    Field("brick_majorants", "int", doc="1: delta and ratio tracking walk the brick grid (MarchParams.bricks), "
+                                        "each brick with its own majorant (BRICKS holds one float per brick)"),
 ], doc="pathtrace.comp: the medium and the paths.")
 
 ENV_SAMPLE_PARAMS = Struct("EnvSampleParams", [

@@ -502,6 +502,16 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
             "margin": g.stored_quantum * abs(float(vol["stored_scale"])),
             "alpha": alpha if rmode.name == "dvr" else None, "iso_u": iso_u}))
     env_sampling = tracing and s.env is not None and s.env_sampling == "mis"
+    if tracing and s.skip_empty:
+        # a majorant per skipping brick: delta and ratio tracking take long steps through thin
+        # bricks and none in empty ones (vkvol/majorants.py)
+        p["path"]["brick_majorants"] = 1
+        march["bricks"] = facts.brick_grid
+        vol = p["volume"]
+        passes.append(Pass("brick_ranges", reads=("volume",), writes=("brick_ranges",)))
+        passes.append(Pass("majorants", reads=("brick_ranges", "tf"), writes=("majorants",), args={
+            "u_scale": float(vol["value_scale"]), "u_offset": float(vol["value_offset"]),
+            "alpha": table[:, 3].astype(np.float32), "max_opacity": MAX_PT_OPACITY}))
     if s.env is not None:
         # the path tracer's environment sampling table (vkvol/envsample.py) comes with the cube maps
         passes.append(Pass("env", writes=("env", "env_cdf") if env_sampling else ("env",),

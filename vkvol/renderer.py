@@ -262,12 +262,15 @@ class Renderer:
         self._executors = {"tf": self._run_tf, "tf2d": self._run_tf2d, "gradients": self._run_gradients,
                            "brick_ranges": self._run_brick_ranges, "bricks": self._run_bricks,
                            "env": self._run_env, "light_volume": self._run_light_volume,
-                           "env_light_volumes": self._run_env_light_volumes}
+                           "env_light_volumes": self._run_env_light_volumes, "majorants": self._run_majorants}
         # Light volumes by slot (one per shadowed light): (key, image), remade only when the
         # volume, the light's direction, the TF, the iso set or the resolution change.
         self._light_volumes: dict[int, tuple] = {}
         self.light_volume_sweeps = 0  # light volumes swept so far (tests check the caching)
         self._env_light_volumes: tuple | None = None  # (key, image): environment occlusion's stacked light volumes
+        # The path tracer's majorant per brick (bound at BRICKS), remade when the volume, TF or window change.
+        self.majorants = gpu.Buffer(ctx, 16, gpu.buffer_usage("storage"), location="device")
+        self._majorants_key = None
         self._trace_dset = None  # the path tracer's descriptor set, made on first use
 
     def _create_dummies(self) -> None:
@@ -451,6 +454,23 @@ class Renderer:
         self._light_volumes[a["slot"]] = (key, img)
         return {name: img}
 
+    def _run_majorants(self, p: Pass, gv: _GpuVolume) -> dict:
+        """Fill the path tracer's majorant-per-brick buffer (vkvol/majorants.py)."""
+        from .majorants import brick_majorants
+        a = p.args
+        key = (gv.image.uid, a["u_scale"], a["u_offset"], a["alpha"].tobytes(), a["max_opacity"])
+        if key == self._majorants_key:
+            return {"majorants": self.majorants}
+        values = brick_majorants(gv.brick_ranges, a["u_scale"], a["u_offset"], a["alpha"], a["max_opacity"])
+        self._majorants_key = None  # until the buffer holds this key's values
+        if self.majorants.size < values.nbytes:  # the new buffer first: never a destroyed one bound
+            buf = self._gpu.Buffer(self.ctx, values.nbytes, self._gpu.buffer_usage("storage"), location="device")
+            self.majorants.destroy()
+            self.majorants = buf
+        self.majorants.upload(self.submitter, values.tobytes())
+        self._majorants_key = key
+        return {"majorants": self.majorants}
+
     def _run_env_light_volumes(self, p: Pass, gv: _GpuVolume) -> dict:
         """Sweep environment occlusion's light volumes, one per direction, into one image stacked
         along z (kept while the volume, the TF, the iso set, the directions and the grid hold)."""
@@ -556,7 +576,7 @@ class Renderer:
                   for i in range(layout.MAX_SHADOW_VOLUMES)}
         return {**lights, "PARAMS": (self.params,), "VOLUME": (gv.image, self.sampler), "COUNTERS": (self.counters,),
                 "GRADIENT": (grad, self.sampler), "TF": (written["tf"], self.sampler), "TF2D": (tf2d, self.sampler),
-                "BRICKS": (written.get("bricks", self.bricks),), "OUTPUT": (out[0],),
+                "BRICKS": (written.get("bricks", written.get("majorants", self.bricks)),), "OUTPUT": (out[0],),
                 "AOV_NZ": (images[1][0],) if settings.aov else storage, "AOV_P": (images[2][0],) if settings.aov else storage,
                 "ENV_IRRADIANCE": (env[0], self.sampler), "ENV_REFLECTION": (env[1], self.sampler),
                 "ENV_CDF": (written.get("env_cdf", self.dummy_buffer),),

@@ -251,6 +251,7 @@ struct PathParams {
     float majorant;  // offset 20  // the largest extinction of the TF, per voxel (delta and ratio tracking)
     float max_opacity;  // offset 24  // TF opacity is capped here, so extinction stays finite
     int bounces;  // offset 28  // scattering events after the first that a path may have
+    int brick_majorants;  // offset 32  // 1: delta and ratio tracking walk the brick grid (MarchParams.bricks), each brick with its own majorant (BRICKS holds one float per brick)
 };
 
 // Clipping planes and the crop box: every ray is cut to the kept interval(s) before it is marched.
@@ -283,8 +284,8 @@ struct RenderParams {
     ShadowParams shadow;  // offset 976
     ScatterParams scatter;  // offset 1024
     PathParams path;  // offset 1040
-    ClipParams clip;  // offset 1072
-    EnvSampleParams env_sample;  // offset 1200
+    ClipParams clip;  // offset 1088
+    EnvSampleParams env_sample;  // offset 1216
 };
 
 // gradient_probe.comp: the gradient estimators at given points.
