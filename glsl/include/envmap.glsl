@@ -21,7 +21,7 @@ const float PI = 3.14159265358979;
 vec3 env_light_visible(samplerCube irradiance, samplerCube reflection, EnvParams env, mat3 to_env, LightingParams lit,
                        vec3 base, vec3 n, vec3 v, float visible)
 {
-    vec3 e = texture(irradiance, to_env * n).rgb * (visible / PI);
+    vec3 e = texture(irradiance, to_env * n).rgb / PI * visible;  // (x / PI) * 1.0: bit for bit env_light's former value
     vec3 r = textureLod(reflection, to_env * reflect(-v, n), env.mip_level).rgb;
     vec3 diffuse_color = env.emission != 0 ? vec3(1.0) : base;
     return env.intensity * (lit.kd * diffuse_color * e + lit.ks * lit.specular_color * r);
