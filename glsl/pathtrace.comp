@@ -117,23 +117,29 @@ float majorant_of(ivec3 b)
     return brick_majorant[(b.z * brick_grid.y + b.y) * brick_grid.x + b.x];
 }
 
-// Delta tracking brick by brick: within each brick free paths against its own majorant (a
-// brick of majorant 0 is crossed at once); a tentative collision beyond the brick is dropped and
-// drawn again from the brick's end, which the exponential's lack of memory allows.
+// Delta tracking brick by brick: free paths against each brick's own majorant mu. An optical
+// depth tau ~ Exp(1) is drawn and spent brick by brick (mu times the length crossed) until a
+// brick holds the rest: a tentative collision there, accepted with sigma_t / mu, else a new tau.
+// A brick of majorant 0 is crossed at once; equal majorants on either side of a brick face
+// make the same free path as one majorant over both.
 float free_path_bricks(vec3 o, vec3 d, float t_max, out vec3 albedo)
 {
     albedo = vec3(0.0);
     BrickStep w = brick_start(o, d);
     float t = 0.0;
+    float tau = -log(1.0 - rand01());
     for (int i = 0; i < 1 << 20; ++i) {
         float end = min(brick_end(w), t_max);
         float mu = majorant_of(w.b);
-        if (mu > 0.0) {
-            for (int j = 0; j < 1 << 20; ++j) {
-                t -= log(1.0 - rand01()) / mu;
-                if (t >= end) break;
-                if (rand01() * mu < extinction(o + t * d, albedo)) return t;
+        for (int j = 0; j < 1 << 20; ++j) {
+            float room = mu * (end - t);
+            if (tau >= room) {
+                tau -= room;
+                break;
             }
+            t += tau / mu;
+            if (rand01() * mu < extinction(o + t * d, albedo)) return t;
+            tau = -log(1.0 - rand01());
         }
         t = end;
         if (end >= t_max || !brick_advance(w)) break;
@@ -141,22 +147,26 @@ float free_path_bricks(vec3 o, vec3 d, float t_max, out vec3 albedo)
     return t_max + 1.0;
 }
 
-// Ratio tracking brick by brick, likewise.
+// Ratio tracking brick by brick, likewise: the transmittance from o along d over t_max voxels.
 float transmittance_bricks(vec3 o, vec3 d, float t_max)
 {
     BrickStep w = brick_start(o, d);
     float tr = 1.0;
     float t = 0.0;
+    float tau = -log(1.0 - rand01());
     for (int i = 0; i < 1 << 20; ++i) {
         float end = min(brick_end(w), t_max);
         float mu = majorant_of(w.b);
-        if (mu > 0.0) {
-            for (int j = 0; j < 1 << 20; ++j) {
-                t -= log(1.0 - rand01()) / mu;
-                if (t >= end) break;
-                tr *= 1.0 - extinction_at(o + t * d) / mu;
-                if (tr < 1e-6) return 0.0;
+        for (int j = 0; j < 1 << 20; ++j) {
+            float room = mu * (end - t);
+            if (tau >= room) {
+                tau -= room;
+                break;
             }
+            t += tau / mu;
+            tr *= 1.0 - extinction_at(o + t * d) / mu;
+            if (tr < 1e-6) return 0.0;
+            tau = -log(1.0 - rand01());
         }
         t = end;
         if (end >= t_max || !brick_advance(w)) break;
