@@ -100,6 +100,9 @@ MAX_LIGHTS = 8
 MAX_ISO = 8
 # Light volumes (--shadows volume): at most this many lights have one; RAYCAST binds each.
 MAX_SHADOW_VOLUMES = 4
+# Environment occlusion with --shadows volume: light volumes along at most this many fixed directions,
+# stacked along z in the ENV_LIGHT_VOLUMES image.
+MAX_ENV_VOLUMES = 16
 # The u intervals of the TF that may be visible (RenderParams.march.event_lo/hi).
 MAX_EVENTS = 4
 
@@ -248,6 +251,8 @@ PATH_PARAMS = Struct("PathParams", [
     Field("majorant", "float", doc="the largest extinction of the TF, per voxel (delta and ratio tracking)"),
     Field("max_opacity", "float", doc="TF opacity is capped here, so extinction stays finite"),
     Field("bounces", "int", doc="scattering events after the first that a path may have"),
+    Field("brick_majorants", "int", doc="1: delta and ratio tracking walk the brick grid (MarchParams.bricks), "
+                                        "each brick with its own majorant (BRICKS holds one float per brick)"),
 ], doc="pathtrace.comp: the medium and the paths.")
 
 # Multi-channel volumes (vkvol.channels): at most this many channels, one component each of the
@@ -264,6 +269,16 @@ CHANNEL_PARAMS = Struct("ChannelParams", [
     Field("event_hi", "vec4"),
     Field("luminance", "vec4", doc="DEPENDENT == 3: the weights of r, g, b whose sum is the u of the opacity TF"),
 ], doc="Multi-channel volumes: independent channels (CHANNELS) or dependent RGB(A) colour (DEPENDENT).")
+ENV_SAMPLE_PARAMS = Struct("EnvSampleParams", [
+    Field("size", "int", doc="face size n of the cube the ENV_CDF table was built from (vkvol/envsample.py)"),
+    Field("occlusion_lod", "float", doc="environment occlusion: the reflection cube's mip level whose radiance "
+                                        "weighs each direction (a texel about the solid angle a direction stands for)"),
+    Field("volume_voxel", "float", doc="environment light volumes: light voxel size in volume voxels"),
+    Field("volume_grid", "ivec4", doc="their grid x, y, z (each direction's); w: the directions, stacked along z"),
+    Field("volume_dirs", "vec4", count=MAX_ENV_VOLUMES, doc="xyz: unit world direction toward the environment "
+                                                            "of each; w: the environment's light from its cell"),
+], doc="Sampling the environment: the path tracer's table (ENV_SAMPLING), environment occlusion's "
+       "directions (ENV_OCCLUSION).")
 
 RENDER_PARAMS = Struct("RenderParams", [
     Field("camera", CAMERA_PARAMS),
@@ -280,6 +295,7 @@ RENDER_PARAMS = Struct("RenderParams", [
     Field("clip", CLIP_PARAMS),
     Field("labels", LABEL_PARAMS),
     Field("channels", CHANNEL_PARAMS),
+    Field("env_sample", ENV_SAMPLE_PARAMS),
 ], doc="Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.")
 
 ORACLE_PARAMS = Struct("OracleParams", [
@@ -309,6 +325,8 @@ LIGHT_SWEEP_PARAMS = Struct("LightSweepParams", [
                                  "sampling interval along a path, voxels; z: 1 when the light lies "
                                  "toward +axis (the sweep starts at the last slice); w: 1 for a point light"),
     Field("lookback", "int", doc="slices toward the light a voxel reads back over (fewer near the first)"),
+    Field("layer_offset", "int", doc="z offset of this grid in the output image (environment light volumes "
+                                     "stack one grid per direction along z)"),
 ], doc="light_volume.comp: one slice of a light volume's sweep away from a light.")
 
 PROBE_PARAMS = Struct("ProbeParams", [
@@ -351,7 +369,7 @@ MULTIVOLUME_PARAMS = Struct("MultiVolumeParams", [
 ], doc="Everything one frame of multivolume.comp needs.")
 
 STRUCTS = [LIGHT, CAMERA_PARAMS, VOLUME_PARAMS, IMAGE_PARAMS, MARCH_PARAMS, GRADIENT_PARAMS, LIGHTING_PARAMS,
-           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, PATH_PARAMS, CLIP_PARAMS, LABEL_PARAMS, LABEL_MASK_PARAMS, CHANNEL_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
+           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, PATH_PARAMS, CLIP_PARAMS, LABEL_PARAMS, LABEL_MASK_PARAMS, CHANNEL_PARAMS, ENV_SAMPLE_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
            LIGHT_SWEEP_PARAMS, PROBE_PARAMS]
 STRUCTS += [MV_VOLUME, MULTIVOLUME_PARAMS]
 
@@ -500,6 +518,10 @@ RAYCAST = ShaderLayout("raycast", (
     Binding("OVERLAY", 19, Kind.SAMPLED),
     # Multi-channel volumes: the channels' TF rows (MAX_CHANNELS x TF_WIDTH, RGBA).
     Binding("CHANNEL_TF", 20, Kind.SAMPLED),
+    # The environment's sampling table (vkvol/envsample.py): rows, then texels of each row.
+    Binding("ENV_CDF", 16, Kind.STORAGE_BUFFER),
+    # Environment occlusion's light volumes (--shadows volume with an environment), stacked along z.
+    Binding("ENV_LIGHT_VOLUMES", 17, Kind.SAMPLED),
 ))
 
 LIGHT_SWEEP = ShaderLayout("light_volume", (
@@ -588,6 +610,9 @@ SPEC = {
     "NEAREST": (31, 0),          # the volume is sampled at the nearest voxel (texelFetch), not trilinearly
     "CHANNELS": (34, 0),         # independent channels of a multi-channel volume, 0..MAX_CHANNELS (0: scalar)
     "DEPENDENT": (35, 0),        # 3 or 4: the volume's components are its RGB(A) colour (0: not)
+    "ENV_SAMPLING": (26, 0),     # pathtrace: environment next-event estimation (ENV_CDF) + MIS with escapes
+    "ENV_OCCLUSION": (27, 0),    # shadows + env: shadow-ray directions attenuating the environment's diffuse term (0: off)
+    "ENV_OCCLUSION_VOLUMES": (28, 0),  # --shadows volume + env: environment light volumes read per shaded sample (0: off)
 }
 
 SPEC.update({
@@ -645,7 +670,7 @@ def glsl_header() -> str:
     out = ["// GENERATED by tools/compile_shaders.py from vkvol/layout.py. Do not edit.",
            "#ifndef VKVOL_LAYOUT_GLSL", "#define VKVOL_LAYOUT_GLSL", "",
            f"#define SET_MAIN {SET_MAIN}", f"#define MAX_LIGHTS {MAX_LIGHTS}",
-           f"#define MAX_ISO {MAX_ISO}", f"#define MAX_SHADOW_VOLUMES {MAX_SHADOW_VOLUMES}", f"#define MAX_EVENTS {MAX_EVENTS}", f"#define MAX_CLIP_PLANES {MAX_CLIP_PLANES}", f"#define MAX_CHANNELS {MAX_CHANNELS}", f"#define LABEL_TABLE_WIDTH {LABEL_TABLE_WIDTH}", f"#define TF_WIDTH {TF_WIDTH}",
+           f"#define MAX_ISO {MAX_ISO}", f"#define MAX_SHADOW_VOLUMES {MAX_SHADOW_VOLUMES}", f"#define MAX_ENV_VOLUMES {MAX_ENV_VOLUMES}", f"#define MAX_EVENTS {MAX_EVENTS}", f"#define MAX_CLIP_PLANES {MAX_CLIP_PLANES}", f"#define MAX_CHANNELS {MAX_CHANNELS}", f"#define LABEL_TABLE_WIDTH {LABEL_TABLE_WIDTH}", f"#define TF_WIDTH {TF_WIDTH}",
            f"#define TF_ROWS {TF_ROWS}", f"#define TF2D_WIDTH {TF2D_WIDTH}",
            f"#define TF2D_ROWS {TF2D_ROWS}", f"#define N_COUNTERS {N_COUNTERS}",
            f"#define ALPHA_EPS {ALPHA_EPS!r}", f"#define BRICK_SIZE {BRICK_SIZE}",

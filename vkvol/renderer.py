@@ -265,6 +265,9 @@ class Renderer:
         self._volumes: "weakref.WeakKeyDictionary[Volume, _GpuVolume]" = weakref.WeakKeyDictionary()
         self._outputs: dict[str, tuple] = {}  # name -> (image, readback buffer)
         self._envs: dict[tuple, tuple] = {}    # (id(cube), irradiance) -> (cube ref, irradiance img, reflection img)
+        # The path tracer's environment sampling table (vkvol/envsample.py): (cube ref, buffer).
+        self._env_cdf: tuple | None = None
+        self.dummy_buffer = gpu.Buffer(ctx, 16, gpu.buffer_usage("storage"), location="device")
         self._programs: dict[str, object] = {}
         # One executor per pass name of vkvol.passes; each returns what it wrote, by the names in
         # the pass's ``writes``, and the raycast pass (render()'s own) binds those.
@@ -273,11 +276,16 @@ class Renderer:
                            "env": self._run_env, "light_volume": self._run_light_volume,
                            "labels": self._run_labels, "overlay": self._run_overlay,
                            "label_mask": self._run_label_mask,
-                           "channel_tf": self._run_channel_tf, "channel_bricks": self._run_channel_bricks}
+                           "channel_tf": self._run_channel_tf, "channel_bricks": self._run_channel_bricks,
+                           "env_light_volumes": self._run_env_light_volumes, "majorants": self._run_majorants}
         # Light volumes by slot (one per shadowed light): (key, image), remade only when the
         # volume, the light's direction, the TF, the iso set or the resolution change.
         self._light_volumes: dict[int, tuple] = {}
         self.light_volume_sweeps = 0  # light volumes swept so far (tests check the caching)
+        self._env_light_volumes: tuple | None = None  # (key, image): environment occlusion's stacked light volumes
+        # The path tracer's majorant per brick (bound at BRICKS), remade when the volume, TF or window change.
+        self.majorants = gpu.Buffer(ctx, 16, gpu.buffer_usage("storage"), location="device")
+        self._majorants_key = None
         self._trace_dset = None  # the path tracer's descriptor set, made on first use
         self._multivolume = None  # multi-volume frames' resources (vkvol.multivolume), made on first use
 
@@ -549,8 +557,80 @@ class Renderer:
         self._light_volumes[a["slot"]] = (key, img)
         return {name: img}
 
+    def _run_majorants(self, p: Pass, gv: _GpuVolume) -> dict:
+        """Fill the path tracer's majorant-per-brick buffer (vkvol/majorants.py)."""
+        from .majorants import brick_majorants
+        a = p.args
+        key = (gv.image.uid, a["u_scale"], a["u_offset"], a["alpha"].tobytes(), a["max_opacity"])
+        if key == self._majorants_key:
+            return {"majorants": self.majorants}
+        values = brick_majorants(gv.brick_ranges, a["u_scale"], a["u_offset"], a["alpha"], a["max_opacity"])
+        self._majorants_key = None  # until the buffer holds this key's values
+        if self.majorants.size < values.nbytes:  # the new buffer first: never a destroyed one bound
+            buf = self._gpu.Buffer(self.ctx, values.nbytes, self._gpu.buffer_usage("storage"), location="device")
+            self.majorants.destroy()
+            self.majorants = buf
+        self.majorants.upload(self.submitter, values.tobytes())
+        self._majorants_key = key
+        return {"majorants": self.majorants}
+
+    def _run_env_light_volumes(self, p: Pass, gv: _GpuVolume) -> dict:
+        """Sweep environment occlusion's light volumes, one per direction, into one image stacked
+        along z (kept while the volume, the TF, the iso set, the directions and the grid hold)."""
+        a, gpu = p.args, self._gpu
+        key = (gv.image.uid, a["key"])
+        held = self._env_light_volumes
+        if held is not None and held[0] == key:
+            return {"env_light_volumes": held[1]}
+        self._env_light_volumes = None
+        img = held[1] if held is not None and tuple(held[1].extent) == a["grid"] else None
+        if held is not None and img is None:
+            held[1].destroy()
+        if img is None:
+            img = gpu.Image(self.ctx, a["grid"], "r32f", gpu.STORAGE_SAMPLED, view="3d")
+        program = self._helper_program("light_volume", layout.LIGHT_SWEEP, "light_volume.spv", dispatch_base=True)
+        total = 0.0
+        try:
+            for w in a["sweeps"]:
+                gpu.run_once(self.submitter, program, w["constants"], {
+                    "LS_PARAMS": w["params"], "LS_VOLUME": (gv.image, self.sampler),
+                    "LS_TF": (self.tf_image, self.sampler), "LS_OUT": (img,)},
+                    w["groups"], target=img, slices=w["slices"], timestamps=self.timestamps)
+                t = self.timestamps.read_ns()
+                total += (t[1] - t[0]) / 1e6
+        except Exception:
+            img.destroy()
+            raise
+        self.last_env_light_volumes_ms = total
+        self.light_volume_sweeps += len(a["sweeps"])
+        self._env_light_volumes = (key, img)
+        return {"env_light_volumes": img}
+
     def _run_env(self, p: Pass, gv: _GpuVolume) -> dict:
-        return {"env": self._env_images(p.args["env"])}
+        out = {"env": self._env_images(p.args["env"])}
+        if p.args.get("sampling"):
+            out["env_cdf"] = self._env_table(p.args["env"])
+        return out
+
+    def _env_table(self, env: Environment):
+        """The ENV_CDF buffer of ``env``'s cube (made once per cube): the same texels the
+        reflection cube's level 0 holds."""
+        cur = self._env_cdf
+        if cur is not None and cur[0]() is env.cube:
+            return cur[1]
+        from .envsample import sampling_table
+        table = sampling_table(env.cube)
+        buf = self._gpu.Buffer(self.ctx, table.nbytes, self._gpu.buffer_usage("storage"), location="device")
+        try:
+            buf.upload(self.submitter, table.tobytes())
+        except BaseException:
+            buf.destroy()
+            raise
+        self._env_cdf = None
+        if cur is not None:
+            cur[1].destroy()
+        self._env_cdf = (weakref.ref(env.cube), buf)
+        return buf
 
     def _env_images(self, env: Environment):
         key = (id(env.cube), env.irradiance)
@@ -603,9 +683,11 @@ class Renderer:
         return {**lights, **labels, "PARAMS": (self.params,), "VOLUME": (gv.image, self.sampler), "COUNTERS": (self.counters,),
                 "GRADIENT": (grad, self.sampler), "TF": (written["tf"], self.sampler), "TF2D": (tf2d, self.sampler),
                 "CHANNEL_TF": (channel_tf, self.sampler),
-                "BRICKS": (written.get("bricks", self.bricks),), "OUTPUT": (out[0],),
+                "BRICKS": (written.get("bricks", written.get("majorants", self.bricks)),), "OUTPUT": (out[0],),
                 "AOV_NZ": (images[1][0],) if settings.aov else storage, "AOV_P": (images[2][0],) if settings.aov else storage,
-                "ENV_IRRADIANCE": (env[0], self.sampler), "ENV_REFLECTION": (env[1], self.sampler)}, images
+                "ENV_IRRADIANCE": (env[0], self.sampler), "ENV_REFLECTION": (env[1], self.sampler),
+                "ENV_CDF": (written.get("env_cdf", self.dummy_buffer),),
+                "ENV_LIGHT_VOLUMES": (written.get("env_light_volumes", self.dummy3d), self.sampler)}, images
 
     # -- rendering ------------------------------------------------------------------------------
 

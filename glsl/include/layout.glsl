@@ -6,6 +6,7 @@
 #define MAX_LIGHTS 8
 #define MAX_ISO 8
 #define MAX_SHADOW_VOLUMES 4
+#define MAX_ENV_VOLUMES 16
 #define MAX_EVENTS 4
 #define MAX_CLIP_PLANES 6
 #define MAX_CHANNELS 4
@@ -40,6 +41,8 @@
 #define BINDING_LABEL_TABLE 18
 #define BINDING_OVERLAY 19
 #define BINDING_CHANNEL_TF 20
+#define BINDING_ENV_CDF 16
+#define BINDING_ENV_LIGHT_VOLUMES 17
 
 // bindings of precompute
 #define BINDING_GP_PARAMS 0
@@ -119,6 +122,9 @@
 #define SPEC_NEAREST 31
 #define SPEC_CHANNELS 34
 #define SPEC_DEPENDENT 35
+#define SPEC_ENV_SAMPLING 26
+#define SPEC_ENV_OCCLUSION 27
+#define SPEC_ENV_OCCLUSION_VOLUMES 28
 #define SPEC_MV_COUNT 38
 #define SPEC_MV_LIT 39
 #define SPEC_MV_SKIP 40
@@ -284,6 +290,7 @@ struct PathParams {
     float majorant;  // offset 20  // the largest extinction of the TF, per voxel (delta and ratio tracking)
     float max_opacity;  // offset 24  // TF opacity is capped here, so extinction stays finite
     int bounces;  // offset 28  // scattering events after the first that a path may have
+    int brick_majorants;  // offset 32  // 1: delta and ratio tracking walk the brick grid (MarchParams.bricks), each brick with its own majorant (BRICKS holds one float per brick)
 };
 
 // Clipping planes and the crop box: every ray is cut to the kept interval(s) before it is marched.
@@ -320,6 +327,15 @@ struct ChannelParams {
     vec4 luminance;  // offset 80  // DEPENDENT == 3: the weights of r, g, b whose sum is the u of the opacity TF
 };
 
+// Sampling the environment: the path tracer's table (ENV_SAMPLING), environment occlusion's directions (ENV_OCCLUSION).
+struct EnvSampleParams {
+    int size;  // offset 0  // face size n of the cube the ENV_CDF table was built from (vkvol/envsample.py)
+    float occlusion_lod;  // offset 4  // environment occlusion: the reflection cube's mip level whose radiance weighs each direction (a texel about the solid angle a direction stands for)
+    float volume_voxel;  // offset 8  // environment light volumes: light voxel size in volume voxels
+    ivec4 volume_grid;  // offset 16  // their grid x, y, z (each direction's); w: the directions, stacked along z
+    vec4 volume_dirs[16];  // offset 32  // xyz: unit world direction toward the environment of each; w: the environment's light from its cell
+};
+
 // Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
 struct RenderParams {
     CameraParams camera;  // offset 0
@@ -333,9 +349,10 @@ struct RenderParams {
     ShadowParams shadow;  // offset 976
     ScatterParams scatter;  // offset 1024
     PathParams path;  // offset 1040
-    ClipParams clip;  // offset 1072
-    LabelParams labels;  // offset 1200
-    ChannelParams channels;  // offset 1248
+    ClipParams clip;  // offset 1088
+    LabelParams labels;  // offset 1216
+    ChannelParams channels;  // offset 1264
+    EnvSampleParams env_sample;  // offset 1360
 };
 
 // gradient_probe.comp: the gradient estimators at given points.
@@ -366,6 +383,7 @@ struct LightSweepParams {
     vec4 toward;  // offset 256  // xyz: unit index-space direction toward the light (a point light: its index-space position); w: light voxel size in voxels
     vec4 segment;  // offset 272  // x: segment length in voxels between slices (directional); y: the longest sampling interval along a path, voxels; z: 1 when the light lies toward +axis (the sweep starts at the last slice); w: 1 for a point light
     int lookback;  // offset 288  // slices toward the light a voxel reads back over (fewer near the first)
+    int layer_offset;  // offset 292  // z offset of this grid in the output image (environment light volumes stack one grid per direction along z)
 };
 
 // fetch_probe.comp: raw trilinear fetch throughput.
