@@ -40,6 +40,8 @@ layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME0) uniform sampler3D light_
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME1) uniform sampler3D light_volume1;
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME2) uniform sampler3D light_volume2;
 layout(set = SET_MAIN, binding = BINDING_LIGHT_VOLUME3) uniform sampler3D light_volume3;
+layout(set = SET_MAIN, binding = BINDING_SEGMENT_PREFIX) uniform sampler2D segment_prefix;
+layout(set = SET_MAIN, binding = BINDING_SEGMENT_STATE, rgba32f) uniform writeonly image2D segment_state;
 
 // Halvings of an iso crossing's bracket before its final linear interpolation (refine_crossing).
 const int ISO_BISECTIONS = 5;
@@ -68,6 +70,14 @@ uint n_shaded_fetch = 0u;
 #include "shadows.glsl"
 #include "scattering.glsl"
 #include "clip.glsl"
+#include "segment.glsl"
+
+// SEGMENT: this brick's samples k in [seg_k0, seg_k1) of the march about to run (set by
+// segment_range), and the iso values the ray has hit in each of its two spans so far.
+uint seg_k0 = 0u;
+uint seg_k1 = 0xffffffffu;
+uint seg_hits[2] = uint[2](0u, 0u);
+int seg_span = 0;
 
 // Private copies of the parameter groups the loops read, made once per invocation by
 // load_params() at the top of main(): reading a storage buffer inside the loops costs lavapipe
@@ -433,19 +443,21 @@ vec4 march_composite(vec4 acc, vec3 ro, vec3 rd, float t0, float t_end, float st
 {
     float ert = M.ert;
     BrickWalk walk = brick_walk(ro, rd, M.bricks, t0, step, t_end);
-    uint iso_hits = 0u;
+    uint iso_hits = SEGMENT ? seg_hits[seg_span] : 0u;
     vec4 live0, live1;
     if (ISO) live_iso(iso_hits, live0, live1);
     float u_prev = 0.0;
+    // A segment starting after the ray's first sample takes u of the sample before (a ghost voxel).
+    if (SEGMENT && ISO && seg_k0 > 0u) u_prev = sample_at(ro + (t0 + float(seg_k0 - 1u) * step) * rd).w;
     // t from an integer count, not a running sum, so sample positions carry no drift.
-    for (uint k = 0u; ; ++k) {
+    for (uint k = SEGMENT ? seg_k0 : 0u; ; ++k) {
         float t;
         vec3 p;
         vec4 s;
         bool event = false;
         for (; ; ++k) {
             t = t0 + float(k) * step;
-            if (t > t_end) break;
+            if (t > t_end || (SEGMENT && k >= seg_k1)) break;
             p = ro + t * rd;
             if (SKIP) {
                 ivec3 b = brick_of(walk, p);
@@ -500,6 +512,7 @@ vec4 march_composite(vec4 acc, vec3 ro, vec3 rd, float t0, float t_end, float st
             }
         }
     }
+    if (SEGMENT) seg_hits[seg_span] = iso_hits;
     return acc;
 }
 
@@ -514,9 +527,9 @@ vec4 march_composite(vec4 acc, vec3 ro, vec3 rd, float t0, float t_end, float st
 void march_project(vec3 ro, vec3 rd, float t0, float t_end, float step,
                    inout float u_acc, inout uint n_ray, inout float t_best, inout float sum)
 {
-    for (uint k = 0u; ; ++k) {
+    for (uint k = SEGMENT ? seg_k0 : 0u; ; ++k) {
         float t = t0 + float(k) * step;
-        if (t > t_end) break;
+        if (t > t_end || (SEGMENT && k >= seg_k1)) break;
         float u = sample_at(ro + t * rd).w;
         n_samples += 1u;
         n_ray += 1u;
@@ -581,6 +594,19 @@ vec4 cap_face(vec3 ro, vec3 rd, float t, int k, vec3 v)
     return acc;
 }
 
+// SEGMENT: this brick's share [t_in, t_out) of the whole volume's ray (whole index space).
+vec2 seg_t = vec2(-3.0e38, 3.0e38);
+
+// SEGMENT: the samples of a march from t0 that are this brick's; false when there are none.
+bool segment_range(float t0, float step, int span)
+{
+    seg_span = span;
+    if (!SEGMENT) return true;
+    seg_k0 = segment_first(t0, step, seg_t.x);
+    seg_k1 = segment_first(t0, step, seg_t.y);
+    return seg_k0 < seg_k1;
+}
+
 void main()
 {
     // The dispatch covers only P.rect, the pixels whose rays may meet the volume's box; the host
@@ -607,40 +633,81 @@ void main()
     // The ray in index space, with a unit-length direction there: t counts voxels.
     vec3 ro = (ro_w - V.origin) / V.spacing;
     vec3 rd = normalize(rd_w / V.spacing);
-    vec2 tb = intersect_box(ro, rd, vec3(0.0), vec3(V.dims - 1));
+    // SEGMENT: V is the brick's image (samples at ro); the ray's interval, clipping and t grid
+    // come from the whole volume's index space (rg), the same numbers in every brick.
+    vec3 rg = SEGMENT ? (ro_w - P.segment.origin) / V.spacing : ro;
+    // The brick's samples ro + t rd are the whole volume's rg + t rd less an integer offset: rg -
+    // offset is exact, so a sample's position differs from the one-image render's only by the
+    // rounding of one sum (of a smaller number).
+    if (SEGMENT) ro = rg - P.segment.offset;
+    vec2 tb = intersect_box(rg, rd, vec3(0.0), SEGMENT ? P.segment.dims - 1.0 : vec3(V.dims - 1));
     tb.x = max(tb.x, 0.0);
     // Clipping planes and the crop box cut the interval analytically (clip.glsl): what they
     // remove is never sampled. span1 is empty but for an inverted crop.
     int entry = -1;
-    if (CLIP_COUNT > 0) tb = clip_to_planes(C, ro, rd, tb, entry);
+    if (CLIP_COUNT > 0) tb = clip_to_planes(C, rg, rd, tb, entry);
     vec2 span0, span1;
-    crop_intervals(C, ro, rd, tb, span0, span1);
+    crop_intervals(C, rg, rd, tb, span0, span1);
+    // The prefix a chained segment continues: rgba, then the state (iso hits per span, or a
+    // projection's u_acc, n_ray, t_best, sum).
+    vec4 prefix = vec4(0.0);
+    vec4 state = vec4(0.0, 0.0, 0.0, 0.0);
+    if (SEGMENT) {
+        seg_t = segment_interval(rg, rd, P.segment.lo, P.segment.hi);
+        if (!RENDER_COMPOSITES(RENDER_MODE)) state.x = RENDER_MODE == RENDER_MINIP ? 3.0e38 : (RENDER_MODE == RENDER_MIP ? -3.0e38 : 0.0);
+        if (P.segment.use_prefix != 0) {
+            prefix = texelFetch(segment_prefix, pix, 0);
+            state = texelFetch(segment_prefix, pix + ivec2(0, P.segment.rows), 0);
+        }
+        if (RENDER_COMPOSITES(RENDER_MODE)) {
+            seg_hits[0] = floatBitsToUint(state.x);
+            seg_hits[1] = floatBitsToUint(state.y);
+        }
+    }
     // A cap lies on the plane only where the crop keeps the ray's start.
     if (CROP != CROP_NONE && span0.x != tb.x) entry = -1;
 
-    vec4 acc = vec4(0.0);
+    vec4 acc = prefix;
     bool hit_box = span0.x <= span0.y || span1.x <= span1.y;
+    if (SEGMENT && !RENDER_COMPOSITES(RENDER_MODE) && state.y > 0.0)  // a projection's prefix
+        acc = projection_color(ro, rd, state.x, uint(state.y), state.z);
+    if (SEGMENT && seg_t.x >= seg_t.y) hit_box = false;  // nothing of this ray lies in the brick
     if (hit_box) {
         float step = M.step;
         // Sample k stands for the segment [k, k + 1) * step; without jitter it sits at the segment's
         // middle, so a path of L voxels gets L / step samples and alpha 1 - (1 - a)^L.
         float jitter = P.image.jitter != 0 ? jitter01(uvec2(pix), uint(P.image.size.x), uint(P.image.seed)) : 0.5;
         if (RENDER_COMPOSITES(RENDER_MODE)) {
-            if (CLIP_COUNT > 0 && C.cap != 0 && entry >= 0 && span0.x <= span0.y)
-                acc = cap_face(ro, rd, span0.x, entry, v);
-            if (span0.x <= span0.y) acc = march_composite(acc, ro, rd, span0.x + jitter * step, span0.y, step, v);
-            if (CROP == CROP_INVERT && span1.x <= span1.y && acc.a < M.ert)
+            if (CLIP_COUNT > 0 && C.cap != 0 && entry >= 0 && span0.x <= span0.y
+                && (!SEGMENT || (span0.x >= seg_t.x && span0.x < seg_t.y))) {
+                vec4 cap = cap_face(ro, rd, span0.x, entry, v);
+                acc = SEGMENT ? acc + (1.0 - acc.a) * cap : cap;
+            }
+            // a chained segment after the ray terminated early marches nothing
+            if (span0.x <= span0.y && (!SEGMENT || acc.a < M.ert) && segment_range(span0.x + jitter * step, step, 0))
+                acc = march_composite(acc, ro, rd, span0.x + jitter * step, span0.y, step, v);
+            if (CROP == CROP_INVERT && span1.x <= span1.y && acc.a < M.ert && segment_range(span1.x + jitter * step, step, 1))
                 acc = march_composite(acc, ro, rd, span1.x + jitter * step, span1.y, step, v);
+            if (SEGMENT) state.xy = uintBitsToFloat(uvec2(seg_hits[0], seg_hits[1]));
         } else {
             float u_acc = projection_start(), t_best = 0.0, sum = 0.0;
             uint n_ray = 0u;
-            march_project(ro, rd, span0.x + jitter * step, span0.y, step, u_acc, n_ray, t_best, sum);
-            if (CROP == CROP_INVERT)
+            if (SEGMENT) {
+                u_acc = state.x;
+                n_ray = uint(state.y);
+                t_best = state.z;
+                sum = state.w;
+            }
+            if (segment_range(span0.x + jitter * step, step, 0))
+                march_project(ro, rd, span0.x + jitter * step, span0.y, step, u_acc, n_ray, t_best, sum);
+            if (CROP == CROP_INVERT && segment_range(span1.x + jitter * step, step, 1))
                 march_project(ro, rd, span1.x + jitter * step, span1.y, step, u_acc, n_ray, t_best, sum);
             acc = projection_color(ro, rd, u_acc, n_ray, t_best);
+            if (SEGMENT) state = vec4(u_acc, float(n_ray), t_best, sum);
         }
     }
-    if (ENV_LIGHTING && E.background != 0) {  // the environment behind the volume
+    if (SEGMENT) imageStore(segment_state, pix, state);
+    if (ENV_LIGHTING && E.background != 0 && (!SEGMENT || P.segment.finish != 0)) {  // the environment behind the volume
         vec3 bg = textureLod(env_reflection, env_to_env * rd_w, 0.0).rgb * E.intensity;
         acc = vec4(acc.rgb + (1.0 - acc.a) * bg, 1.0);
     }

@@ -164,7 +164,8 @@ def render_settings(args, volume: Volume, aov: bool = False) -> RenderSettings:
                           ao_samples=args.ao_samples, spp=args.spp, bounces=args.bounces, albedo=args.albedo,
                           clip=[Plane.parse(t) for t in args.clip or []], clip_cap=args.clip_cap,
                           crop=parse_crop(args.crop) if args.crop else None, crop_world=args.crop_world,
-                          crop_invert=args.crop_invert, attenuation=args.attenuation)
+                          crop_invert=args.crop_invert, attenuation=args.attenuation,
+                          brick_size=args.brick_size)
 
 
 def _is_path(key: str, value: str) -> bool:

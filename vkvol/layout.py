@@ -229,6 +229,21 @@ PATH_PARAMS = Struct("PathParams", [
     Field("bounces", "int", doc="scattering events after the first that a path may have"),
 ], doc="pathtrace.comp: the medium and the paths.")
 
+SEGMENT_PARAMS = Struct("SegmentParams", [
+    Field("origin", "vec3", doc="SEGMENT: world position of the WHOLE volume's voxel (0, 0, 0); rays, clipping and "
+                                "the t grid are set up in the whole volume's index space"),
+    Field("use_prefix", "int", doc="1: start from the composited prefix in SEGMENT_PREFIX (chained bricks); "
+                                   "0: from an empty ray (an independent segment)"),
+    Field("dims", "vec3", doc="the whole volume's voxel counts x, y, z"),
+    Field("finish", "int", doc="1: the last segment of the frame (the environment background is added)"),
+    Field("lo", "vec3", doc="the brick's interior, whole index space: samples at t in [t_in, t_out) of the "
+                            "half-open box [lo, hi) are this segment's (+-3e38: unbounded)"),
+    Field("rows", "int", doc="image height: SEGMENT_PREFIX row y + rows holds the prefix's state"),
+    Field("hi", "vec3"),
+    Field("offset", "vec3", doc="whole index of the brick image's voxel (0, 0, 0), integers: samples at "
+                                "whole index p are fetched at p - offset, exactly"),
+], doc="Bricked volumes (segment.glsl): one brick's ray segments of the whole volume's rays.")
+
 RENDER_PARAMS = Struct("RenderParams", [
     Field("camera", CAMERA_PARAMS),
     Field("volume", VOLUME_PARAMS),
@@ -242,6 +257,7 @@ RENDER_PARAMS = Struct("RenderParams", [
     Field("scatter", SCATTER_PARAMS),
     Field("path", PATH_PARAMS),
     Field("clip", CLIP_PARAMS),
+    Field("segment", SEGMENT_PARAMS),
 ], doc="Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.")
 
 ORACLE_PARAMS = Struct("OracleParams", [
@@ -279,7 +295,7 @@ PROBE_PARAMS = Struct("ProbeParams", [
 ], doc="fetch_probe.comp: raw trilinear fetch throughput.")
 
 STRUCTS = [LIGHT, CAMERA_PARAMS, VOLUME_PARAMS, IMAGE_PARAMS, MARCH_PARAMS, GRADIENT_PARAMS, LIGHTING_PARAMS,
-           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, PATH_PARAMS, CLIP_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
+           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, PATH_PARAMS, CLIP_PARAMS, SEGMENT_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
            LIGHT_SWEEP_PARAMS, PROBE_PARAMS]
 
 # --------------------------------------------------------------------------------------------
@@ -409,6 +425,10 @@ RAYCAST = ShaderLayout("raycast", (
     Binding("LIGHT_VOLUME1", 13, Kind.SAMPLED),
     Binding("LIGHT_VOLUME2", 14, Kind.SAMPLED),
     Binding("LIGHT_VOLUME3", 15, Kind.SAMPLED),
+    # Bricked volumes (SEGMENT): the composited prefix, rgba in rows 0..h-1 and the ray's state
+    # in rows h..2h-1; and the state this segment leaves (iso hits, or a projection's running value).
+    Binding("SEGMENT_PREFIX", 24, Kind.SAMPLED),
+    Binding("SEGMENT_STATE", 25, Kind.STORAGE_IMAGE),
 ))
 
 LIGHT_SWEEP = ShaderLayout("light_volume", (
@@ -475,6 +495,7 @@ SPEC = {
     "CLIP_COUNT": (23, 0),       # clipping planes used, 0..MAX_CLIP_PLANES (their values are parameters)
     "CROP": (24, int(Crop.NONE)),  # a Crop: the crop box's corners are parameters
     "ATTENUATED_MIP": (25, 0),   # MIP of napari's attenuated values (MarchParams.attenuation)
+    "SEGMENT": (46, 0),          # one brick's ray segments of a bricked volume (SegmentParams, segment.glsl)
 }
 
 # Constants of light_volume.comp alone; every other one belongs to raycast.comp (tests/test_layout.py).

@@ -264,6 +264,10 @@ class Renderer:
         self._light_volumes: dict[int, tuple] = {}
         self.light_volume_sweeps = 0  # light volumes swept so far (tests check the caching)
         self._trace_dset = None  # the path tracer's descriptor set, made on first use
+        # Bricked volumes: the bricks of each whole volume ((size, ghost), [(placement, Volume)]),
+        # and the composited prefix a chained segment continues (rgba rows over state rows).
+        self._bricked: "weakref.WeakKeyDictionary[Volume, tuple]" = weakref.WeakKeyDictionary()
+        self._segment_prefix = None
 
     def _create_dummies(self) -> None:
         """Bindings a variant does not read still need something bound: 1-texel dummies."""
@@ -495,6 +499,7 @@ class Renderer:
         lights = {f"LIGHT_VOLUME{i}": (written.get(f"light_volume{i}", self.dummy3d), self.sampler)
                   for i in range(layout.MAX_SHADOW_VOLUMES)}
         return {**lights, "PARAMS": (self.params,), "VOLUME": (gv.image, self.sampler), "COUNTERS": (self.counters,),
+                "SEGMENT_PREFIX": (self.dummy2d, self.sampler), "SEGMENT_STATE": storage,
                 "GRADIENT": (grad, self.sampler), "TF": (written["tf"], self.sampler), "TF2D": (tf2d, self.sampler),
                 "BRICKS": (written.get("bricks", self.bricks),), "OUTPUT": (out[0],),
                 "AOV_NZ": (images[1][0],) if settings.aov else storage, "AOV_P": (images[2][0],) if settings.aov else storage,
@@ -521,6 +526,11 @@ class Renderer:
         """
         wall0 = time.perf_counter()
         settings = self._settings(settings, size, options)
+        brick_size = self._brick_size(volume, settings)
+        if brick_size is not None:  # several 3D images, one dispatch per brick (vkvol.bricked)
+            result = self._render_bricked(volume, camera or default_camera(volume), settings, brick_size)
+            result.wall_ms = (time.perf_counter() - wall0) * 1e3
+            return result
         gv = self.upload(volume)
         camera = camera or default_camera(volume)
         frame = pack_frame(settings, gv.facts, camera, workgroup=self.workgroup,
@@ -559,6 +569,201 @@ class Renderer:
             c = self.counters.read(np.uint32, layout.N_COUNTERS)
             result.counters = {k.name.lower(): int(c[k]) for k in layout.Counter}
         result.wall_ms = (time.perf_counter() - wall0) * 1e3
+        return result
+
+    # -- bricked volumes (vkvol.bricked, docs/scaling.md) ------------------------------------------
+
+    def _brick_size(self, volume, settings: RenderSettings) -> int | None:
+        """The interior size of the bricks to render ``volume`` as, or None for one image: the
+        settings' brick size, else AUTO_BRICK_SIZE when an axis exceeds the device's 3D image."""
+        from . import bricked
+        if settings.brick_size is not None:
+            return settings.brick_size
+        if not isinstance(volume, Volume) or volume in self._volumes:
+            return None
+        if max(volume.dims) <= self.ctx.max_image_dimension_3d:
+            return None
+        bricked.check_settings(settings)
+        return bricked.auto_brick_size(volume.dims, self.ctx.max_image_dimension_3d, bricked.ghost_voxels(settings))
+
+    def _bricks_of(self, volume: Volume, whole, size: int, ghost: int) -> list:
+        """The (placement, brick Volume) pairs of ``volume`` (made once per size and ghost; each
+        brick's array is a view of the volume's, uploaded slab by slab on first use)."""
+        from . import bricked
+        key = (size, ghost)
+        held = self._bricked.get(volume)
+        if held is not None and held[0] == key:
+            return held[1]
+        if held is not None:
+            del self._bricked[volume]
+            for _, bv in held[1]:
+                self.release(bv)
+        limit = self.ctx.max_image_dimension_3d
+        parts = []
+        for i, pl in enumerate(bricked.plan(volume.dims, size, ghost)):
+            if max(pl.shape) > limit:
+                raise VkvolError(f"brick size {size} with {ghost} ghost voxels a side exceeds this device's "
+                                 f"3D image limit of {limit}; use a brick size of at most {limit - 2 * ghost}")
+            parts.append((pl, bricked.brick_volume(volume.data[pl.slices], pl, whole, name=f"{volume.name} brick {i}")))
+        upload = Upload.choose(volume.data, self.precision, volume.value_range)
+        need = sum(int(np.prod(pl.shape, dtype=np.int64)) for pl, _ in parts) * upload.texel_dtype.itemsize
+        budget = self.ctx.device_local_heap_bytes() * VOLUME_BUDGET
+        if need > budget:
+            raise VkvolError(f"the bricks need {need / 2**20:.0f} MiB of device memory, over the "
+                             f"{budget / 2**20:.0f} MiB one volume may use; downsample the volume")
+        self._bricked[volume] = (key, parts)
+        return parts
+
+    def _render_bricked(self, volume: Volume, camera: Camera, settings: RenderSettings, size: int) -> RenderResult:
+        """Render ``volume`` brick by brick front to back, each dispatch continuing the composited
+        prefix of the bricks before it (so early ray termination and iso hits carry over)."""
+        from . import bricked
+        if not isinstance(volume, Volume):
+            raise VkvolError("render() needs a vkvol.Volume")
+        bricked.check_settings(settings)
+        check_extent(volume)
+        ghost = bricked.ghost_voxels(settings)
+        whole = bricked.WholeVolume(volume.dims, volume.spacing, volume.origin, volume.value_range, volume.data.dtype)
+        upload = Upload.choose(volume.data, self.precision, volume.value_range)
+        facts = VolumeFacts.of(volume, upload)  # the whole volume's: its gradient scale on demand
+        frame = pack_frame(settings, facts, camera, workgroup=self.workgroup, cpu_device=self.ctx.device_type == "cpu")
+        parts = self._bricks_of(volume, whole, size, ghost)
+        w, h = settings.size
+        order = bricked.visibility_order([pl for pl, _ in parts], camera, whole, w / h)
+        return self._run_segments(frame, settings, whole, [parts[i] for i in order], chained=True)
+
+    @_serialized
+    def render_segment(self, volume, placement, whole, camera: Camera | None = None,
+                       settings: RenderSettings | None = None, size=None, **options):
+        """Render one brick's ray segments: the segment API of sort-last rendering.
+
+        The rays are the whole volume's (same box, clipping, sample grid and jitter), and only
+        the samples inside the brick's interior are taken, from an empty ray, with no early ray
+        termination. Composite the segments of all bricks front to back with
+        :func:`vkvol.compositing.composite_segments`, in :func:`vkvol.bricked.visibility_order`.
+
+        Parameters
+        ----------
+        volume : Volume or array_like
+            The brick's array with its ghost voxels, indexed [z, y, x], of shape
+            ``placement.shape[::-1]``; or the Volume :func:`vkvol.bricked.brick_volume` made of it
+            (keep that to keep the brick resident between frames).
+        placement : vkvol.bricked.Placement
+            Where the array and its interior lie in the whole volume; ghosts of at least
+            :func:`vkvol.bricked.ghost_voxels` (settings) on every inner face.
+        whole : vkvol.bricked.WholeVolume
+            The whole volume's geometry, value range and dtype.
+        camera, settings, size, **options
+            As :meth:`render` (default camera: the whole volume's orbit camera). Shadows, ambient
+            occlusion, the path tracer and attenuated MIP are refused.
+
+        Returns
+        -------
+        vkvol.compositing.Segment
+            ``rgba`` premultiplied (h, w, 4); ``state`` (the projections' running value); the
+            AOVs of the brick's first surface when ``aov``.
+        """
+        from . import bricked
+        settings = self._settings(settings, size, options)
+        bricked.check_settings(settings)
+        if not isinstance(placement, bricked.Placement) or not isinstance(whole, bricked.WholeVolume):
+            raise VkvolError("render_segment needs a vkvol.bricked.Placement and a vkvol.bricked.WholeVolume")
+        if not isinstance(volume, Volume):
+            volume = bricked.brick_volume(volume, placement, whole)
+        elif tuple(volume.dims) != tuple(placement.shape):
+            raise VkvolError(f"brick volume has {volume.dims} voxels, its placement says {placement.shape}")
+        if np.dtype(volume.data.dtype) != np.dtype(whole.dtype):
+            raise VkvolError(f"brick data is {volume.data.dtype}, the whole volume {np.dtype(whole.dtype)}")
+        upload = Upload.choose(volume.data, self.precision, whole.value_range)
+        facts = bricked.whole_facts(whole, upload, settings)
+        camera = camera or bricked.whole_camera(whole)
+        frame = pack_frame(settings, facts, camera, workgroup=self.workgroup, cpu_device=self.ctx.device_type == "cpu")
+        return self._run_segments(frame, settings, whole, [(placement, volume)], chained=False)[0]
+
+    def _run_segments(self, frame, settings: RenderSettings, whole, parts, *, chained: bool):
+        """Dispatch raycast.comp with SEGMENT once per (placement, brick Volume) of ``parts``.
+        ``chained``: in visibility order, each continuing the prefix the ones before left (read
+        back and uploaded as SEGMENT_PREFIX); returns the frame's RenderResult. Else each from an
+        empty ray; returns a compositing.Segment per part."""
+        from .bricked import segment_params
+        from .compositing import Segment
+        gpu = self._gpu
+        *prepare, raycast = frame.passes
+        w, h = settings.size
+        lo, hi = frame.window
+        a = 1.0 / (hi - lo)
+        constants = dict(frame.constants)
+        constants[layout.spec_id("SEGMENT")] = 1
+        pipeline = self.program.pipeline(constants)
+        skip = constants.get(layout.spec_id("SKIP"), 0) != 0
+        whole_rect = raycast.args["rect"] == (0, 0, w, h)
+        projection = settings.mode not in ("dvr", "iso")
+        table = settings.classification.tf_table(layout.TF_WIDTH) if projection else None
+        gpu_ms, counts, outs = 0.0, None, []
+        rgba = st = nz = pos = None
+        for n, (placement, bvol) in enumerate(parts):
+            gv = self.upload(bvol)
+            record = np.array([frame.params])  # a copy of the frame's parameters for this brick
+            params = record[0]
+            fill_volume(params["volume"], gv.facts, lo, a)
+            if skip:
+                params["march"]["bricks"] = gv.facts.brick_grid
+            if not chained:
+                params["march"]["ert"] = 2.0  # no early ray termination inside an independent segment
+            segment_params(params["segment"], placement, whole, use_prefix=chained and n > 0,
+                           finish=chained and n == len(parts) - 1, rows=h)
+            written = {}
+            for p in prepare:
+                written.update(self._executors[p.name](p, gv))
+            resources, images = self._raycast_bindings(written, gv, settings)
+            state = self._output("segment_state", (w, h))
+            resources["SEGMENT_STATE"] = (state[0],)
+            if chained and n > 0:
+                resources["SEGMENT_PREFIX"] = (self._segment_prefix, self.sampler)
+            if settings.count:
+                self.counters.fill_zero()
+            self.dset.update(resources)
+            gpu.run_to_host(self.submitter, pipeline, self.dset, raycast.args["groups"], images=images + [state],
+                            buffers=[self.counters] if settings.count else [], timestamps=self.timestamps,
+                            clear=None if whole_rect else (0.0, 0.0, 0.0, 0.0),
+                            updates=[(self.params, params.tobytes())])
+            t = self.timestamps.read_ns()
+            gpu_ms += (t[1] - t[0]) / 1e6
+            rgba = images[0][1].read(np.float32, w * h * 4).reshape(h, w, 4)
+            st = state[1].read(np.float32, w * h * 4).reshape(h, w, 4)
+            if settings.aov:
+                nz_n = images[1][1].read(np.float32, w * h * 4).reshape(h, w, 4)
+                pos_n = images[2][1].read(np.float32, w * h * 4).reshape(h, w, 4)
+                if nz is None or projection or not chained:
+                    nz, pos = nz_n, pos_n  # a projection's last segment holds the whole ray's
+                else:  # DVR / iso: the first surface in visibility order
+                    take = (pos[..., 3] != 1.0) & (pos_n[..., 3] == 1.0)
+                    nz[take], pos[take] = nz_n[take], pos_n[take]
+            if settings.count:
+                c = self.counters.read(np.uint32, layout.N_COUNTERS).astype(np.int64)
+                counts = c if counts is None else counts + c
+            if not chained:
+                aov = {}
+                if settings.aov:
+                    aov = {"N": nz[..., :3].copy(), "P": pos[..., :3].copy(), "Z": nz[..., 3].copy()}
+                outs.append(Segment(settings.mode, rgba, st, table, placement, aov, (t[1] - t[0]) / 1e6))
+            elif n < len(parts) - 1:
+                if self._segment_prefix is None or tuple(self._segment_prefix.extent[:2]) != (w, 2 * h):
+                    if self._segment_prefix is not None:
+                        old, self._segment_prefix = self._segment_prefix, None
+                        old.destroy()
+                    self._segment_prefix = gpu.Image(self.ctx, (w, 2 * h, 1), "rgba32f", gpu.SAMPLED)
+                self._segment_prefix.upload(self.submitter, [np.concatenate([rgba, st], axis=0)])
+        if not chained:
+            return outs
+        result = RenderResult(rgba=rgba, gpu_ms=gpu_ms, background=settings.background,
+                              metadata={**frame.metadata, "vkvol:device": self.ctx.device_name,
+                                        "vkvol:bricks": str(len(parts))})
+        if settings.aov:
+            result.aov = {"N": nz[..., :3].copy(), "P": pos[..., :3].copy(), "Z": nz[..., 3].copy(),
+                          "A": rgba[..., 3].copy()}
+        if settings.count:
+            result.counters = {k.name.lower(): int(counts[k]) for k in layout.Counter}
         return result
 
     def _trace(self, frame, gv: _GpuVolume, settings: RenderSettings, *, every: int, output, written=None):

@@ -21,7 +21,7 @@ from typing import Any
 
 from .modes import GRADIENT_OF, GRADIENTS, RENDER_MODES, SHADOW_RESOLUTIONS, SHADOWS, SPECULAR_MODELS
 from .layout import MAX_CLIP_PLANES
-from .settings import MAX_AO_SAMPLES, MAX_BOUNCES, MAX_IMAGE_SIDE, MAX_SPP, STEP_RANGE, Environment  # the library's limits, written once
+from .settings import MAX_BRICK_SIZE, MIN_BRICK_SIZE, MAX_AO_SAMPLES, MAX_BOUNCES, MAX_IMAGE_SIDE, MAX_SPP, STEP_RANGE, Environment  # the library's limits, written once
 
 #: A field's kinds: a switch, one number or string, a fixed-length tuple of numbers
 #: (``count`` of ``element``, written with ``sep``), or a repeatable list of strings.
@@ -420,6 +420,9 @@ RENDER_FIELDS: tuple[Field, ...] = (
     Field("validate", "bool", "run with the Vulkan validation layer", scene=False, group="device"),
     Field("device", "str", "Vulkan device: its index in `vkvol info`, or a name substring (default "
           "VKVOL_DEVICE, else the best GPU)", scene=False, metavar="N", group="device"),
+    Field("brick_size", "int", f"render the volume as bricks of N voxels per axis, each its own 3D image with "
+          f"ghost voxels ({MIN_BRICK_SIZE} to {MAX_BRICK_SIZE}; volumes beyond one image are bricked anyway; "
+          "docs/scaling.md)", metavar="N", range=Range(MIN_BRICK_SIZE, MAX_BRICK_SIZE), group="device"),
     Field("precision", "str", "half: float volumes as R16F (faster on a CPU, less precise)", default="auto",
           choices=("auto", "half"), group="device"),
 )

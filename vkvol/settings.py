@@ -25,6 +25,8 @@ MAX_AO_SAMPLES = 32
 MAX_SPP = 1 << 20
 MAX_BOUNCES = 1024
 STEP_RANGE = (0.01, 64.0)  # voxels
+# Brick interiors (RenderSettings.brick_size), voxels per axis.
+MIN_BRICK_SIZE, MAX_BRICK_SIZE = 8, 4096
 
 
 def parse_size(size) -> tuple[int, int]:
@@ -165,6 +167,10 @@ class RenderSettings:
         The box is in world coordinates; keep everything but the box.
     attenuation : float, optional
         ``mode="mip"``: napari's attenuated MIP with attenuation K >= 0 (docs/clipping.md).
+    brick_size : int, optional
+        Render the volume as bricks of at most this many voxels per axis (their interiors), each
+        its own 3D image with ghost voxels (docs/scaling.md); volumes beyond one image's limits
+        are bricked whatever this says. 8 to MAX_BRICK_SIZE.
     """
 
     size: tuple = (256, 256)
@@ -202,6 +208,7 @@ class RenderSettings:
     crop_world: bool = False
     crop_invert: bool = False
     attenuation: float | None = None
+    brick_size: int | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__.__get__(self)  # frozen: normalize through the base setter
@@ -261,6 +268,7 @@ class RenderSettings:
                              f"got {self.ao_samples!r}")
         set_("ao_samples", int(self.ao_samples))
         self._check_path(set_)
+        self._check_bricks(set_)
 
     def _check_clip(self, set_) -> None:
         clip = tuple(self.clip) if not isinstance(self.clip, Plane) else (self.clip,)
@@ -294,6 +302,19 @@ class RenderSettings:
             set_("attenuation", k)
         if (clip or self.crop is not None) and self.mode == "pathtrace":
             raise VkvolError("the path tracer does not clip or crop yet; drop the clipping planes and the crop box")
+
+    def _check_bricks(self, set_) -> None:
+        b = self.brick_size
+        if b is None:
+            return
+        if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or not MIN_BRICK_SIZE <= b <= MAX_BRICK_SIZE:
+            raise VkvolError(f"brick size must be an integer from {MIN_BRICK_SIZE} to {MAX_BRICK_SIZE} voxels, got {b!r}")
+        set_("brick_size", int(b))
+        if self.mode == "pathtrace" or self.shadows != "none" or self.ao:
+            raise VkvolError("bricked volumes render DVR, MIP, MinIP, average and iso without shadows or "
+                             "ambient occlusion; drop the brick size, shadows, ao or the path tracer")
+        if self.attenuation is not None:
+            raise VkvolError("attenuated MIP does not render bricked yet; drop the brick size or the attenuation")
 
     def _check_path(self, set_) -> None:
         for name, hi in (("spp", MAX_SPP), ("bounces", MAX_BOUNCES)):

@@ -34,6 +34,8 @@
 #define BINDING_LIGHT_VOLUME1 13
 #define BINDING_LIGHT_VOLUME2 14
 #define BINDING_LIGHT_VOLUME3 15
+#define BINDING_SEGMENT_PREFIX 24
+#define BINDING_SEGMENT_STATE 25
 
 // bindings of precompute
 #define BINDING_GP_PARAMS 0
@@ -90,6 +92,7 @@
 #define SPEC_CLIP_COUNT 23
 #define SPEC_CROP 24
 #define SPEC_ATTENUATED_MIP 25
+#define SPEC_SEGMENT 46
 
 #define RENDER_DVR 0
 #define RENDER_MIP 1
@@ -255,6 +258,18 @@ struct ClipParams {
     vec3 crop_hi;  // offset 112  // its high corner
 };
 
+// Bricked volumes (segment.glsl): one brick's ray segments of the whole volume's rays.
+struct SegmentParams {
+    vec3 origin;  // offset 0  // SEGMENT: world position of the WHOLE volume's voxel (0, 0, 0); rays, clipping and the t grid are set up in the whole volume's index space
+    int use_prefix;  // offset 12  // 1: start from the composited prefix in SEGMENT_PREFIX (chained bricks); 0: from an empty ray (an independent segment)
+    vec3 dims;  // offset 16  // the whole volume's voxel counts x, y, z
+    int finish;  // offset 28  // 1: the last segment of the frame (the environment background is added)
+    vec3 lo;  // offset 32  // the brick's interior, whole index space: samples at t in [t_in, t_out) of the half-open box [lo, hi) are this segment's (+-3e38: unbounded)
+    int rows;  // offset 44  // image height: SEGMENT_PREFIX row y + rows holds the prefix's state
+    vec3 hi;  // offset 48
+    vec3 offset;  // offset 64  // whole index of the brick image's voxel (0, 0, 0), integers: samples at whole index p are fetched at p - offset, exactly
+};
+
 // Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
 struct RenderParams {
     CameraParams camera;  // offset 0
@@ -269,6 +284,7 @@ struct RenderParams {
     ScatterParams scatter;  // offset 1024
     PathParams path;  // offset 1040
     ClipParams clip;  // offset 1072
+    SegmentParams segment;  // offset 1200
 };
 
 // gradient_probe.comp: the gradient estimators at given points.
