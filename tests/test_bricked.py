@@ -247,6 +247,16 @@ def test_volume_longer_than_one_image_is_bricked(renderer):
     noise = float(np.abs(renderer.render(moved, cam, s).rgba - b.rgba)[:, keep].max())
     assert 1e-6 < noise < 1e-2
     np.testing.assert_allclose(a.rgba[:, keep], b.rgba[:, keep], atol=max(noise, 1e-5), rtol=0)
+    # upload() and memory_bytes() see the bricks: the value texels (R32F) with the ghosts, and
+    # the allocations' padding
+    bricks = bricked.plan(big.dims, bricked.auto_brick_size(big.dims, limit, bricked.ghost_voxels(s)),
+                          bricked.ghost_voxels(s))
+    texels = sum(4 * int(np.prod(p.shape)) for p in bricks)
+    assert texels > 4 * 4200 * 30
+    assert texels <= renderer.memory_bytes(big)["value"] < 2 * texels
+    live = renderer.live_counts()
+    renderer.release(big)
+    assert renderer.live_counts() != live
 
 
 @pytest.mark.slow

@@ -109,8 +109,9 @@ BAD_CASES = {
                       ("dtype",)),
     "NaN values": (lambda t: ["render", _npy(t, np.full((4, 4, 4), np.nan, np.float32)), "-o", t / "o.png"],
                    ("NaN",)),
-    "too large for the device": (lambda t: ["render", _npy(t, np.arange(20000, dtype=np.float32).reshape(2, 2, 5000)), "-o",
-                                            t / "o.png"], ("maximum 3D image size",)),
+    # beyond the device's largest 3D image a volume is bricked; a brick that is itself too large is refused
+    "too large for the device": (lambda t: ["render", _npy(t, np.arange(20000, dtype=np.float32).reshape(2, 2, 5000)),
+                                            "--brick-size", "4096", "-o", t / "o.png"], ("3D image limit",)),
     "zero size": (lambda t: ["render", "phantom:sphere:8", "--size", "0x10", "-o", t / "o.png"], ("size",)),
     "negative step": (lambda t: ["render", "phantom:sphere:8", "--step", "-1", "-o", t / "o.png"], ("step",)),
     "broken TF file": (lambda t: ["render", "phantom:sphere:8", "--tf", _write(t / "tf.json", "{not json"),

@@ -5,7 +5,7 @@ fresh subprocess so that one volume's pages never count towards the next.
 
 Volumes are written once as .npy files (memory-mappable) in --dir: 768^3 uint16,
 1024x1024x512 uint8, 1024x1024x880 uint8 (a smooth blob field with a gradient, so skipping has
-work to do). Each child loads one (``mmap``: ``vkvol.load`` maps the .npy; ``ram``: read whole
+work to do), and 6000x512x512 uint8 (beyond lavapipe's 4096 3D image: rendered as bricks). Each child loads one (``mmap``: ``vkvol.load`` maps the .npy; ``ram``: read whole
 into memory first, ``zarr``: a zarr copy in --dir), opens a Renderer, uploads and renders one
 256x256 frame, then renders a second. Reported per volume: source MiB, device MiB (the
 renderer's images: on lavapipe device memory is host memory, so it is in RSS too), peak RSS,
@@ -28,7 +28,9 @@ import numpy as np
 
 VOLUMES = {"768^3_u16": ((768, 768, 768), np.uint16),
            "1024x1024x512_u8": ((512, 1024, 1024), np.uint8),
-           "1024x1024x880_u8": ((880, 1024, 1024), np.uint8)}
+           "1024x1024x880_u8": ((880, 1024, 1024), np.uint8),
+           # beyond a 4096 3D image: rendered as bricks (docs/scaling.md, "Bricked volumes")
+           "6000x512x512_u8": ((512, 512, 6000), np.uint8)}
 
 
 def make(path: Path, shape, dtype) -> None:

@@ -76,6 +76,28 @@ class _GpuVolume:
         self.image.destroy()
 
 
+class _BrickSet:
+    """The resident bricks of a bricked volume, as :meth:`Renderer.upload` returns them."""
+
+    def __init__(self, bricks: list):
+        self.bricks = bricks
+
+    def memory_bytes(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for gv in self.bricks:
+            for k, v in gv.memory_bytes().items():
+                out[k] = out.get(k, 0) + v
+        return out
+
+    @property
+    def precompute_ms(self) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for gv in self.bricks:
+            for k, v in gv.precompute_ms.items():
+                out[k] = out.get(k, 0.0) + v
+        return out
+
+
 @dataclass
 class RenderResult:
     """A rendered frame.
@@ -303,7 +325,21 @@ class Renderer:
         if not isinstance(volume, Volume):
             raise VkvolError("render() needs a vkvol.Volume")
         gv = self._volumes.get(volume)
+        if gv is None and max(volume.dims) > self.ctx.max_image_dimension_3d:
+            # beyond one 3D image: its bricks (those of the last bricked render, else the default settings')
+            if volume in self._bricked:
+                return _BrickSet([self.upload(bv) for _, bv in self._bricked[volume][1]])
+            from . import bricked
+            settings = RenderSettings()
+            whole = bricked.WholeVolume(volume.dims, volume.spacing, volume.origin, volume.value_range,
+                                        volume.data.dtype)
+            ghost = bricked.ghost_voxels(settings)
+            size = bricked.auto_brick_size(volume.dims, self.ctx.max_image_dimension_3d, ghost)
+            return _BrickSet([self.upload(bv) for _, bv in self._bricks_of(volume, whole, size, ghost)])
         if gv is None:
+            held = self._bricked.pop(volume, None)  # rendered as one image now: its forced bricks go
+            for _, bv in held[1] if held is not None else ():
+                self.release(bv)
             gv = _GpuVolume(self, volume, self.precision)
             self._volumes[volume] = gv
             weakref.finalize(volume, _free_volume, self._lock, self._pending, gv)
@@ -311,10 +347,15 @@ class Renderer:
 
     @_serialized(needs_open=False)
     def release(self, volume: Volume) -> None:
-        """Free a volume's GPU images now rather than when the Volume is garbage-collected."""
+        """Free a volume's GPU images (its bricks' too) now rather than when the Volume is garbage-collected."""
         gv = self._volumes.pop(volume, None)
         if gv is not None:
             gv.destroy()
+        held = self._bricked.pop(volume, None) if hasattr(self, "_bricked") else None
+        for _, bv in held[1] if held is not None else ():
+            gv = self._volumes.pop(bv, None)
+            if gv is not None:
+                gv.destroy()
 
     def _output(self, name: str, size: tuple[int, int]):
         cur = self._outputs.get(name)
@@ -586,6 +627,20 @@ class Renderer:
         bricked.check_settings(settings)
         return bricked.auto_brick_size(volume.dims, self.ctx.max_image_dimension_3d, bricked.ghost_voxels(settings))
 
+    def _bricks_budget(self) -> float:
+        """Device memory a bricked volume may take: VOLUME_BUDGET of the device-local heap; on a
+        CPU device (lavapipe), whose device memory is host memory and whose heap size is nominal
+        (2 GiB on Mesa 22.3, whatever the RAM), three quarters of physical memory when that is larger.
+        Each brick is one image, and one allocation, of at most a few hundred MiB."""
+        budget = self.ctx.device_local_heap_bytes() * VOLUME_BUDGET
+        if self.ctx.device_type == "cpu":
+            try:
+                ram = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+            except (ValueError, OSError, AttributeError):
+                ram = 0
+            budget = max(budget, 0.75 * ram)
+        return budget
+
     def _bricks_of(self, volume: Volume, whole, size: int, ghost: int) -> list:
         """The (placement, brick Volume) pairs of ``volume`` (made once per size and ghost; each
         brick's array is a view of the volume's, uploaded slab by slab on first use)."""
@@ -607,7 +662,7 @@ class Renderer:
             parts.append((pl, bricked.brick_volume(volume.data[pl.slices], pl, whole, name=f"{volume.name} brick {i}")))
         upload = Upload.choose(volume.data, self.precision, volume.value_range)
         need = sum(int(np.prod(pl.shape, dtype=np.int64)) for pl, _ in parts) * upload.texel_dtype.itemsize
-        budget = self.ctx.device_local_heap_bytes() * VOLUME_BUDGET
+        budget = self._bricks_budget()
         if need > budget:
             raise VkvolError(f"the bricks need {need / 2**20:.0f} MiB of device memory, over the "
                              f"{budget / 2**20:.0f} MiB one volume may use; downsample the volume")
