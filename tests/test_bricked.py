@@ -254,6 +254,11 @@ def test_volume_longer_than_one_image_is_bricked(renderer):
     texels = sum(4 * int(np.prod(p.shape)) for p in bricks)
     assert texels > 4 * 4200 * 30
     assert texels <= renderer.memory_bytes(big)["value"] < 2 * texels
+    for call in (lambda: renderer.render(big, cam, size=(8, 8), mode="pathtrace"),
+                 lambda: list(renderer.render_progressive(big, cam, size=(8, 8), spp=1, every=1)),
+                 lambda: renderer.render(big, cam, size=(8, 8), shadows="rays")):
+        with pytest.raises(VkvolError, match="bricked volumes render"):
+            call()
     live = renderer.live_counts()
     renderer.release(big)
     assert renderer.live_counts() != live

@@ -2,6 +2,7 @@
 fresh subprocess so that one volume's pages never count towards the next.
 
     python tools/scale_bench.py --dir /tmp/vkvol-scale [--source mmap|ram|zarr] [--json out.json]
+    python tools/scale_bench.py --brick-ratio [--json out.json]   # bricked / one-image frames
 
 Volumes are written once as .npy files (memory-mappable) in --dir: 768^3 uint16,
 1024x1024x512 uint8, 1024x1024x880 uint8 (a smooth blob field with a gradient, so skipping has
@@ -119,6 +120,36 @@ def warm_upload(path: str, reps: int = 6) -> dict:
     return {f"{mib}MiB_slabs_gb_s": round(m.nbytes / 1e9 / s, 2) for mib, s in best.items()}
 
 
+def brick_ratio(size: int = 192, pairs: int = 5, bricks=(96, 64), image: int = 256) -> dict:
+    """Bricked / one-image frame wall time (docs/scaling.md, "Bricked volumes"): Marschner-Lobb
+    ``size``^3, DVR, MIP and iso, each brick size against the one image, frames interleaved in one
+    process (the ratio survives a loaded machine); medians, and the largest |difference|."""
+    import vkvol
+    from vkvol import Iso
+    from vkvol.renderer import default_camera
+    vol = vkvol.phantom("marschner-lobb", size)
+    cam = default_camera(vol)
+    cases = {"dvr": {}, "mip": {"mode": "mip"}, "iso": {"mode": "iso", "iso": (Iso(0.5, opacity=0.6),)}}
+    out = {}
+    with vkvol.Renderer() as r:
+        for name, kw in cases.items():
+            ref = r.render(vol, cam, size=(image, image), **kw)
+            for b in bricks:
+                got = r.render(vol, cam, size=(image, image), brick_size=b, **kw)  # compiles, uploads
+                times = {"one": [], "bricked": []}
+                for _ in range(pairs):
+                    for key, extra in (("one", {}), ("bricked", {"brick_size": b})):
+                        t = time.perf_counter()
+                        r.render(vol, cam, size=(image, image), **kw, **extra)
+                        times[key].append(time.perf_counter() - t)
+                one, brk = float(np.median(times["one"])), float(np.median(times["bricked"]))
+                out[f"{name}_b{b}"] = {"bricks": int(got.metadata["vkvol:bricks"]), "one_s": round(one, 3),
+                                       "bricked_s": round(brk, 3), "ratio": round(brk / one, 2),
+                                       "max_abs_diff": float(np.abs(got.rgba - ref.rgba).max())}
+                print(name, b, json.dumps(out[f"{name}_b{b}"]), flush=True)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dir", default="/tmp/vkvol-scale")
@@ -128,8 +159,15 @@ def main(argv=None) -> int:
     ap.add_argument("--json")
     ap.add_argument("--warm-upload", action="store_true",
                     help="instead: upload throughput into an already-touched image, per slab size")
+    ap.add_argument("--brick-ratio", action="store_true",
+                    help="instead: bricked / one-image frame time of Marschner-Lobb 192^3, interleaved")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.brick_ratio:
+        out = brick_ratio()
+        if args.json:
+            Path(args.json).write_text(json.dumps({"brick_ratio": out}, indent=1) + "\n")
+        return 0
     if args.child:
         out = warm_upload(args.child) if args.warm_upload else child(args.child, args.source, args.size)
         print(json.dumps(out))

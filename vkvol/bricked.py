@@ -212,6 +212,15 @@ def visibility_order(placements, camera, whole: WholeVolume, aspect: float = 1.0
     return [int(i) for i in np.argsort(key, kind="stable")]
 
 
+def brick_box(placement: Placement, whole: WholeVolume) -> tuple[np.ndarray, np.ndarray]:
+    """The world box of the samples a brick owns: its interior cells within the whole volume's box
+    of voxel centres (for the pixels whose rays may meet it)."""
+    lo = np.maximum(np.asarray(placement.lo, np.float64) - 0.5, 0.0)
+    hi = np.minimum(np.asarray(placement.hi, np.float64) - 0.5, np.asarray(whole.dims, np.float64) - 1)
+    origin, spacing = np.asarray(whole.origin, np.float64), np.asarray(whole.spacing, np.float64)
+    return origin + spacing * lo, origin + spacing * hi
+
+
 def auto_brick_size(dims, limit: int, ghost: int) -> int:
     """The interior size of a volume that does not fit one image: AUTO_BRICK_SIZE, less where the
     device's 3D image limit could not hold a brick and its ghosts."""

@@ -685,7 +685,7 @@ class Renderer:
         parts = self._bricks_of(volume, whole, size, ghost)
         w, h = settings.size
         order = bricked.visibility_order([pl for pl, _ in parts], camera, whole, w / h)
-        return self._run_segments(frame, settings, whole, [parts[i] for i in order], chained=True)
+        return self._run_segments(frame, settings, whole, [parts[i] for i in order], camera, chained=True)
 
     @_serialized
     def render_segment(self, volume, placement, whole, camera: Camera | None = None,
@@ -733,15 +733,18 @@ class Renderer:
         facts = bricked.whole_facts(whole, upload, settings)
         camera = camera or bricked.whole_camera(whole)
         frame = pack_frame(settings, facts, camera, workgroup=self.workgroup, cpu_device=self.ctx.device_type == "cpu")
-        return self._run_segments(frame, settings, whole, [(placement, volume)], chained=False)[0]
+        return self._run_segments(frame, settings, whole, [(placement, volume)], camera, chained=False)[0]
 
-    def _run_segments(self, frame, settings: RenderSettings, whole, parts, *, chained: bool):
-        """Dispatch raycast.comp with SEGMENT once per (placement, brick Volume) of ``parts``.
-        ``chained``: in visibility order, each continuing the prefix the ones before left (read
-        back and uploaded as SEGMENT_PREFIX); returns the frame's RenderResult. Else each from an
-        empty ray; returns a compositing.Segment per part."""
-        from .bricked import segment_params
+    def _run_segments(self, frame, settings: RenderSettings, whole, parts, camera: Camera, *, chained: bool):
+        """Dispatch raycast.comp with SEGMENT once per (placement, brick Volume) of ``parts``, over
+        the pixels whose rays may meet the brick. ``chained``: in visibility order, each
+        continuing the prefix (RGBA and state) the ones before left, kept on the host and uploaded
+        as SEGMENT_PREFIX; returns the frame's RenderResult. Else each from an empty ray; returns
+        a compositing.Segment per part."""
+        from .bricked import brick_box, segment_params
         from .compositing import Segment
+        from .passes import row_stride
+        from .skipping import screen_rect
         gpu = self._gpu
         *prepare, raycast = frame.passes
         w, h = settings.size
@@ -751,12 +754,22 @@ class Renderer:
         constants[layout.spec_id("SEGMENT")] = 1
         pipeline = self.program.pipeline(constants)
         skip = constants.get(layout.spec_id("SKIP"), 0) != 0
-        whole_rect = raycast.args["rect"] == (0, 0, w, h)
         projection = settings.mode not in ("dvr", "iso")
         table = settings.classification.tf_table(layout.TF_WIDTH) if projection else None
+        wg = self.workgroup
+        cpu = self.ctx.device_type == "cpu"
+        x0, y0, x1, y1 = raycast.args["rect"]
+        # the prefix so far: RGBA rows over state rows (a projection's start: +-3e38 or 0, no samples)
+        prefix = np.zeros((2 * h, w, 4), np.float32)
+        if projection:
+            prefix[h:, :, 0] = {"mip": -3.0e38, "minip": 3.0e38}.get(settings.mode, 0.0)
+        nz = np.full((h, w, 4), np.nan, np.float32)
+        nz[..., 3] = np.inf
+        pos = np.full((h, w, 4), np.nan, np.float32)
+        pos[..., 3] = 0.0
         gpu_ms, counts, outs = 0.0, None, []
-        rgba = st = nz = pos = None
         for n, (placement, bvol) in enumerate(parts):
+            last = chained and n == len(parts) - 1
             gv = self.upload(bvol)
             record = np.array([frame.params])  # a copy of the frame's parameters for this brick
             params = record[0]
@@ -765,35 +778,54 @@ class Renderer:
                 params["march"]["bricks"] = gv.facts.brick_grid
             if not chained:
                 params["march"]["ert"] = 2.0  # no early ray termination inside an independent segment
-            segment_params(params["segment"], placement, whole, use_prefix=chained and n > 0,
-                           finish=chained and n == len(parts) - 1, rows=h)
+            segment_params(params["segment"], placement, whole, use_prefix=chained, finish=last, rows=h)
+            # only the rays that may meet the brick (the last one adds the background everywhere)
+            if last and settings.env is not None and settings.env.background:
+                rect = (0, 0, w, h)
+            else:
+                bx0, by0, bx1, by1 = screen_rect(camera, *brick_box(placement, whole), (w, h))
+                rect = (max(bx0, x0), max(by0, y0), min(bx1, x1), min(by1, y1))
+                rect = (rect[0], rect[1], max(rect[2], rect[0]), max(rect[3], rect[1]))
+            groups = (max(-(-(rect[2] - rect[0]) // wg[0]), 1), max(-(-(rect[3] - rect[1]) // wg[1]), 1), 1)
+            params["image"]["rect"] = rect
+            params["image"]["tile_rows"], params["image"]["tile_stride"] = groups[1], row_stride(groups[1], cpu)
             written = {}
             for p in prepare:
                 written.update(self._executors[p.name](p, gv))
             resources, images = self._raycast_bindings(written, gv, settings)
             state = self._output("segment_state", (w, h))
             resources["SEGMENT_STATE"] = (state[0],)
-            if chained and n > 0:
+            if chained:
+                if self._segment_prefix is None or tuple(self._segment_prefix.extent[:2]) != (w, 2 * h):
+                    if self._segment_prefix is not None:
+                        old, self._segment_prefix = self._segment_prefix, None
+                        old.destroy()
+                    self._segment_prefix = gpu.Image(self.ctx, (w, 2 * h, 1), "rgba32f", gpu.SAMPLED)
+                self._segment_prefix.upload(self.submitter, [prefix])
                 resources["SEGMENT_PREFIX"] = (self._segment_prefix, self.sampler)
             if settings.count:
                 self.counters.fill_zero()
             self.dset.update(resources)
-            gpu.run_to_host(self.submitter, pipeline, self.dset, raycast.args["groups"], images=images + [state],
+            gpu.run_to_host(self.submitter, pipeline, self.dset, groups, images=images + [state],
                             buffers=[self.counters] if settings.count else [], timestamps=self.timestamps,
-                            clear=None if whole_rect else (0.0, 0.0, 0.0, 0.0),
+                            clear=None if rect == (0, 0, w, h) else (0.0, 0.0, 0.0, 0.0),
                             updates=[(self.params, params.tobytes())])
             t = self.timestamps.read_ns()
             gpu_ms += (t[1] - t[0]) / 1e6
             rgba = images[0][1].read(np.float32, w * h * 4).reshape(h, w, 4)
             st = state[1].read(np.float32, w * h * 4).reshape(h, w, 4)
+            ys, xs = slice(rect[1], rect[3]), slice(rect[0], rect[2])
             if settings.aov:
                 nz_n = images[1][1].read(np.float32, w * h * 4).reshape(h, w, 4)
                 pos_n = images[2][1].read(np.float32, w * h * 4).reshape(h, w, 4)
-                if nz is None or projection or not chained:
-                    nz, pos = nz_n, pos_n  # a projection's last segment holds the whole ray's
+                if projection or not chained:  # a projection's AOVs are the running state's
+                    take = np.zeros((h, w), bool)
+                    take[ys, xs] = True
                 else:  # DVR / iso: the first surface in visibility order
                     take = (pos[..., 3] != 1.0) & (pos_n[..., 3] == 1.0)
-                    nz[take], pos[take] = nz_n[take], pos_n[take]
+                if not chained:  # this segment's own, NaN where its rays cannot meet the brick
+                    nz, pos = nz.copy(), pos.copy()
+                nz[take], pos[take] = nz_n[take], pos_n[take]
             if settings.count:
                 c = self.counters.read(np.uint32, layout.N_COUNTERS).astype(np.int64)
                 counts = c if counts is None else counts + c
@@ -801,16 +833,17 @@ class Renderer:
                 aov = {}
                 if settings.aov:
                     aov = {"N": nz[..., :3].copy(), "P": pos[..., :3].copy(), "Z": nz[..., 3].copy()}
+                if projection:  # rays that cannot meet the brick: no samples
+                    outside = np.ones((h, w), bool)
+                    outside[ys, xs] = False
+                    st[outside] = prefix[h:][outside]
                 outs.append(Segment(settings.mode, rgba, st, table, placement, aov, (t[1] - t[0]) / 1e6))
-            elif n < len(parts) - 1:
-                if self._segment_prefix is None or tuple(self._segment_prefix.extent[:2]) != (w, 2 * h):
-                    if self._segment_prefix is not None:
-                        old, self._segment_prefix = self._segment_prefix, None
-                        old.destroy()
-                    self._segment_prefix = gpu.Image(self.ctx, (w, 2 * h, 1), "rgba32f", gpu.SAMPLED)
-                self._segment_prefix.upload(self.submitter, [np.concatenate([rgba, st], axis=0)])
+            else:  # outside the rectangle the prefix stands
+                prefix[:h][ys, xs] = rgba[ys, xs]
+                prefix[h:][ys, xs] = st[ys, xs]
         if not chained:
             return outs
+        rgba = prefix[:h]
         result = RenderResult(rgba=rgba, gpu_ms=gpu_ms, background=settings.background,
                               metadata={**frame.metadata, "vkvol:device": self.ctx.device_name,
                                         "vkvol:bricks": str(len(parts))})
@@ -896,6 +929,9 @@ class Renderer:
 
     def _trace_start(self, volume, camera, settings, every):
         gv = self.upload(volume)
+        if isinstance(gv, _BrickSet):
+            from .bricked import check_settings
+            check_settings(settings)  # refuses the path tracer in words
         camera = camera or default_camera(volume)
         frame = pack_frame(settings, gv.facts, camera, workgroup=self.workgroup,
                            cpu_device=self.ctx.device_type == "cpu")
@@ -933,6 +969,8 @@ class Renderer:
         cls = Classification(tf=tf, value_range=value_range)
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         gv = self.upload(volume)
+        if isinstance(gv, _BrickSet):
+            raise VkvolError("the gradient oracle samples volumes of one 3D image; this one is bricked")
         lo, hi = cls.window(gv.facts.value_range)
         a = 1.0 / (hi - lo)
         rows = np.zeros((layout.TF_ROWS, layout.TF_WIDTH, 4), np.float32)
