@@ -292,3 +292,29 @@ def test_6000x512x512_uint8_renders(renderer):
         near |= (np.abs(ys[:, None] - (y0 + y1 - 1) / 2) < (y1 - y0) / 2 + 12) & (np.abs(xs[None, :] - x + 0.5) < 20)
     assert expect.any() and np.all(a[expect] > 0.99)
     assert np.all(a[~near] < 1e-6)
+
+
+def test_every_sample_belongs_to_exactly_one_brick(renderer, volume):
+    """The bricks' sample counts add up to the one image's, for DVR (skipping off, ert = 1: every
+    sample is fetched) and MIP, with and without jitter: no sample is lost or taken twice where a
+    ray crosses a shared brick face, edge or corner (an orthographic view along a face diagonal
+    puts many rays in brick planes)."""
+    c = volume.center
+    views = [default_camera(volume),
+             Camera(position=c + np.array([0.0, 0.0, 60.0]), target=c, up=(0, 1, 0), ortho_height=40.0),
+             Camera(position=c + np.array([40.0, 40.0, 0.0]), target=c, up=(0, 0, 1), ortho_height=45.0)]
+    for camera in views:
+        for kw in ({"skip_empty": False, "ert": 1.0, "tf": SOFT_TF}, {"mode": "mip", "jitter": False}):
+            a = renderer.render(volume, camera, size=SIZE, count=True, **kw)
+            b = renderer.render(volume, camera, size=SIZE, count=True, brick_size=11, **kw)
+            assert a.counters["samples"] > 10000
+            assert b.counters["samples"] == a.counters["samples"]
+    # Unit spacing, rays straight down z from an integer height, step 1, no jitter: samples sit
+    # at z = 31.5, 30.5, ... and the planes between bricks of 11 at z = 10.5 and 21.5, so some
+    # samples' t equal a brick's t_in bit for bit: each must go to exactly one brick.
+    unit = vkvol.Volume(volume.data)
+    down = Camera(position=(18.0, 14.0, 60.0), target=(18.0, 14.0, 0.0), up=(0, 1, 0), ortho_height=34.0)
+    a = renderer.render(unit, down, size=SIZE, count=True, mode="mip", jitter=False, step=1.0)
+    b = renderer.render(unit, down, size=SIZE, count=True, mode="mip", jitter=False, step=1.0, brick_size=11)
+    assert b.counters["samples"] == a.counters["samples"] > 10000
+    np.testing.assert_allclose(b.rgba, a.rgba, atol=1e-6, rtol=0)
