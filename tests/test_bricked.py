@@ -98,7 +98,11 @@ def test_forced_bricks_equal_one_image_iso(renderer, volume, gradient):
     one brick and the first of the next are found. Skipping off: with it, a skipped sample's
     stand-in value enters the crossing's refinement, and bricks skip in their own grids."""
     iso = (Iso(0.35, color=(1, 0.5, 0.2), opacity=0.5), Iso(0.6, color=(0.3, 0.6, 1), opacity=0.7))
+    renderer.render(volume, size=SIZE, brick_size=11, tf=SOFT_TF)
+    images = renderer.live_counts()["image"]
     a, b = _pair(renderer, volume, mode="iso", iso=iso, gradient=gradient, skip_empty=False)
+    if gradient == "central":  # the DVR render's bricks serve iso too (their ghosts are wide enough)
+        assert renderer.live_counts()["image"] == images
     assert a.rgba[..., 3].max() > 0.7
     np.testing.assert_allclose(b.rgba, a.rgba, atol=1e-5, rtol=0)
     a, b = _pair(renderer, volume, mode="iso", iso=iso, gradient=gradient, skip_empty=True)
@@ -249,8 +253,8 @@ def test_volume_longer_than_one_image_is_bricked(renderer):
     np.testing.assert_allclose(a.rgba[:, keep], b.rgba[:, keep], atol=max(noise, 1e-5), rtol=0)
     # upload() and memory_bytes() see the bricks: the value texels (R32F) with the ghosts, and
     # the allocations' padding
-    bricks = bricked.plan(big.dims, bricked.auto_brick_size(big.dims, limit, bricked.ghost_voxels(s)),
-                          bricked.ghost_voxels(s))
+    ghost = bricked.default_ghost()
+    bricks = bricked.plan(big.dims, bricked.auto_brick_size(big.dims, limit, ghost), ghost)
     texels = sum(4 * int(np.prod(p.shape)) for p in bricks)
     assert texels > 4 * 4200 * 30
     assert texels <= renderer.memory_bytes(big)["value"] < 2 * texels

@@ -63,6 +63,14 @@ def ghost_voxels(settings) -> int:
     return int(math.ceil(reach + 0.5)) + 1
 
 
+def default_ghost() -> int:
+    """The ghost voxels bricks are made with unless settings need more: enough for the default
+    settings with iso values too, so switching between DVR and iso keeps the bricks resident."""
+    from .scene import Iso
+    from .settings import RenderSettings
+    return ghost_voxels(RenderSettings(mode="iso", iso=(Iso(0.5),)))
+
+
 @dataclass(frozen=True)
 class Placement:
     """Where one brick (a sub-volume with its ghost voxels) sits in the whole volume.

@@ -330,10 +330,9 @@ class Renderer:
             if volume in self._bricked:
                 return _BrickSet([self.upload(bv) for _, bv in self._bricked[volume][1]])
             from . import bricked
-            settings = RenderSettings()
             whole = bricked.WholeVolume(volume.dims, volume.spacing, volume.origin, volume.value_range,
                                         volume.data.dtype)
-            ghost = bricked.ghost_voxels(settings)
+            ghost = bricked.default_ghost()
             size = bricked.auto_brick_size(volume.dims, self.ctx.max_image_dimension_3d, ghost)
             return _BrickSet([self.upload(bv) for _, bv in self._bricks_of(volume, whole, size, ghost)])
         if gv is None:
@@ -625,7 +624,8 @@ class Renderer:
         if max(volume.dims) <= self.ctx.max_image_dimension_3d:
             return None
         bricked.check_settings(settings)
-        return bricked.auto_brick_size(volume.dims, self.ctx.max_image_dimension_3d, bricked.ghost_voxels(settings))
+        ghost = max(bricked.ghost_voxels(settings), bricked.default_ghost())
+        return bricked.auto_brick_size(volume.dims, self.ctx.max_image_dimension_3d, ghost)
 
     def _bricks_budget(self) -> float:
         """Device memory a bricked volume may take: VOLUME_BUDGET of the device-local heap; on a
@@ -647,8 +647,8 @@ class Renderer:
         from . import bricked
         key = (size, ghost)
         held = self._bricked.get(volume)
-        if held is not None and held[0] == key:
-            return held[1]
+        if held is not None and held[0][0] == size and held[0][1] >= ghost:
+            return held[1]  # wider ghosts than needed render the same image
         if held is not None:
             del self._bricked[volume]
             for _, bv in held[1]:
@@ -677,7 +677,7 @@ class Renderer:
             raise VkvolError("render() needs a vkvol.Volume")
         bricked.check_settings(settings)
         check_extent(volume)
-        ghost = bricked.ghost_voxels(settings)
+        ghost = max(bricked.ghost_voxels(settings), bricked.default_ghost())
         whole = bricked.WholeVolume(volume.dims, volume.spacing, volume.origin, volume.value_range, volume.data.dtype)
         upload = Upload.choose(volume.data, self.precision, volume.value_range)
         facts = VolumeFacts.of(volume, upload)  # the whole volume's: its gradient scale on demand
