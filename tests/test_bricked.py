@@ -322,3 +322,38 @@ def test_every_sample_belongs_to_exactly_one_brick(renderer, volume):
     b = renderer.render(unit, down, size=SIZE, count=True, mode="mip", jitter=False, step=1.0, brick_size=11)
     assert b.counters["samples"] == a.counters["samples"] > 10000
     np.testing.assert_allclose(b.rgba, a.rgba, atol=1e-6, rtol=0)
+
+
+class _CountingSource:
+    """A lazy array (not numpy: read piecewise, as a zarr or dask array) that records the largest
+    single read."""
+
+    def __init__(self, data):
+        self._data, self.shape, self.dtype, self.ndim = data, data.shape, data.dtype, data.ndim
+        self.largest = 0
+
+    def __getitem__(self, key):
+        out = np.array(self._data[key])
+        self.largest = max(self.largest, out.size)
+        return out
+
+
+def test_lazy_sources_stay_lazy_when_bricked(renderer, volume, monkeypatch):
+    """A lazy source is bricked without reading a brick whole: with slabs of 4 z-slices of the
+    volume, every read is one slab (of the volume, or of a brick's upload) at most, and the
+    image is the in-memory bricked image bit for bit."""
+    from vkvol import slabs, upload
+    slab = 4 * 29 * 37 * 2
+    monkeypatch.setattr(slabs, "SLAB_BYTES", slab)
+    monkeypatch.setattr(upload, "UPLOAD_SLAB_BYTES", slab)
+    orig = slabs.slab_depth
+    monkeypatch.setattr(slabs, "slab_depth", lambda shape, itemsize, max_bytes=None:
+                        orig(shape, itemsize, max_bytes or slabs.SLAB_BYTES))
+    data = (np.asarray(volume.data) * 60000).astype(np.uint16)
+    source = _CountingSource(data)
+    want = renderer.render(vkvol.Volume(data), size=SIZE, brick_size=16, tf=SOFT_TF).rgba
+    got = renderer.render(vkvol.Volume(source), size=SIZE, brick_size=16, tf=SOFT_TF).rgba
+    np.testing.assert_array_equal(got, want)
+    brick = bricked.plan(volume.dims, 16, bricked.default_ghost())[0]
+    assert 0 < source.largest * 2 <= slab
+    assert source.largest < int(np.prod(brick.shape))

@@ -167,6 +167,29 @@ class WholeVolume:
                    scale_of(volume) if gradient_scale else None)
 
 
+class LazyBrick:
+    """One brick of a lazy array (zarr, dask) that stays lazy: ``brick[z0:z1]`` reads only those
+    slices of the brick from the source, so uploading a brick never loads more than a slab."""
+
+    def __init__(self, source, placement: "Placement"):
+        self.source = source
+        self.slices = placement.slices
+        self.shape = tuple(int(s.stop - s.start) for s in self.slices)
+        self.dtype = source.dtype
+        self.ndim = 3
+
+    def __getitem__(self, key):
+        if isinstance(key, tuple):
+            key, rest = key[0], key[1:]
+        else:
+            rest = ()
+        if not isinstance(key, slice) or key.step not in (None, 1) or rest:
+            raise TypeError("a LazyBrick is read in slabs of z-slices: brick[z0:z1]")
+        z0, z1, _ = key.indices(self.shape[0])
+        zs = self.slices[0]
+        return self.source[zs.start + z0:zs.start + max(z1, z0), self.slices[1], self.slices[2]]
+
+
 def brick_volume(data, placement: Placement, whole: WholeVolume, name: str = "brick") -> Volume:
     """A :class:`Volume` of one brick's array (ghosts included) placed in the world where it lies
     in the whole volume, with the whole volume's value range. Keep it to keep the brick resident

@@ -26,6 +26,7 @@ from .passes import Pass, VolumeFacts, fill_volume, pack_frame
 from .scene import Camera
 from .settings import Environment, RenderSettings
 from .skipping import brick_values, decode_ordered, ordered_init
+from .slabs import is_lazy
 from .upload import Upload
 from .volume import Volume
 
@@ -659,7 +660,9 @@ class Renderer:
             if max(pl.shape) > limit:
                 raise VkvolError(f"brick size {size} with {ghost} ghost voxels a side exceeds this device's "
                                  f"3D image limit of {limit}; use a brick size of at most {limit - 2 * ghost}")
-            parts.append((pl, bricked.brick_volume(volume.data[pl.slices], pl, whole, name=f"{volume.name} brick {i}")))
+            # a view of in-memory and mapped arrays; a lazy source (zarr, dask) stays lazy
+            data = bricked.LazyBrick(volume.data, pl) if is_lazy(volume.data) else volume.data[pl.slices]
+            parts.append((pl, bricked.brick_volume(data, pl, whole, name=f"{volume.name} brick {i}")))
         upload = Upload.choose(volume.data, self.precision, volume.value_range)
         need = sum(int(np.prod(pl.shape, dtype=np.int64)) for pl, _ in parts) * upload.texel_dtype.itemsize
         budget = self._bricks_budget()
