@@ -223,6 +223,9 @@ def test_segment_api_refuses_mismatched_input(renderer, volume):
         bricked.Placement((10, 10, 10), (0, 0, 0), (11, 5, 5), (0, 0, 0), (11, 5, 5))
     with pytest.raises(VkvolError, match="gradient scale"):
         renderer.render_segment(volume.data[p.slices], p, whole, size=SIZE, gradient="directional-central")
+    high = renderer.ctx.max_image_dimension_2d // 2 + 8
+    with pytest.raises(VkvolError, match="twice the height"):
+        renderer.render(volume, size=(4, high), brick_size=16)
 
 
 def test_volume_longer_than_one_image_is_bricked(renderer):

@@ -762,6 +762,9 @@ class Renderer:
         wg = self.workgroup
         cpu = self.ctx.device_type == "cpu"
         x0, y0, x1, y1 = raycast.args["rect"]
+        if chained and 2 * h > self.ctx.max_image_dimension_2d:
+            raise VkvolError(f"bricked renders keep their prefix in an image of twice the height: at most "
+                             f"{self.ctx.max_image_dimension_2d // 2} pixels high on this device, got {h}")
         # the prefix so far: RGBA rows over state rows (a projection's start: +-3e38 or 0, no samples)
         prefix = np.zeros((2 * h, w, 4), np.float32)
         if projection:
