@@ -203,7 +203,8 @@ def render_settings(args, volume: Volume, aov: bool = False) -> RenderSettings:
                           crop_invert=args.crop_invert, attenuation=args.attenuation,
                           interpolation=args.interpolation, labels=labels, overlay=overlay,
                           overlay_opacity=args.overlay_opacity,
-                          channels=_channels(args), rgba=args.rgba)
+                          channels=_channels(args), rgba=args.rgba,
+                          brick_size=args.brick_size)
 
 
 def _channels(args) -> tuple:

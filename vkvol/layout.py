@@ -279,6 +279,20 @@ ENV_SAMPLE_PARAMS = Struct("EnvSampleParams", [
                                                             "of each; w: the environment's light from its cell"),
 ], doc="Sampling the environment: the path tracer's table (ENV_SAMPLING), environment occlusion's "
        "directions (ENV_OCCLUSION).")
+SEGMENT_PARAMS = Struct("SegmentParams", [
+    Field("origin", "vec3", doc="SEGMENT: world position of the WHOLE volume's voxel (0, 0, 0); rays, clipping and "
+                                "the t grid are set up in the whole volume's index space"),
+    Field("use_prefix", "int", doc="1: start from the composited prefix in SEGMENT_PREFIX (chained bricks); "
+                                   "0: from an empty ray (an independent segment)"),
+    Field("dims", "vec3", doc="the whole volume's voxel counts x, y, z"),
+    Field("finish", "int", doc="1: the last segment of the frame (the environment background is added)"),
+    Field("lo", "vec3", doc="the brick's interior, whole index space: samples at t in [t_in, t_out) of the "
+                            "half-open box [lo, hi) are this segment's (+-3e38: unbounded)"),
+    Field("rows", "int", doc="image height: SEGMENT_PREFIX row y + rows holds the prefix's state"),
+    Field("hi", "vec3"),
+    Field("offset", "vec3", doc="whole index of the brick image's voxel (0, 0, 0), integers: samples at "
+                                "whole index p are fetched at p - offset, exactly"),
+], doc="Bricked volumes (segment.glsl): one brick's ray segments of the whole volume's rays.")
 
 RENDER_PARAMS = Struct("RenderParams", [
     Field("camera", CAMERA_PARAMS),
@@ -296,6 +310,7 @@ RENDER_PARAMS = Struct("RenderParams", [
     Field("labels", LABEL_PARAMS),
     Field("channels", CHANNEL_PARAMS),
     Field("env_sample", ENV_SAMPLE_PARAMS),
+    Field("segment", SEGMENT_PARAMS),
 ], doc="Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.")
 
 ORACLE_PARAMS = Struct("OracleParams", [
@@ -369,7 +384,7 @@ MULTIVOLUME_PARAMS = Struct("MultiVolumeParams", [
 ], doc="Everything one frame of multivolume.comp needs.")
 
 STRUCTS = [LIGHT, CAMERA_PARAMS, VOLUME_PARAMS, IMAGE_PARAMS, MARCH_PARAMS, GRADIENT_PARAMS, LIGHTING_PARAMS,
-           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, PATH_PARAMS, CLIP_PARAMS, LABEL_PARAMS, LABEL_MASK_PARAMS, CHANNEL_PARAMS, ENV_SAMPLE_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
+           ISO_PARAMS, ENV_PARAMS, SHADOW_PARAMS, SCATTER_PARAMS, PATH_PARAMS, CLIP_PARAMS, LABEL_PARAMS, LABEL_MASK_PARAMS, CHANNEL_PARAMS, ENV_SAMPLE_PARAMS, SEGMENT_PARAMS, RENDER_PARAMS, ORACLE_PARAMS, PRECOMPUTE_PARAMS, BRICK_PARAMS,
            LIGHT_SWEEP_PARAMS, PROBE_PARAMS]
 STRUCTS += [MV_VOLUME, MULTIVOLUME_PARAMS]
 
@@ -522,6 +537,10 @@ RAYCAST = ShaderLayout("raycast", (
     Binding("ENV_CDF", 16, Kind.STORAGE_BUFFER),
     # Environment occlusion's light volumes (--shadows volume with an environment), stacked along z.
     Binding("ENV_LIGHT_VOLUMES", 17, Kind.SAMPLED),
+    # Bricked volumes (SEGMENT): the composited prefix, rgba in rows 0..h-1 and the ray's state
+    # in rows h..2h-1; and the state this segment leaves (iso hits, or a projection's running value).
+    Binding("SEGMENT_PREFIX", 24, Kind.SAMPLED),
+    Binding("SEGMENT_STATE", 25, Kind.STORAGE_IMAGE),
 ))
 
 LIGHT_SWEEP = ShaderLayout("light_volume", (
@@ -613,6 +632,7 @@ SPEC = {
     "ENV_SAMPLING": (26, 0),     # pathtrace: environment next-event estimation (ENV_CDF) + MIS with escapes
     "ENV_OCCLUSION": (27, 0),    # shadows + env: shadow-ray directions attenuating the environment's diffuse term (0: off)
     "ENV_OCCLUSION_VOLUMES": (28, 0),  # --shadows volume + env: environment light volumes read per shaded sample (0: off)
+    "SEGMENT": (46, 0),          # one brick's ray segments of a bricked volume (SegmentParams, segment.glsl)
 }
 
 SPEC.update({

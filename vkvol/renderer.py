@@ -27,6 +27,7 @@ from .scene import Camera
 from .settings import Environment, RenderSettings
 from .labels import label_brick_values, overlay_brick_values
 from .skipping import brick_values, decode_ordered, ordered_init
+from .slabs import is_lazy
 from .upload import Upload
 from .volume import Volume
 
@@ -82,6 +83,28 @@ class _GpuVolume:
             mask, self.label_mask = self.label_mask[1], None
             mask.destroy()
         self.image.destroy()
+
+
+class _BrickSet:
+    """The resident bricks of a bricked volume, as :meth:`Renderer.upload` returns them."""
+
+    def __init__(self, bricks: list):
+        self.bricks = bricks
+
+    def memory_bytes(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for gv in self.bricks:
+            for k, v in gv.memory_bytes().items():
+                out[k] = out.get(k, 0) + v
+        return out
+
+    @property
+    def precompute_ms(self) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for gv in self.bricks:
+            for k, v in gv.precompute_ms.items():
+                out[k] = out.get(k, 0.0) + v
+        return out
 
 
 @dataclass
@@ -288,6 +311,10 @@ class Renderer:
         self._majorants_key = None
         self._trace_dset = None  # the path tracer's descriptor set, made on first use
         self._multivolume = None  # multi-volume frames' resources (vkvol.multivolume), made on first use
+        # Bricked volumes: the bricks of each whole volume ((size, ghost), [(placement, Volume)]),
+        # and the composited prefix a chained segment continues (rgba rows over state rows).
+        self._bricked: "weakref.WeakKeyDictionary[Volume, tuple]" = weakref.WeakKeyDictionary()
+        self._segment_prefix = None
 
     def _create_dummies(self) -> None:
         """Bindings a variant does not read still need something bound: 1-texel dummies."""
@@ -323,7 +350,20 @@ class Renderer:
         if not isinstance(volume, Volume):
             raise VkvolError("render() needs a vkvol.Volume")
         gv = self._volumes.get(volume)
+        if gv is None and max(volume.dims) > self.ctx.max_image_dimension_3d:
+            # beyond one 3D image: its bricks (those of the last bricked render, else the default settings')
+            if volume in self._bricked:
+                return _BrickSet([self.upload(bv) for _, bv in self._bricked[volume][1]])
+            from . import bricked
+            whole = bricked.WholeVolume(volume.dims, volume.spacing, volume.origin, volume.value_range,
+                                        volume.data.dtype)
+            ghost = bricked.default_ghost()
+            size = bricked.auto_brick_size(volume.dims, self.ctx.max_image_dimension_3d, ghost)
+            return _BrickSet([self.upload(bv) for _, bv in self._bricks_of(volume, whole, size, ghost)])
         if gv is None:
+            held = self._bricked.pop(volume, None)  # rendered as one image now: its forced bricks go
+            for _, bv in held[1] if held is not None else ():
+                self.release(bv)
             gv = _GpuVolume(self, volume, self.precision)
             self._volumes[volume] = gv
             weakref.finalize(volume, _free_volume, self._lock, self._pending, gv)
@@ -331,10 +371,15 @@ class Renderer:
 
     @_serialized(needs_open=False)
     def release(self, volume: Volume) -> None:
-        """Free a volume's GPU images now rather than when the Volume is garbage-collected."""
+        """Free a volume's GPU images (its bricks' too) now rather than when the Volume is garbage-collected."""
         gv = self._volumes.pop(volume, None)
         if gv is not None:
             gv.destroy()
+        held = self._bricked.pop(volume, None) if hasattr(self, "_bricked") else None
+        for _, bv in held[1] if held is not None else ():
+            gv = self._volumes.pop(bv, None)
+            if gv is not None:
+                gv.destroy()
 
     def _output(self, name: str, size: tuple[int, int]):
         cur = self._outputs.get(name)
@@ -681,6 +726,7 @@ class Renderer:
         labels = {"LABEL_TABLE": (written.get("label_table", self.dummy2d), self.sampler),
                   "OVERLAY": (written.get("overlay", written.get("label_mask", self.dummy3d)), self.sampler)}
         return {**lights, **labels, "PARAMS": (self.params,), "VOLUME": (gv.image, self.sampler), "COUNTERS": (self.counters,),
+                "SEGMENT_PREFIX": (self.dummy2d, self.sampler), "SEGMENT_STATE": storage,
                 "GRADIENT": (grad, self.sampler), "TF": (written["tf"], self.sampler), "TF2D": (tf2d, self.sampler),
                 "CHANNEL_TF": (channel_tf, self.sampler),
                 "BRICKS": (written.get("bricks", written.get("majorants", self.bricks)),), "OUTPUT": (out[0],),
@@ -710,6 +756,11 @@ class Renderer:
         """
         wall0 = time.perf_counter()
         settings = self._settings(settings, size, options)
+        brick_size = self._brick_size(volume, settings)
+        if brick_size is not None:  # several 3D images, one dispatch per brick (vkvol.bricked)
+            result = self._render_bricked(volume, camera or default_camera(volume), settings, brick_size)
+            result.wall_ms = (time.perf_counter() - wall0) * 1e3
+            return result
         gv = self.upload(volume)
         camera = camera or default_camera(volume)
         frame = pack_frame(settings, gv.facts, camera, workgroup=self.workgroup,
@@ -771,6 +822,256 @@ class Renderer:
         if self._multivolume is None:
             self._multivolume = MultiVolumeFrames(self)
         return self._multivolume.render(scene, camera, settings)
+
+    # -- bricked volumes (vkvol.bricked, docs/scaling.md) ------------------------------------------
+
+    def _brick_size(self, volume, settings: RenderSettings) -> int | None:
+        """The interior size of the bricks to render ``volume`` as, or None for one image: the
+        settings' brick size, else AUTO_BRICK_SIZE when an axis exceeds the device's 3D image."""
+        from . import bricked
+        if settings.brick_size is not None:
+            return settings.brick_size
+        if not isinstance(volume, Volume) or volume in self._volumes:
+            return None
+        if max(volume.dims) <= self.ctx.max_image_dimension_3d:
+            return None
+        bricked.check_settings(settings)
+        ghost = max(bricked.ghost_voxels(settings), bricked.default_ghost())
+        return bricked.auto_brick_size(volume.dims, self.ctx.max_image_dimension_3d, ghost)
+
+    def _bricks_budget(self) -> float:
+        """Device memory a bricked volume may take: VOLUME_BUDGET of the device-local heap; on a
+        CPU device (lavapipe), whose device memory is host memory and whose heap size is nominal
+        (2 GiB on Mesa 22.3, whatever the RAM), three quarters of physical memory when that is larger.
+        Each brick is one image, and one allocation, of at most a few hundred MiB."""
+        budget = self.ctx.device_local_heap_bytes() * VOLUME_BUDGET
+        if self.ctx.device_type == "cpu":
+            try:
+                ram = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+            except (ValueError, OSError, AttributeError):
+                ram = 0
+            budget = max(budget, 0.75 * ram)
+        return budget
+
+    def _bricks_of(self, volume: Volume, whole, size: int, ghost: int) -> list:
+        """The (placement, brick Volume) pairs of ``volume`` (made once per size and ghost; each
+        brick's array is a view of the volume's, uploaded slab by slab on first use)."""
+        from . import bricked
+        key = (size, ghost)
+        held = self._bricked.get(volume)
+        if held is not None and held[0][0] == size and held[0][1] >= ghost:
+            return held[1]  # wider ghosts than needed render the same image
+        if held is not None:
+            del self._bricked[volume]
+            for _, bv in held[1]:
+                self.release(bv)
+        limit = self.ctx.max_image_dimension_3d
+        parts = []
+        for i, pl in enumerate(bricked.plan(volume.dims, size, ghost)):
+            if max(pl.shape) > limit:
+                raise VkvolError(f"brick size {size} with {ghost} ghost voxels a side exceeds this device's "
+                                 f"3D image limit of {limit}; use a brick size of at most {limit - 2 * ghost}")
+            # a view of in-memory and mapped arrays; a lazy source (zarr, dask) stays lazy
+            data = bricked.LazyBrick(volume.data, pl) if is_lazy(volume.data) else volume.data[pl.slices]
+            parts.append((pl, bricked.brick_volume(data, pl, whole, name=f"{volume.name} brick {i}")))
+        upload = Upload.choose(volume.data, self.precision, volume.value_range)
+        need = sum(int(np.prod(pl.shape, dtype=np.int64)) for pl, _ in parts) * upload.texel_dtype.itemsize
+        budget = self._bricks_budget()
+        if need > budget:
+            raise VkvolError(f"the bricks need {need / 2**20:.0f} MiB of device memory, over the "
+                             f"{budget / 2**20:.0f} MiB one volume may use; downsample the volume")
+        self._bricked[volume] = (key, parts)
+        return parts
+
+    def _render_bricked(self, volume: Volume, camera: Camera, settings: RenderSettings, size: int) -> RenderResult:
+        """Render ``volume`` brick by brick front to back, each dispatch continuing the composited
+        prefix of the bricks before it (so early ray termination and iso hits carry over)."""
+        from . import bricked
+        if not isinstance(volume, Volume):
+            raise VkvolError("render() needs a vkvol.Volume")
+        bricked.check_settings(settings)
+        if volume.channel_axis is not None:
+            raise VkvolError("multi-channel volumes do not render bricked yet; drop the brick size")
+        check_extent(volume)
+        ghost = max(bricked.ghost_voxels(settings), bricked.default_ghost())
+        whole = bricked.WholeVolume(volume.dims, volume.spacing, volume.origin, volume.value_range, volume.data.dtype)
+        upload = Upload.choose(volume.data, self.precision, volume.value_range)
+        facts = VolumeFacts.of(volume, upload)  # the whole volume's: its gradient scale on demand
+        frame = pack_frame(settings, facts, camera, workgroup=self.workgroup, cpu_device=self.ctx.device_type == "cpu")
+        parts = self._bricks_of(volume, whole, size, ghost)
+        w, h = settings.size
+        order = bricked.visibility_order([pl for pl, _ in parts], camera, whole, w / h)
+        return self._run_segments(frame, settings, whole, [parts[i] for i in order], camera, chained=True)
+
+    @_serialized
+    def render_segment(self, volume, placement, whole, camera: Camera | None = None,
+                       settings: RenderSettings | None = None, size=None, **options):
+        """Render one brick's ray segments: the segment API of sort-last rendering.
+
+        The rays are the whole volume's (same box, clipping, sample grid and jitter), and only
+        the samples inside the brick's interior are taken, from an empty ray, with no early ray
+        termination. Composite the segments of all bricks front to back with
+        :func:`vkvol.compositing.composite_segments`, in :func:`vkvol.bricked.visibility_order`.
+
+        Parameters
+        ----------
+        volume : Volume or array_like
+            The brick's array with its ghost voxels, indexed [z, y, x], of shape
+            ``placement.shape[::-1]``; or the Volume :func:`vkvol.bricked.brick_volume` made of it
+            (keep that to keep the brick resident between frames).
+        placement : vkvol.bricked.Placement
+            Where the array and its interior lie in the whole volume; ghosts of at least
+            :func:`vkvol.bricked.ghost_voxels` (settings) on every inner face.
+        whole : vkvol.bricked.WholeVolume
+            The whole volume's geometry, value range and dtype.
+        camera, settings, size, **options
+            As :meth:`render` (default camera: the whole volume's orbit camera). Shadows, ambient
+            occlusion, the path tracer and attenuated MIP are refused.
+
+        Returns
+        -------
+        vkvol.compositing.Segment
+            ``rgba`` premultiplied (h, w, 4); ``state`` (the projections' running value); the
+            AOVs of the brick's first surface when ``aov``.
+        """
+        from . import bricked
+        settings = self._settings(settings, size, options)
+        bricked.check_settings(settings)
+        if not isinstance(placement, bricked.Placement) or not isinstance(whole, bricked.WholeVolume):
+            raise VkvolError("render_segment needs a vkvol.bricked.Placement and a vkvol.bricked.WholeVolume")
+        if not isinstance(volume, Volume):
+            volume = bricked.brick_volume(volume, placement, whole)
+        elif tuple(volume.dims) != tuple(placement.shape):
+            raise VkvolError(f"brick volume has {volume.dims} voxels, its placement says {placement.shape}")
+        if np.dtype(volume.data.dtype) != np.dtype(whole.dtype):
+            raise VkvolError(f"brick data is {volume.data.dtype}, the whole volume {np.dtype(whole.dtype)}")
+        upload = Upload.choose(volume.data, self.precision, whole.value_range)
+        facts = bricked.whole_facts(whole, upload, settings)
+        camera = camera or bricked.whole_camera(whole)
+        frame = pack_frame(settings, facts, camera, workgroup=self.workgroup, cpu_device=self.ctx.device_type == "cpu")
+        return self._run_segments(frame, settings, whole, [(placement, volume)], camera, chained=False)[0]
+
+    def _run_segments(self, frame, settings: RenderSettings, whole, parts, camera: Camera, *, chained: bool):
+        """Dispatch raycast.comp with SEGMENT once per (placement, brick Volume) of ``parts``, over
+        the pixels whose rays may meet the brick. ``chained``: in visibility order, each
+        continuing the prefix (RGBA and state) the ones before left, kept on the host and uploaded
+        as SEGMENT_PREFIX; returns the frame's RenderResult. Else each from an empty ray; returns
+        a compositing.Segment per part."""
+        from .bricked import brick_box, segment_params
+        from .compositing import Segment
+        from .passes import row_stride
+        from .skipping import screen_rect
+        gpu = self._gpu
+        *prepare, raycast = frame.passes
+        w, h = settings.size
+        lo, hi = frame.window
+        a = 1.0 / (hi - lo)
+        constants = dict(frame.constants)
+        constants[layout.spec_id("SEGMENT")] = 1
+        pipeline = self.program.pipeline(constants)
+        skip = constants.get(layout.spec_id("SKIP"), 0) != 0
+        projection = settings.mode not in ("dvr", "iso")
+        table = settings.classification.tf_table(layout.TF_WIDTH) if projection else None
+        wg = self.workgroup
+        cpu = self.ctx.device_type == "cpu"
+        x0, y0, x1, y1 = raycast.args["rect"]
+        if chained and 2 * h > self.ctx.max_image_dimension_2d:
+            raise VkvolError(f"bricked renders keep their prefix in an image of twice the height: at most "
+                             f"{self.ctx.max_image_dimension_2d // 2} pixels high on this device, got {h}")
+        # the prefix so far: RGBA rows over state rows (a projection's start: +-3e38 or 0, no samples)
+        prefix = np.zeros((2 * h, w, 4), np.float32)
+        if projection:
+            prefix[h:, :, 0] = {"mip": -3.0e38, "minip": 3.0e38}.get(settings.mode, 0.0)
+        nz = np.full((h, w, 4), np.nan, np.float32)
+        nz[..., 3] = np.inf
+        pos = np.full((h, w, 4), np.nan, np.float32)
+        pos[..., 3] = 0.0
+        gpu_ms, counts, outs = 0.0, None, []
+        for n, (placement, bvol) in enumerate(parts):
+            last = chained and n == len(parts) - 1
+            gv = self.upload(bvol)
+            record = np.array([frame.params])  # a copy of the frame's parameters for this brick
+            params = record[0]
+            fill_volume(params["volume"], gv.facts, lo, a)
+            if skip:
+                params["march"]["bricks"] = gv.facts.brick_grid
+            if not chained:
+                params["march"]["ert"] = 2.0  # no early ray termination inside an independent segment
+            segment_params(params["segment"], placement, whole, use_prefix=chained, finish=last, rows=h)
+            # only the rays that may meet the brick (the last one adds the background everywhere)
+            if last and settings.env is not None and settings.env.background:
+                rect = (0, 0, w, h)
+            else:
+                bx0, by0, bx1, by1 = screen_rect(camera, *brick_box(placement, whole), (w, h))
+                rect = (max(bx0, x0), max(by0, y0), min(bx1, x1), min(by1, y1))
+                rect = (rect[0], rect[1], max(rect[2], rect[0]), max(rect[3], rect[1]))
+            groups = (max(-(-(rect[2] - rect[0]) // wg[0]), 1), max(-(-(rect[3] - rect[1]) // wg[1]), 1), 1)
+            params["image"]["rect"] = rect
+            params["image"]["tile_rows"], params["image"]["tile_stride"] = groups[1], row_stride(groups[1], cpu)
+            written = {}
+            for p in prepare:
+                written.update(self._executors[p.name](p, gv))
+            resources, images = self._raycast_bindings(written, gv, settings)
+            state = self._output("segment_state", (w, h))
+            resources["SEGMENT_STATE"] = (state[0],)
+            if chained:
+                if self._segment_prefix is None or tuple(self._segment_prefix.extent[:2]) != (w, 2 * h):
+                    if self._segment_prefix is not None:
+                        old, self._segment_prefix = self._segment_prefix, None
+                        old.destroy()
+                    self._segment_prefix = gpu.Image(self.ctx, (w, 2 * h, 1), "rgba32f", gpu.SAMPLED)
+                self._segment_prefix.upload(self.submitter, [prefix])
+                resources["SEGMENT_PREFIX"] = (self._segment_prefix, self.sampler)
+            if settings.count:
+                self.counters.fill_zero()
+            self.dset.update(resources)
+            gpu.run_to_host(self.submitter, pipeline, self.dset, groups, images=images + [state],
+                            buffers=[self.counters] if settings.count else [], timestamps=self.timestamps,
+                            clear=None if rect == (0, 0, w, h) else (0.0, 0.0, 0.0, 0.0),
+                            updates=[(self.params, params.tobytes())])
+            t = self.timestamps.read_ns()
+            gpu_ms += (t[1] - t[0]) / 1e6
+            rgba = images[0][1].read(np.float32, w * h * 4).reshape(h, w, 4)
+            st = state[1].read(np.float32, w * h * 4).reshape(h, w, 4)
+            ys, xs = slice(rect[1], rect[3]), slice(rect[0], rect[2])
+            if settings.aov:
+                nz_n = images[1][1].read(np.float32, w * h * 4).reshape(h, w, 4)
+                pos_n = images[2][1].read(np.float32, w * h * 4).reshape(h, w, 4)
+                if projection or not chained:  # a projection's AOVs are the running state's
+                    take = np.zeros((h, w), bool)
+                    take[ys, xs] = True
+                else:  # DVR / iso: the first surface in visibility order
+                    take = (pos[..., 3] != 1.0) & (pos_n[..., 3] == 1.0)
+                if not chained:  # this segment's own, NaN where its rays cannot meet the brick
+                    nz, pos = nz.copy(), pos.copy()
+                nz[take], pos[take] = nz_n[take], pos_n[take]
+            if settings.count:
+                c = self.counters.read(np.uint32, layout.N_COUNTERS).astype(np.int64)
+                counts = c if counts is None else counts + c
+            if not chained:
+                aov = {}
+                if settings.aov:
+                    aov = {"N": nz[..., :3].copy(), "P": pos[..., :3].copy(), "Z": nz[..., 3].copy()}
+                if projection:  # rays that cannot meet the brick: no samples
+                    outside = np.ones((h, w), bool)
+                    outside[ys, xs] = False
+                    st[outside] = prefix[h:][outside]
+                outs.append(Segment(settings.mode, rgba, st, table, placement, aov, (t[1] - t[0]) / 1e6))
+            else:  # outside the rectangle the prefix stands
+                prefix[:h][ys, xs] = rgba[ys, xs]
+                prefix[h:][ys, xs] = st[ys, xs]
+        if not chained:
+            return outs
+        rgba = prefix[:h]
+        result = RenderResult(rgba=rgba, gpu_ms=gpu_ms, background=settings.background,
+                              metadata={**frame.metadata, "vkvol:device": self.ctx.device_name,
+                                        "vkvol:bricks": str(len(parts))})
+        if settings.aov:
+            result.aov = {"N": nz[..., :3].copy(), "P": pos[..., :3].copy(), "Z": nz[..., 3].copy(),
+                          "A": rgba[..., 3].copy()}
+        if settings.count:
+            result.counters = {k.name.lower(): int(counts[k]) for k in layout.Counter}
+        return result
 
     def _trace(self, frame, gv: _GpuVolume, settings: RenderSettings, *, every: int, output, written=None):
         """Path-trace ``settings.spp`` samples in batches of ``every``, yielding a RenderResult of
@@ -847,6 +1148,9 @@ class Renderer:
 
     def _trace_start(self, volume, camera, settings, every):
         gv = self.upload(volume)
+        if isinstance(gv, _BrickSet):
+            from .bricked import check_settings
+            check_settings(settings)  # refuses the path tracer in words
         camera = camera or default_camera(volume)
         frame = pack_frame(settings, gv.facts, camera, workgroup=self.workgroup,
                            cpu_device=self.ctx.device_type == "cpu")
@@ -884,6 +1188,8 @@ class Renderer:
         cls = Classification(tf=tf, value_range=value_range)
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         gv = self.upload(volume)
+        if isinstance(gv, _BrickSet):
+            raise VkvolError("the gradient oracle samples volumes of one 3D image; this one is bricked")
         lo, hi = cls.window(gv.facts.value_range)
         a = 1.0 / (hi - lo)
         rows = np.zeros((layout.TF_ROWS, layout.TF_WIDTH, 4), np.float32)

@@ -28,6 +28,8 @@ MAX_BOUNCES = 1024
 #: How the path tracer reaches the environment (RenderSettings.env_sampling).
 ENV_SAMPLING = ("mis", "phase")
 STEP_RANGE = (0.01, 64.0)  # voxels
+# Brick interiors (RenderSettings.brick_size), voxels per axis.
+MIN_BRICK_SIZE, MAX_BRICK_SIZE = 8, 4096
 
 
 def parse_size(size) -> tuple[int, int]:
@@ -192,6 +194,10 @@ class RenderSettings:
         A 3- or 4-channel volume's channels are its colour (RGB, with opacity from ``tf`` at the
         fourth channel or at the luminance), windowed by ``value_range`` (default 0 to the
         integer type's maximum, or 0..1).
+    brick_size : int, optional
+        Render the volume as bricks of at most this many voxels per axis (their interiors), each
+        its own 3D image with ghost voxels (docs/scaling.md); volumes beyond one image's limits
+        are bricked whatever this says. 8 to MAX_BRICK_SIZE.
     """
 
     size: tuple = (256, 256)
@@ -236,6 +242,7 @@ class RenderSettings:
     overlay_opacity: float = 0.5
     channels: tuple = ()
     rgba: bool = False
+    brick_size: int | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__.__get__(self)  # frozen: normalize through the base setter
@@ -298,6 +305,7 @@ class RenderSettings:
                              f"got {self.ao_samples!r}")
         set_("ao_samples", int(self.ao_samples))
         self._check_path(set_)
+        self._check_bricks(set_)
 
     def _check_clip(self, set_) -> None:
         clip = tuple(self.clip) if not isinstance(self.clip, Plane) else (self.clip,)
@@ -394,6 +402,18 @@ class RenderSettings:
                 or self.phase is not None or self.scattering_blend is not None):
             raise VkvolError(f"{what} works with a 1D transfer function, lights and environment light; drop "
                              "iso values, the 2D TF, gradient opacity, shadows, ambient occlusion and scattering")
+    def _check_bricks(self, set_) -> None:
+        b = self.brick_size
+        if b is None:
+            return
+        if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or not MIN_BRICK_SIZE <= b <= MAX_BRICK_SIZE:
+            raise VkvolError(f"brick size must be an integer from {MIN_BRICK_SIZE} to {MAX_BRICK_SIZE} voxels, got {b!r}")
+        set_("brick_size", int(b))
+        if self.mode == "pathtrace" or self.shadows != "none" or self.ao:
+            raise VkvolError("bricked volumes render DVR, MIP, MinIP, average and iso without shadows or "
+                             "ambient occlusion; drop the brick size, shadows, ao or the path tracer")
+        if self.attenuation is not None:
+            raise VkvolError("attenuated MIP does not render bricked yet; drop the brick size or the attenuation")
 
     def _check_path(self, set_) -> None:
         for name, hi in (("spp", MAX_SPP), ("bounces", MAX_BOUNCES)):

@@ -43,6 +43,8 @@
 #define BINDING_CHANNEL_TF 20
 #define BINDING_ENV_CDF 16
 #define BINDING_ENV_LIGHT_VOLUMES 17
+#define BINDING_SEGMENT_PREFIX 24
+#define BINDING_SEGMENT_STATE 25
 
 // bindings of precompute
 #define BINDING_GP_PARAMS 0
@@ -125,6 +127,7 @@
 #define SPEC_ENV_SAMPLING 26
 #define SPEC_ENV_OCCLUSION 27
 #define SPEC_ENV_OCCLUSION_VOLUMES 28
+#define SPEC_SEGMENT 46
 #define SPEC_MV_COUNT 38
 #define SPEC_MV_LIT 39
 #define SPEC_MV_SKIP 40
@@ -336,6 +339,18 @@ struct EnvSampleParams {
     vec4 volume_dirs[16];  // offset 32  // xyz: unit world direction toward the environment of each; w: the environment's light from its cell
 };
 
+// Bricked volumes (segment.glsl): one brick's ray segments of the whole volume's rays.
+struct SegmentParams {
+    vec3 origin;  // offset 0  // SEGMENT: world position of the WHOLE volume's voxel (0, 0, 0); rays, clipping and the t grid are set up in the whole volume's index space
+    int use_prefix;  // offset 12  // 1: start from the composited prefix in SEGMENT_PREFIX (chained bricks); 0: from an empty ray (an independent segment)
+    vec3 dims;  // offset 16  // the whole volume's voxel counts x, y, z
+    int finish;  // offset 28  // 1: the last segment of the frame (the environment background is added)
+    vec3 lo;  // offset 32  // the brick's interior, whole index space: samples at t in [t_in, t_out) of the half-open box [lo, hi) are this segment's (+-3e38: unbounded)
+    int rows;  // offset 44  // image height: SEGMENT_PREFIX row y + rows holds the prefix's state
+    vec3 hi;  // offset 48
+    vec3 offset;  // offset 64  // whole index of the brick image's voxel (0, 0, 0), integers: samples at whole index p are fetched at p - offset, exactly
+};
+
 // Everything one frame of raycast.comp needs, grouped by concept; one readonly storage buffer.
 struct RenderParams {
     CameraParams camera;  // offset 0
@@ -353,6 +368,7 @@ struct RenderParams {
     LabelParams labels;  // offset 1216
     ChannelParams channels;  // offset 1264
     EnvSampleParams env_sample;  // offset 1360
+    SegmentParams segment;  // offset 1648
 };
 
 // gradient_probe.comp: the gradient estimators at given points.
