@@ -68,6 +68,17 @@ l lights, e environment, s snapshot (vkvol-view-001.png, ... with the scene), q 
 The title shows the frame time; while dragging, frames are 1/4 size and refine when idle.
 """
 
+BATCH_EXAMPLES = """\
+examples:
+  vkvol batch a.toml b.toml -o out/{scene}.png          two scene files, one after another
+  vkvol batch head.toml --turntable 36 --workers 2 -o frames/{scene}_{frame:03d}.png
+  vkvol batch head.toml --sweep "step=0.25;0.5;1" --scheduler tcp://host:8786
+  vkvol batch *.toml --size 256x256 --workers 4         flags after the scenes override every scene
+
+Each worker keeps one renderer and its last volumes; frames are written on this machine as they
+arrive, each file atomically; the images equal a serial render's bit for bit (docs/scaling.md).
+"""
+
 #: Render flags that only say where a file goes: `vkvol view` has no output file.
 VIEW_EXCLUDED = ("output", "aov", "turntable", "fps", "progress", "save_scene")
 
@@ -170,7 +181,7 @@ def build_parser(suppress: bool = False) -> argparse.ArgumentParser:
                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=MAIN_EXAMPLES)
     ap.add_argument("--version", action="version", version=f"vkvol {__version__}")
     ap.add_argument("--debug", action="store_true", help="show tracebacks")
-    sub = ap.add_subparsers(dest="command", parser_class=_Parser, metavar="{render,view,bench,info}")
+    sub = ap.add_subparsers(dest="command", parser_class=_Parser, metavar="{render,view,batch,bench,info}")
 
     r = sub.add_parser("render", help="render a volume to an image, a turntable or a video",
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=RENDER_EXAMPLES,
@@ -188,6 +199,16 @@ def build_parser(suppress: bool = False) -> argparse.ArgumentParser:
                    help="the window's toolkit (default: rendercanvas picks, glfw when installed)")
     add_scene_arguments(v, fields=tuple(f for f in schema.RENDER_FIELDS if f.name not in VIEW_EXCLUDED),
                         suppress=suppress)
+
+    bt = sub.add_parser("batch", help="render many scene files, turntables or sweeps, on a Dask cluster",
+                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=BATCH_EXAMPLES,
+                        description="Render scene files (or images vkvol wrote) frame by frame, serially\n"
+                                    "or on a Dask cluster (--workers N, --scheduler ADDRESS).")
+    _add_debug(bt)
+    bt.add_argument("scenes", nargs="+", metavar="SCENE", help="a .toml/.json scene file or an image vkvol wrote")
+    add_scene_arguments(bt, fields=schema.BATCH_FIELDS)
+    add_scene_arguments(bt, fields=tuple(f for f in schema.RENDER_FIELDS if f.scene and f.name != "volume"),
+                        suppress=True)
 
     b = sub.add_parser("bench", help="compare gradient modes on speed, memory and accuracy",
                        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=BENCH_EXAMPLES,
@@ -207,7 +228,7 @@ def build_parser(suppress: bool = False) -> argparse.ArgumentParser:
     i.add_argument("--device", metavar="N", default=None,
                    help="the Vulkan device to describe: an index listed here, or a name substring")
     _add_debug(i)
-    ap.commands = {"render": r, "view": v, "bench": b, "info": i}  # so that errors can name the command's --help
+    ap.commands = {"render": r, "view": v, "batch": bt, "bench": b, "info": i}  # so that errors can name the command's --help
     return ap
 
 
@@ -217,7 +238,7 @@ def parse(ap: argparse.ArgumentParser, argv: list[str]) -> argparse.Namespace:
     args, extra = ap.parse_known_args(argv)
     if extra:
         ap.commands.get(args.command, ap).error(f"unrecognized arguments: {' '.join(extra)}")
-    if args.command in ("render", "view"):
+    if args.command in ("render", "view", "batch"):
         for field in schema.RENDER_FIELDS:
             # argparse drops a value of exactly "--" (--fov=--) and stores [] without calling the
             # type, which the settings would then choke on.
@@ -258,8 +279,10 @@ def join_signed_values(argv: list[str], fields=schema.RENDER_FIELDS) -> list[str
     commands are left alone.
     """
     command = next((k for k, a in enumerate(argv) if not a.startswith("-")), None)
-    if command is None or argv[command] not in ("render", "view"):
+    if command is None or argv[command] not in ("render", "view", "batch"):
         return list(argv)
+    if argv[command] == "batch":
+        fields = tuple(fields) + schema.BATCH_FIELDS
     options = _option_fields(fields)
     out, rest = list(argv[:command + 1]), iter(argv[command + 1:])
     for token in rest:
@@ -308,6 +331,9 @@ def main(argv=None) -> int:
         elif args.command == "view":
             from .viewer.command import view_command
             code = view_command(args, scene_fields(), given_options(argv))
+        elif args.command == "batch":
+            from .commands import batch_command
+            code = batch_command(args)
         elif args.command == "bench":
             from .bench import bench_command
             code = bench_command(args)

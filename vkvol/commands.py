@@ -330,3 +330,44 @@ def info_command(args) -> int:
         print("volume file:")
         print("\n".join("  " + line for line in description.splitlines()))
     return 0
+
+
+def batch_command(args) -> int:
+    """``vkvol batch``: scene files (with the flags' overrides) expanded by --turntable and
+    --sweep into frames, rendered serially or on a Dask cluster, each written as it arrives."""
+    from .distributed import jobs as batch_jobs
+    from .distributed.cluster import connect, local_client, render_many
+    from .schema import scene_fields
+    overrides = {k: getattr(args, k) for k in scene_fields() if k != "volume" and hasattr(args, k)}
+    sweeps = [batch_jobs.parse_sweep(text) for text in args.sweep or []]
+    frames, names = [], []
+    for path in args.scenes:
+        scene = dict(batch_jobs.load_scene(path), **overrides)
+        expanded = [f for s in batch_jobs.sweep(scene, sweeps) for f in batch_jobs.turntable(s, args.turntable or 1)]
+        frames += expanded
+        names += [(batch_jobs.scene_name(path), k) for k in range(len(expanded))]
+    if len({n for n, _ in names}) < len(args.scenes):
+        raise VkvolError("two scene files have the same name; {scene} in the output pattern would not tell "
+                         "them apart: rename one")
+    pattern = args.output or ("{scene}.png" if len(frames) == len(args.scenes) else "{scene}_{frame:03d}.png")
+    outputs = batch_jobs.output_names(pattern, names)
+    t0 = time.perf_counter()
+    client = None
+    try:
+        if args.workers:
+            client = local_client(args.workers)
+        elif args.scheduler:
+            client = connect(args.scheduler)
+        render_many(client, frames, outputs, retries=args.retries, progress=args.progress,
+                    device=args.device, validation=True if args.validate else None)
+    finally:
+        if client is not None:
+            cluster = client.cluster if args.workers else None
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    where = (f"{args.workers} local worker{'s' if args.workers > 1 else ''}" if args.workers else args.scheduler if args.scheduler
+             else "this process")
+    print(f"wrote {len(outputs)} frames {outputs[0]} .. {outputs[-1]} ({time.perf_counter() - t0:.2f} s, {where})"
+          if len(outputs) > 1 else f"wrote {outputs[0]} ({time.perf_counter() - t0:.2f} s, {where})")
+    return 0

@@ -437,3 +437,31 @@ def scene_fields() -> dict[str, Field]:
     fields = [f for f in RENDER_FIELDS if f.scene]
     return {f.name: f for f in sorted(fields, key=lambda f: f.name in _IMAGE_KEYS)}
 
+
+
+#: ``vkvol batch``'s own settings (where frames go and where they are rendered); its scene
+#: overrides are the scene fields above, less the volume (each scene names its own).
+BATCH_FIELDS: tuple[Field, ...] = (
+    Field("output", "str", "output pattern: {scene} (the scene file's name), {frame} (the frame of "
+          "--turntable/--sweep, from 0) and {index} (the job's number), e.g. out/{scene}_{frame:03d}.png "
+          "(default {scene}.png, or {scene}_{frame:03d}.png for several frames a scene)",
+          flags=("-o", "--output"), metavar="PATTERN", scene=False, group="batch"),
+    Field("workers", "int", "render on a local Dask cluster of N worker processes, one Vulkan device "
+          "context and one thread each (needs vkvol[cluster])", metavar="N", range=Range(1, 256),
+          scene=False, group="batch", exclusive="cluster"),
+    Field("scheduler", "str", "render on the Dask cluster of this scheduler, e.g. tcp://HOST:8786 "
+          "(default: serially in this process)", metavar="ADDRESS", scene=False, group="batch",
+          exclusive="cluster"),
+    Field("turntable", "int", "N frames of each scene, the azimuth turning 360/N degrees from one to the next",
+          range=Range(1, None), metavar="N", scene=False, group="batch"),
+    Field("sweep", "strings", "repeatable: render each scene for each value of a scene key, e.g. "
+          "step=0.25;0.5;1 (several: every combination)", metavar="KEY=V1;V2;...", scene=False,
+          group="batch"),
+    Field("retries", "int", "times a failed frame is tried again on the cluster (default 2)", default=2,
+          range=Range(0, 100), scene=False, group="batch"),
+    Field("progress", "bool", "progress bar on stderr: always / never (default: on a terminal, once it runs "
+          "longer than a second)", off_flag="--no-progress", scene=False, group="batch"),
+    Field("validate", "bool", "run with the Vulkan validation layer", scene=False, group="device"),
+    Field("device", "str", "Vulkan device of each worker: an index in `vkvol info`, or a name substring "
+          "(default VKVOL_DEVICE, else the best GPU)", scene=False, metavar="N", group="device"),
+)

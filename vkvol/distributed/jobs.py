@@ -1,0 +1,235 @@
+"""Frames as plain data: a scene (the keys of a scene file) per frame, expanded from scene files,
+turntables and parameter sweeps, and rendered by a :class:`Session` (one Renderer, the last
+volumes it loaded).
+
+A job is a dict of scene keys, checked and converted as a scene file's are, with paths made
+absolute on the client: a worker on another machine reads the same paths (a shared file
+system), or a volume such as ``phantom:sphere:64``. A job renders the same image wherever it
+runs, because a frame depends only on its scene (the jitter is seeded, lavapipe is
+deterministic), so a cluster's frames equal a serial render's bit for bit.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import os
+from collections import OrderedDict
+from pathlib import Path
+
+from ..errors import VkvolError
+
+#: The scene keys that say which volume to load: frames that agree on them share one Volume.
+VOLUME_KEYS = ("volume", "spacing", "origin", "shape", "dtype", "endian", "frame")
+
+
+@functools.lru_cache(maxsize=1)
+def _defaults() -> dict:
+    """Every scene key's default, as ``vkvol render`` with no flags has it."""
+    from ..cli import build_parser, scene_fields
+    args = build_parser().parse_args(["render"])
+    return {k: getattr(args, k) for k in scene_fields()}
+
+
+def _fields() -> dict:
+    from ..schema import scene_fields
+    return scene_fields()
+
+
+def normalize(scene, where: str = "scene") -> dict:
+    """A scene's keys checked and converted as a scene file's are (``size=[64, 64]`` or
+    ``"64x64"`` -> ``(64, 64)``), its paths absolute (relative to the current directory); None
+    values dropped.
+
+    Raises
+    ------
+    VkvolError
+        An unknown key or a value the key does not take.
+    """
+    from ..commands import _is_path
+    from ..scenefile import _convert
+    if not isinstance(scene, dict):
+        raise VkvolError(f"{where} must be a dict of scene keys or a scene file, got {type(scene).__name__}")
+    fields = _fields()
+    out = {}
+    for key, value in scene.items():
+        field = fields.get(key)
+        if field is None:
+            raise VkvolError(f"{where}: unknown key {key!r}; keys are the render flags' long names with _ for -")
+        if value is None:
+            continue
+        value = _convert(field, field.to_value(value), where)
+        if isinstance(value, str) and _is_path(key, value):
+            value = os.path.abspath(os.path.expanduser(value))
+        out[key] = value
+    return out
+
+
+def load_scene(path) -> dict:
+    """A scene file (.toml, .json, or an image vkvol wrote) as a normalized job."""
+    from ..commands import _is_path
+    from ..scenefile import load
+    scene = load(path, _fields(), is_path=_is_path)
+    return {k: os.path.abspath(v) if isinstance(v, str) and _is_path(k, v) else v for k, v in scene.items()}
+
+
+def turntable(scene: dict, frames: int) -> list[dict]:
+    """``frames`` copies of ``scene`` whose azimuth turns 360/frames degrees from one to the next,
+    from the scene's azimuth (default 60), as ``vkvol render --turntable`` turns it."""
+    from ..commands import DEFAULT_AZIMUTH
+    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 1:
+        raise VkvolError(f"turntable frames must be a positive integer, got {frames!r}")
+    if frames > 1 and ("camera_pos" in scene or "camera_target" in scene):
+        raise VkvolError("a turntable turns the orbit camera: use azimuth/elevation/zoom, not "
+                         "camera_pos/camera_target")
+    a0 = scene.get("azimuth", DEFAULT_AZIMUTH)
+    if frames == 1:
+        return [dict(scene)]
+    return [dict(scene, azimuth=a0 + 360.0 * k / frames) for k in range(frames)]
+
+
+def parse_sweep(text: str) -> tuple[str, list]:
+    """``KEY=V1;V2;V3`` (values as the flag takes them, e.g. ``range=0,1;0.2,0.8``) -> the key
+    and its converted values."""
+    key, sep, values = str(text).partition("=")
+    key = key.strip().replace("-", "_")
+    field = _fields().get(key)
+    if not sep or field is None or not values.strip():
+        raise VkvolError(f"--sweep {text!r}: expected KEY=V1;V2;... with KEY a scene key such as step, "
+                         "azimuth or range")
+    from ..schema import FieldError
+    out = []
+    for v in values.split(";"):
+        try:
+            out.append(field.from_text(v.strip()) if field.kind != "bool" else v.strip().lower() == "true")
+        except FieldError as exc:
+            raise VkvolError(f"--sweep {key}: {exc}") from None
+    return key, out
+
+
+def sweep(scene: dict, sweeps: list[tuple[str, list]]) -> list[dict]:
+    """Every combination of the ``sweeps`` (key, values) applied over ``scene``, the last key
+    varying fastest."""
+    if not sweeps:
+        return [dict(scene)]
+    keys = [k for k, _ in sweeps]
+    return [dict(scene, **dict(zip(keys, combo))) for combo in itertools.product(*(v for _, v in sweeps))]
+
+
+def scene_args(scene: dict):
+    """The argparse namespace ``vkvol render`` would have for ``scene`` (defaults below it)."""
+    import argparse
+
+    from ..commands import ALTERNATIVES
+    from ..scenefile import merge
+    values = merge(_defaults(), scene, alternatives=ALTERNATIVES)
+    # The render command's other attributes (not scene keys) as their defaults.
+    extra = dict(validate=False, device=None, aov=None, strict=False)
+    return argparse.Namespace(**{**extra, **values})
+
+
+class Session:
+    """One Renderer and the volumes it rendered last: what each Dask worker keeps between tasks
+    (:class:`vkvol.distributed.RendererPlugin`), and what a serial batch uses in-process.
+
+    A lost device closes the Renderer (see :class:`vkvol.Renderer`); the next job opens a new
+    one, so a retried task can succeed on the same worker. ``opened`` and ``lost`` count both.
+
+    Parameters
+    ----------
+    device, validation
+        As :class:`vkvol.Renderer` takes them; the precision is each scene's (``precision``),
+        as ``vkvol render --precision`` is.
+    keep : int
+        Volumes kept loaded (and resident on the device), most recently used first.
+    """
+
+    def __init__(self, device=None, validation=None, keep: int = 2):
+        self.device, self.validation, self.keep = device, validation, keep
+        self.renderer = None
+        self.volumes: OrderedDict = OrderedDict()
+        self.opened = self.lost = self.frames = 0
+
+    def open(self, precision: str = "auto"):
+        """The Renderer of ``precision``, opened (again, after a lost device) when needed."""
+        from ..renderer import Renderer
+        r = self.renderer
+        if r is not None and (r.ctx.closed or r.precision != precision):
+            self.lost += bool(r.ctx.lost)
+            self.volumes.clear()  # their images went with the device
+            r.close()
+            self.renderer = r = None
+        if r is None:
+            r = self.renderer = Renderer(validation=self.validation, device=self.device, precision=precision)
+            self.opened += 1
+        return r
+
+    def volume(self, args):
+        """The Volume of a job's volume keys, loaded once while it stays among the last ``keep``."""
+        from ..commands import load_volume
+        key = tuple(repr(getattr(args, k)) for k in VOLUME_KEYS)
+        vol = self.volumes.pop(key, None)
+        if vol is None:
+            vol = load_volume(args)
+        self.volumes[key] = vol
+        while len(self.volumes) > self.keep:
+            old_key, old = self.volumes.popitem(last=False)
+            if self.renderer is not None:
+                self.renderer.release(old)
+        return vol
+
+    def render(self, job: dict):
+        """Render one job (a normalized scene) to a :class:`vkvol.RenderResult` carrying the
+        scene and version metadata ``vkvol render`` writes."""
+        from .. import __version__
+        from ..commands import effective_scene, make_camera, render_settings
+        from ..scenefile import to_json
+        args = scene_args(job)
+        renderer = self.open(args.precision)
+        volume = self.volume(args)
+        settings = render_settings(args, volume)
+        camera = make_camera(args, volume)
+        result = renderer.render(volume, camera, settings)
+        result.metadata.update({"vkvol:scene": to_json(effective_scene(args, _fields()), compact=True),
+                                "vkvol:version": __version__})
+        self.frames += 1
+        return result
+
+    def stats(self) -> dict:
+        return {"opened": self.opened, "lost": self.lost, "frames": self.frames}
+
+    def close(self) -> None:
+        self.volumes.clear()
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def output_names(pattern: str, jobs: list[tuple[str, int]]) -> list[str]:
+    """The output file of each (scene name, frame) by ``pattern``'s ``{scene}``, ``{frame}`` and
+    ``{index}`` fields (str.format, e.g. ``out/{scene}_{frame:03d}.png``); refuses a pattern
+    that gives two frames one file."""
+    names = []
+    for index, (scene, frame) in enumerate(jobs):
+        try:
+            names.append(pattern.format(scene=scene, frame=frame, index=index))
+        except (KeyError, IndexError, ValueError) as exc:
+            raise VkvolError(f"output pattern {pattern!r}: {exc}; use the fields {{scene}}, {{frame}} "
+                             "and {index}, e.g. out/{scene}_{frame:03d}.png") from None
+    seen = {}
+    for name, job in zip(names, jobs):
+        if name in seen:
+            raise VkvolError(f"output pattern {pattern!r} writes {name} for two frames; put {{frame}} "
+                             "(and {scene} for several scenes) in it")
+        seen[name] = job
+    return names
+
+
+def scene_name(path) -> str:
+    return Path(path).stem
