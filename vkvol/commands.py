@@ -40,6 +40,9 @@ def load_volume(args) -> Volume:
     """The VOLUME argument: a file, ``phantom:NAME[:SIZE]``, or the default head."""
     spec = args.volume
     if spec is None or spec.startswith("phantom:"):
+        if getattr(args, "level", None) is not None or getattr(args, "memory_budget", None) is not None:
+            raise VkvolError("--level and --memory-budget choose a level of an OME-Zarr multiscale image; "
+                             f"{spec or 'the default head'} is not one")
         parts = (spec or "phantom:head").split(":")
         name = parts[1] if len(parts) > 1 else "head"
         if name not in PHANTOM_NAMES:
@@ -56,8 +59,29 @@ def load_volume(args) -> Volume:
                          name=vol.name, analytic=None)
         return vol
     from .formats import load
+    from .formats.omezarr import is_omezarr
+    if is_omezarr(spec):
+        return multiscale_level(args)
+    if getattr(args, "level", None) is not None or getattr(args, "memory_budget", None) is not None:
+        raise VkvolError("--level and --memory-budget choose a level of an OME-Zarr multiscale image; "
+                         f"{spec} is not one")
     return load(spec, spacing=args.spacing, origin=args.origin, shape=args.shape, dtype=args.dtype,
                 endian=args.endian, frame=args.frame)
+
+
+def multiscale_level(args, ms=None) -> Volume:
+    """The level of the OME-Zarr image ``args.volume`` (``ms``: it, read already) that --level and
+    --memory-budget pick for the camera of the flags (framed on the coarsest level, cheap to read)."""
+    from .formats.omezarr import read_multiscale
+    from .multiscale import parse_level, parse_size
+    if args.shape is not None or args.dtype is not None or args.endian != "little" or args.frame:
+        raise VkvolError(f"{args.volume}: shape, dtype, endian and frame apply to other formats; an OME-Zarr "
+                         "image records its own")
+    level, budget = parse_level(args.level), None if args.memory_budget is None else parse_size(args.memory_budget)
+    if ms is None:
+        ms = read_multiscale(args.volume, spacing=args.spacing, origin=args.origin)
+    camera = make_camera(args, ms.volume(len(ms) - 1))
+    return ms.volume(ms.choose(camera, args.size, level, budget, args.gradient, args.precision))
 
 
 def make_camera(args, volume: Volume, azimuth: float | None = None) -> Camera:
@@ -301,11 +325,25 @@ def _version(dist: str) -> str:
         return "not installed"
 
 
+def describe_volume_file(path) -> str:
+    """What ``vkvol info FILE`` prints of a volume file; for an OME-Zarr multiscale image its
+    levels (dims, spacing, bytes), and the rest read from the coarsest level only."""
+    from .formats import describe
+    from .formats.omezarr import is_omezarr, read_multiscale
+    if not is_omezarr(path):
+        return describe(path)
+    ms = read_multiscale(path)
+    coarse = describe(ms.volume(len(ms) - 1)).splitlines()
+    head = [f"{'volume:':<14}{ms.name} (OME-Zarr, {len(ms)} levels; the lines below the table are "
+            "of the coarsest level)"]
+    return "\n".join(head + ["levels:"] + ["  " + line for line in ms.describe().splitlines()] + coarse[1:])
+
+
 def info_command(args) -> int:
-    from .formats import describe, describe_formats
+    from .formats import describe_formats
     volume_file = getattr(args, "volume_file", None)
     # Read the file before printing anything, so a bad one gives just the error line (exit 2).
-    description = None if volume_file is None else describe(volume_file)
+    description = None if volume_file is None else describe_volume_file(volume_file)
     from .gpu import Context
     with Context(validation=True if args.validate else None, device=args.device) as ctx:
         print(f"device:            {ctx.device_name} ({ctx.device_type})")

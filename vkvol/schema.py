@@ -280,6 +280,10 @@ RENDER_FIELDS: tuple[Field, ...] = (
     Field("dtype", "str", "raw files: voxel type, e.g. uint16", group="volume"),
     Field("endian", "str", "raw files: byte order", default="little", choices=("little", "big"), group="volume"),
     Field("frame", "int", "4D NIfTI: which volume (from 0)", default=0, range=NON_NEGATIVE, group="volume"),
+    Field("level", "str", "OME-Zarr multiscale: the level to render, auto (default: the one whose voxels "
+          "best match the pixels) or N (0 the finest)", metavar="auto|N", group="volume"),
+    Field("memory_budget", "str", "OME-Zarr multiscale: device memory the volume may take, e.g. 1GiB or "
+          "512MiB: the finest level at or coarser than --level that fits", metavar="SIZE", group="volume"),
 
     # classification
     Field("mode", "str", ", ".join(f"{m.name}: {m.doc}" for m in RENDER_MODES.values()) + " (default dvr)",

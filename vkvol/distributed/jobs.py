@@ -165,18 +165,23 @@ class Session:
         return r
 
     def volume(self, args):
-        """The Volume of a job's volume keys, loaded once while it stays among the last ``keep``."""
-        from ..commands import load_volume
+        """The Volume of a job's volume keys, loaded once while it stays among the last ``keep``;
+        of an OME-Zarr image, the level that the job's camera and budget pick."""
+        from ..commands import load_volume, multiscale_level
+        from ..formats.omezarr import is_omezarr, read_multiscale
+        multiscale = isinstance(args.volume, str) and not args.volume.startswith("phantom:") and is_omezarr(args.volume)
         key = tuple(repr(getattr(args, k)) for k in VOLUME_KEYS)
-        vol = self.volumes.pop(key, None)
-        if vol is None:
-            vol = load_volume(args)
-        self.volumes[key] = vol
+        source = self.volumes.pop(key, None)
+        if source is None:
+            source = (read_multiscale(args.volume, spacing=args.spacing, origin=args.origin) if multiscale
+                      else load_volume(args))
+        self.volumes[key] = source
         while len(self.volumes) > self.keep:
-            old_key, old = self.volumes.popitem(last=False)
-            if self.renderer is not None:
-                self.renderer.release(old)
-        return vol
+            _, old = self.volumes.popitem(last=False)
+            for vol in old._volumes.values() if hasattr(old, "levels") else [old]:
+                if self.renderer is not None:
+                    self.renderer.release(vol)
+        return multiscale_level(args, source) if multiscale else source
 
     def render(self, job: dict):
         """Render one job (a normalized scene) to a :class:`vkvol.RenderResult` carrying the

@@ -37,7 +37,7 @@ import numpy as np
 from ..errors import VkvolError
 from ..slabs import is_lazy
 from ..volume import Volume
-from . import dicom, nifti, npy, nrrd, raw, tiff, vti, zarrfolder
+from . import dicom, nifti, npy, nrrd, omezarr, raw, tiff, vti, zarrfolder
 from ._common import fail, one_line
 
 __all__ = ["SUPPORTED", "describe", "describe_formats", "load"]
@@ -52,6 +52,7 @@ _FORMATS = (
     ((".raw", ".dat"), raw, "headerless voxels: needs shape=(X,Y,Z) and dtype", None, None),
     ((".vti",), vti, "VTK XML ImageData", None, None),
     ((".zarr",), zarrfolder, "Zarr folder (array, or volume/data/0), read slab by slab", "zarr", "scale"),
+    (("<ome.zarr>",), omezarr, "OME-Zarr multiscale image (--level auto|N, --memory-budget)", "ome_zarr", "scale"),
 )
 
 SUPPORTED = "\n".join(f"  {', '.join(suffixes):<16} {what}" + (f"  [vkvol[{extra}]]" if extra else "")
@@ -194,6 +195,8 @@ def _point(xyz) -> str:
 
 
 def _reader(path: Path):
+    if omezarr.is_omezarr(path):
+        return omezarr
     if zarrfolder.is_zarr(path):
         return zarrfolder
     if path.is_dir():
