@@ -178,6 +178,23 @@ def test_progressive_yields_the_coarsest_then_the_chosen_level(image):
         assert [res.metadata["vkvol:level"] for res in only] == ["3"]
 
 
+def test_batch_frames_pick_their_level_by_camera(image, tmp_path):
+    """A batch (vkvol.distributed, serial here) picks each frame's level for its own camera: a
+    distant orthographic view takes a coarse level, a close one the finest; with --level 1 the
+    frame's pixels equal ``vkvol render IMAGE --level 1``'s (the batch's file also records
+    ``vkvol:level``)."""
+    from vkvol.imageio import read_image, read_metadata
+    import vkvol.distributed as vd
+    far, near = (dict(volume=image, size=[16, 16], ortho=h) for h in (200.0, 5.0))
+    results = vd.render_many(None, [far, near, far])
+    assert [r.metadata["vkvol:level"] for r in results] == ["3", "0", "3"]
+    out = vd.render_many(None, [dict(volume=image, size=[24, 16], level="1")], [tmp_path / "b.png"])
+    assert cli.main(["render", image, "--size", "24x16", "--level", "1", "-o", str(tmp_path / "r.png")]) == 0
+    assert out == [str(tmp_path / "b.png")]
+    np.testing.assert_array_equal(read_image(tmp_path / "b.png"), read_image(tmp_path / "r.png"))
+    assert read_metadata(tmp_path / "b.png")["vkvol:level"] == "1"
+
+
 def test_bad_level_and_budget_are_one_line_exit_2(image, tmp_path, capsys):
     out = str(tmp_path / "x.png")
     for argv, words in ((["render", image, "--level", "7"], "has levels 0 to 3"),

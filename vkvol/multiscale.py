@@ -134,6 +134,10 @@ class Multiscale:
             self._volumes[n] = Volume(lv.data, spacing=lv.spacing, origin=lv.origin, name=f"{self.name} level {n}")
         return self._volumes[n]
 
+    def level_of(self, volume) -> int | None:
+        """The level index of a Volume that :meth:`volume` made, else None."""
+        return next((n for n, v in self._volumes.items() if v is volume), None)
+
     def device_bytes(self, n: int, gradient: str = "central", precision: str = "auto") -> int:
         """Device memory the level's images take: the value image (texels of its storage format),
         and the precomputed gradient image when ``gradient`` stores one."""

@@ -125,7 +125,7 @@ def _progress(total: int, setting):
 
 
 def render_many(client, scenes, outputs=None, *, retries: int = 2, progress=False, device=None,
-                validation=None, register_plugin: bool = True):
+                validation=None, register_plugin: bool = True, session: Session | None = None):
     """Render many scenes, one task per frame, on a Dask cluster (or serially in this process).
 
     Each worker keeps one Renderer (:class:`RendererPlugin`) and its last volumes, so the frames
@@ -152,6 +152,9 @@ def render_many(client, scenes, outputs=None, *, retries: int = 2, progress=Fals
         Each worker's Renderer's (its precision is each scene's ``precision``).
     register_plugin : bool
         Register the worker plugin (False: the caller did, with :func:`register`).
+    session : Session, optional
+        Serial only: the Session (renderer and volumes) to render in and keep open, so that
+        later batches reuse it as a worker's does; default a new one, closed at the end.
 
     Returns
     -------
@@ -184,10 +187,15 @@ def render_many(client, scenes, outputs=None, *, retries: int = 2, progress=Fals
 
     with _progress(len(jobs), progress) as bar:
         if client is None:
-            with Session(device, validation) as session:
+            own = session is None
+            session = Session(device, validation) if own else session
+            try:
                 for i, job in enumerate(jobs):
                     done(i, session.render(job))
                     bar.update()
+            finally:
+                if own:
+                    session.close()
             return results
         distributed = require_distributed()
         if register_plugin:

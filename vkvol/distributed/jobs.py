@@ -149,6 +149,7 @@ class Session:
         self.renderer = None
         self.volumes: OrderedDict = OrderedDict()
         self.opened = self.lost = self.frames = 0
+        self.level = None
 
     def open(self, precision: str = "auto"):
         """The Renderer of ``precision``, opened (again, after a lost device) when needed."""
@@ -181,7 +182,11 @@ class Session:
             for vol in old._volumes.values() if hasattr(old, "levels") else [old]:
                 if self.renderer is not None:
                     self.renderer.release(vol)
-        return multiscale_level(args, source) if multiscale else source
+        if not multiscale:
+            return source
+        volume = multiscale_level(args, source)
+        self.level = source.level_of(volume)
+        return volume
 
     def render(self, job: dict):
         """Render one job (a normalized scene) to a :class:`vkvol.RenderResult` carrying the
@@ -191,12 +196,15 @@ class Session:
         from ..scenefile import to_json
         args = scene_args(job)
         renderer = self.open(args.precision)
+        self.level = None
         volume = self.volume(args)
         settings = render_settings(args, volume)
         camera = make_camera(args, volume)
         result = renderer.render(volume, camera, settings)
         result.metadata.update({"vkvol:scene": to_json(effective_scene(args, _fields()), compact=True),
                                 "vkvol:version": __version__})
+        if self.level is not None:  # which level of a multiscale image the frame shows
+            result.metadata["vkvol:level"] = str(self.level)
         self.frames += 1
         return result
 
