@@ -183,3 +183,52 @@ def test_render_many_checks_scenes_before_rendering():
         vd.render_many(None, [dict(volume="phantom:sphere:8", size=[0, 8])])
     with pytest.raises(VkvolError, match="2 scenes but 1 outputs"):
         vd.render_many(None, SCENES[:2], ["a.png"])
+
+
+# -- data-parallel, sort-last (render_chunked) -----------------------------------------------
+
+def _single_machine(array, scene):
+    """The peer: the whole array rendered as one Volume on one Renderer, same scene, ert=1."""
+    import vkvol
+    from vkvol.commands import make_camera, render_settings
+    from vkvol.distributed.jobs import normalize, scene_args
+    args = scene_args(normalize(dict(scene, ert=1.0)))
+    volume = vkvol.Volume(array, spacing=args.spacing or (1.0, 1.0, 1.0), origin=args.origin or (0.0, 0.0, 0.0))
+    with vkvol.Renderer() as r:
+        return r.render(volume, make_camera(args, volume), render_settings(args, volume)).rgba
+
+
+@pytest.mark.parametrize("scene", [
+    dict(size=[40, 32], azimuth=30.0, elevation=25.0),
+    dict(size=[32, 32], mode="mip", tf="grayscale", azimuth=200.0, spacing=[1.0, 1.5, 0.75]),
+    dict(size=[36, 28], gradient="central4", azimuth=-70.0, elevation=-40.0, origin=[5.0, -2.0, 1.0]),
+], ids=["dvr", "mip-anisotropic", "dvr-central4-below"])
+def test_render_chunked_equals_the_single_machine_image(client, scene):
+    """A 36 x 32 x 28 Marschner-Lobb array in 2 x 2 x 2 dask chunks, persisted on the 2 workers:
+    each chunk rendered (with ghost voxels) on a worker, the segments composited front to back on
+    the client, equal to the one-Volume render (ert=1) to 1e-4; both workers took chunks."""
+    import dask.array as da
+
+    import vkvol
+    array = np.asarray(vkvol.phantom("marschner-lobb", 36).data)[:28, :32, :36]
+    data = client.persist(da.from_array(array, chunks=(14, 16, 18)))
+    result = vd.render_chunked(client, data, scene)
+    want = _single_machine(array, scene)
+    assert result.rgba.shape == want.shape and want[..., 3].max() > 0.3
+    np.testing.assert_allclose(result.rgba, want, atol=1e-4, rtol=0)
+    workers = result.metadata["vkvol:workers"].split(",")
+    assert len(workers) == 8 and len(set(workers)) == 2
+
+
+def test_render_chunked_refuses_in_one_line(client):
+    import dask.array as da
+    data = da.zeros((16, 16, 16), dtype=np.uint8, chunks=(8, 8, 2))
+    for scene, words in ((dict(size=[8, 8]), "narrower than the"),
+                         (dict(size=[8, 8], volume="phantom:sphere:8"), "drop the scene's volume"),
+                         (dict(size=[8, 8], shadows="rays"), "without shadows"),
+                         (dict(size=[8, 8], auto=True), "not auto")):
+        chunks = (8, 8, 2) if "narrower" in words else (8, 8, 8)
+        with pytest.raises(VkvolError, match=words):
+            vd.render_chunked(client, data.rechunk(chunks), scene, register_plugin=False)
+    with pytest.raises(VkvolError, match="3D dask array"):
+        vd.render_chunked(client, np.zeros((4, 4, 4)), {})

@@ -150,6 +150,7 @@ class Session:
         self.volumes: OrderedDict = OrderedDict()
         self.opened = self.lost = self.frames = 0
         self.level = None
+        self.bricks: OrderedDict = OrderedDict()  # chunk key -> brick Volume (vkvol.distributed.chunked)
 
     def open(self, precision: str = "auto"):
         """The Renderer of ``precision``, opened (again, after a lost device) when needed."""
@@ -158,6 +159,7 @@ class Session:
         if r is not None and (r.ctx.closed or r.precision != precision):
             self.lost += bool(r.ctx.lost)
             self.volumes.clear()  # their images went with the device
+            self.bricks.clear()
             r.close()
             self.renderer = r = None
         if r is None:
@@ -213,6 +215,7 @@ class Session:
 
     def close(self) -> None:
         self.volumes.clear()
+        self.bricks.clear()
         if self.renderer is not None:
             self.renderer.close()
             self.renderer = None

@@ -1,0 +1,139 @@
+"""Data-parallel, sort-last rendering on Dask distributed: a dask array's chunks are the bricks.
+
+Each chunk, with ghost voxels from its neighbours (``dask.array.overlap``, no padding on the
+volume's faces: a brick's layout, :func:`vkvol.bricked.Placement.around`), is rendered where the
+scheduler keeps it, on that worker's persistent Renderer, through the segment API
+(:meth:`vkvol.Renderer.render_segment`): the ray segments inside the chunk's interior, from an
+empty ray, to premultiplied RGBA. The client composites the partial images front to back in
+:func:`vkvol.bricked.visibility_order` (:func:`vkvol.compositing.composite_segments`).
+
+The result equals the one-image render with ``ert=1`` (no early ray termination: a segment
+cannot know what lies in front of it); a render with ERT differs by at most the transmittance it
+cut off (``1 - ert``). Only the ghost faces move between workers; each partial image is W x H x
+32 bytes (RGBA and the projections' state), back to the client.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import VkvolError
+from .cluster import require_distributed, worker_session
+from .jobs import normalize, scene_args
+
+#: Brick Volumes a worker keeps resident between frames (a turntable re-renders the same chunks).
+KEEP_BRICKS = 64
+
+
+class _Geometry:
+    """What :func:`vkvol.commands.make_camera` reads of a volume, without its data."""
+
+    def __init__(self, whole, name: str):
+        self.name = name
+        self.world_min = np.asarray(whole.origin, np.float64)
+        self.world_max = self.world_min + np.asarray(whole.spacing, np.float64) * (np.asarray(whole.dims) - 1)
+        self.center = 0.5 * (self.world_min + self.world_max)
+
+
+def _render_brick(block, key, placement, whole, camera, settings, precision):
+    """A worker's task: one chunk's segment image (its brick Volume kept resident by ``key``)."""
+    from distributed import get_worker
+
+    from ..bricked import brick_volume
+    session = worker_session()
+    renderer = session.open(precision)  # a new renderer (lost device, other precision) drops the bricks
+    volume = session.bricks.pop(key, None)
+    if volume is None:
+        volume = brick_volume(block, placement, whole, key)
+    session.bricks[key] = volume
+    while len(session.bricks) > KEEP_BRICKS:
+        renderer.release(session.bricks.popitem(last=False)[1])
+    segment = renderer.render_segment(volume, placement, whole, camera, settings)
+    segment.placement = None
+    segment.aov = {}
+    return segment, get_worker().address
+
+
+def render_chunked(client, data, scene=None, *, camera=None, retries: int = 2, register_plugin: bool = True,
+                   device=None, validation=None):
+    """Render a dask array chunked across a cluster's workers, sort-last.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    data : dask.array.Array, shape (nz, ny, nx)
+        The volume, indexed [z, y, x]; its chunks (at least the ghost width on every axis, see
+        :func:`vkvol.bricked.ghost_voxels`) are the bricks. Persist it first
+        (``client.persist``) so each chunk lives on one worker between frames.
+    scene : dict, optional
+        Scene keys as :func:`render_many` takes them, without ``volume``; ``spacing`` and
+        ``origin`` place the array in the world. ``ert`` is taken as 1 (see the module).
+    camera : vkvol.Camera, optional
+        Default: the scene's (the orbit camera of the flags, framing the whole volume).
+
+    Returns
+    -------
+    vkvol.RenderResult
+        The composited image; ``metadata["vkvol:workers"]`` lists, per chunk in visibility order,
+        the worker that rendered it.
+
+    Raises
+    ------
+    VkvolError
+        A scene key that does not check, an unsupported setting (shadows, AO, path tracing,
+        attenuated MIP, ``auto``), or chunks narrower than the ghost width.
+    """
+    require_distributed()
+    import dask
+    import dask.array as da
+
+    from .. import bricked, compositing
+    from ..commands import make_camera, render_settings
+    from ..renderer import RenderResult
+    if not isinstance(data, da.Array) or data.ndim != 3:
+        raise VkvolError("render_chunked needs a 3D dask array indexed [z, y, x]")
+    job = normalize(dict(scene or {}, ert=1.0), "scene")
+    if "volume" in job:
+        raise VkvolError("render_chunked renders the dask array it is given: drop the scene's volume key")
+    if job.get("auto"):
+        raise VkvolError("render_chunked takes a value window (range), not auto: auto reads the whole volume")
+    args = scene_args(job)
+    nz, ny, nx = (int(n) for n in data.shape)
+    lo, hi = (float(v) for v in client.compute([data.min(), data.max()], sync=True))
+    whole = bricked.WholeVolume((nx, ny, nz), args.spacing or (1.0, 1.0, 1.0), args.origin or (0.0, 0.0, 0.0),
+                                (lo, hi), np.dtype(data.dtype))
+    geometry = _Geometry(whole, "chunked")
+    settings = render_settings(args, geometry)
+    bricked.check_settings(settings)
+    camera = camera or make_camera(args, geometry)
+    ghost = bricked.ghost_voxels(settings)
+    small = [(axis, min(c)) for axis, c in zip("zyx", data.chunks) if len(c) > 1 and min(c) < ghost]
+    if small:
+        raise VkvolError(f"chunks of {small[0][1]} voxels along {small[0][0]} are narrower than the {ghost} ghost "
+                         "voxels a brick needs: rechunk the array")
+    depth = {a: (ghost if len(data.chunks[a]) > 1 else 0) for a in range(3)}
+    ghosted = da.overlap.overlap(data, depth=depth, boundary="none")
+    blocks = ghosted.to_delayed()
+    cuts = [np.concatenate([[0], np.cumsum(c)]).astype(int) for c in data.chunks]  # z, y, x
+    placements, tasks = [], []
+    render = dask.delayed(_render_brick, pure=False)
+    for index in np.ndindex(*blocks.shape):
+        bz, by, bx = index
+        lo_xyz = (cuts[2][bx], cuts[1][by], cuts[0][bz])
+        hi_xyz = (cuts[2][bx + 1], cuts[1][by + 1], cuts[0][bz + 1])
+        placement = bricked.Placement.around((nx, ny, nz), lo_xyz, hi_xyz, ghost)
+        placements.append(placement)
+        tasks.append(render(blocks[index], f"{data.name}-{bz}-{by}-{bx}-g{ghost}", placement, whole, camera,
+                            settings, args.precision))
+    if register_plugin:
+        from .cluster import register
+        register(client, device, validation)
+    futures = client.compute(tasks, retries=retries)
+    results = client.gather(futures)
+    w, h = settings.size
+    order = bricked.visibility_order(placements, camera, whole, aspect=w / h)
+    rgba = compositing.composite_segments([results[i][0] for i in order])
+    return RenderResult(rgba=rgba.astype(np.float32), background=settings.background,
+                        gpu_ms=float(sum(results[i][0].gpu_ms for i in order)),
+                        metadata={"vkvol:mode": settings.mode, "vkvol:chunks": str(len(order)),
+                                  "vkvol:workers": ",".join(results[i][1] for i in order)})
