@@ -220,6 +220,22 @@ def test_render_chunked_equals_the_single_machine_image(client, scene):
     assert len(workers) == 8 and len(set(workers)) == 2
 
 
+def test_render_chunked_turntable_in_one_graph(client):
+    """A list of scenes (a turntable) renders in one graph: each frame equals the one-Volume
+    render of its scene to 1e-4."""
+    import dask.array as da
+
+    import vkvol
+    array = np.asarray(vkvol.phantom("sphere", 24).data)
+    data = client.persist(da.from_array(array, chunks=(12, 12, 24)))
+    scenes = vd.turntable(dict(size=[24, 24], elevation=10.0), 3)
+    results = vd.render_chunked(client, data, scenes, register_plugin=False)
+    assert len(results) == 3
+    for got, scene in zip(results, scenes):
+        np.testing.assert_allclose(got.rgba, _single_machine(array, scene), atol=1e-4, rtol=0)
+    assert not np.array_equal(results[0].rgba, results[1].rgba)
+
+
 def test_render_chunked_refuses_in_one_line(client):
     import dask.array as da
     data = da.zeros((16, 16, 16), dtype=np.uint8, chunks=(8, 8, 2))

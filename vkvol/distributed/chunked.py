@@ -65,15 +65,17 @@ def render_chunked(client, data, scene=None, *, camera=None, retries: int = 2, r
         The volume, indexed [z, y, x]; its chunks (at least the ghost width on every axis, see
         :func:`vkvol.bricked.ghost_voxels`) are the bricks. Persist it first
         (``client.persist``) so each chunk lives on one worker between frames.
-    scene : dict, optional
+    scene : dict or list of dict, optional
         Scene keys as :func:`render_many` takes them, without ``volume``; ``spacing`` and
-        ``origin`` place the array in the world. ``ert`` is taken as 1 (see the module).
-    camera : vkvol.Camera, optional
-        Default: the scene's (the orbit camera of the flags, framing the whole volume).
+        ``origin`` place the array in the world. ``ert`` is taken as 1 (see the module). A list
+        renders one frame per scene (a turntable: :func:`vkvol.distributed.turntable`) in one
+        graph, each chunk's ghosted block made once for all of them.
+    camera : vkvol.Camera or list of them, optional
+        Default: each scene's (the orbit camera of the flags, framing the whole volume).
 
     Returns
     -------
-    vkvol.RenderResult
+    vkvol.RenderResult, or a list of them for a list of scenes
         The composited image; ``metadata["vkvol:workers"]`` lists, per chunk in visibility order,
         the worker that rendered it.
 
@@ -92,48 +94,59 @@ def render_chunked(client, data, scene=None, *, camera=None, retries: int = 2, r
     from ..renderer import RenderResult
     if not isinstance(data, da.Array) or data.ndim != 3:
         raise VkvolError("render_chunked needs a 3D dask array indexed [z, y, x]")
-    job = normalize(dict(scene or {}, ert=1.0), "scene")
-    if "volume" in job:
-        raise VkvolError("render_chunked renders the dask array it is given: drop the scene's volume key")
-    if job.get("auto"):
-        raise VkvolError("render_chunked takes a value window (range), not auto: auto reads the whole volume")
-    args = scene_args(job)
+    many = isinstance(scene, (list, tuple))
+    scenes = list(scene) if many else [scene or {}]
+    cameras = list(camera) if isinstance(camera, (list, tuple)) else [camera] * len(scenes)
+    if len(cameras) != len(scenes):
+        raise VkvolError(f"{len(scenes)} scenes but {len(cameras)} cameras")
+    jobs = [normalize(dict(s, ert=1.0), f"scene {k}") for k, s in enumerate(scenes)]
+    for job in jobs:
+        if "volume" in job:
+            raise VkvolError("render_chunked renders the dask array it is given: drop the scene's volume key")
+        if job.get("auto"):
+            raise VkvolError("render_chunked takes a value window (range), not auto: auto reads the whole volume")
     nz, ny, nx = (int(n) for n in data.shape)
     lo, hi = (float(v) for v in client.compute([data.min(), data.max()], sync=True))
-    whole = bricked.WholeVolume((nx, ny, nz), args.spacing or (1.0, 1.0, 1.0), args.origin or (0.0, 0.0, 0.0),
-                                (lo, hi), np.dtype(data.dtype))
-    geometry = _Geometry(whole, "chunked")
-    settings = render_settings(args, geometry)
-    bricked.check_settings(settings)
-    camera = camera or make_camera(args, geometry)
-    ghost = bricked.ghost_voxels(settings)
+    frames = []
+    for job, cam in zip(jobs, cameras):
+        args = scene_args(job)
+        whole = bricked.WholeVolume((nx, ny, nz), args.spacing or (1.0, 1.0, 1.0),
+                                    args.origin or (0.0, 0.0, 0.0), (lo, hi), np.dtype(data.dtype))
+        geometry = _Geometry(whole, "chunked")
+        settings = render_settings(args, geometry)
+        bricked.check_settings(settings)
+        frames.append((whole, settings, cam or make_camera(args, geometry), args.precision))
+    # One ghost width for every frame (the widest), so the ghosted blocks are shared.
+    ghost = max(bricked.ghost_voxels(f[1]) for f in frames)
     small = [(axis, min(c)) for axis, c in zip("zyx", data.chunks) if len(c) > 1 and min(c) < ghost]
     if small:
         raise VkvolError(f"chunks of {small[0][1]} voxels along {small[0][0]} are narrower than the {ghost} ghost "
                          "voxels a brick needs: rechunk the array")
     depth = {a: (ghost if len(data.chunks[a]) > 1 else 0) for a in range(3)}
-    ghosted = da.overlap.overlap(data, depth=depth, boundary="none")
-    blocks = ghosted.to_delayed()
+    blocks = da.overlap.overlap(data, depth=depth, boundary="none").to_delayed()
     cuts = [np.concatenate([[0], np.cumsum(c)]).astype(int) for c in data.chunks]  # z, y, x
-    placements, tasks = [], []
-    render = dask.delayed(_render_brick, pure=False)
-    for index in np.ndindex(*blocks.shape):
-        bz, by, bx = index
+    placements, keys = [], []
+    for bz, by, bx in np.ndindex(*blocks.shape):
         lo_xyz = (cuts[2][bx], cuts[1][by], cuts[0][bz])
         hi_xyz = (cuts[2][bx + 1], cuts[1][by + 1], cuts[0][bz + 1])
-        placement = bricked.Placement.around((nx, ny, nz), lo_xyz, hi_xyz, ghost)
-        placements.append(placement)
-        tasks.append(render(blocks[index], f"{data.name}-{bz}-{by}-{bx}-g{ghost}", placement, whole, camera,
-                            settings, args.precision))
+        placements.append(((bz, by, bx), bricked.Placement.around((nx, ny, nz), lo_xyz, hi_xyz, ghost)))
+        keys.append(f"{data.name}-{bz}-{by}-{bx}-g{ghost}")
+    render = dask.delayed(_render_brick, pure=False)
+    tasks = [render(blocks[index], key, placement, whole, cam, settings, precision)
+             for whole, settings, cam, precision in frames for (index, placement), key in zip(placements, keys)]
     if register_plugin:
         from .cluster import register
         register(client, device, validation)
-    futures = client.compute(tasks, retries=retries)
-    results = client.gather(futures)
-    w, h = settings.size
-    order = bricked.visibility_order(placements, camera, whole, aspect=w / h)
-    rgba = compositing.composite_segments([results[i][0] for i in order])
-    return RenderResult(rgba=rgba.astype(np.float32), background=settings.background,
-                        gpu_ms=float(sum(results[i][0].gpu_ms for i in order)),
-                        metadata={"vkvol:mode": settings.mode, "vkvol:chunks": str(len(order)),
-                                  "vkvol:workers": ",".join(results[i][1] for i in order)})
+    flat = client.gather(client.compute(tasks, retries=retries))
+    n = len(placements)
+    out = []
+    for k, (whole, settings, cam, _) in enumerate(frames):
+        results = flat[k * n:(k + 1) * n]
+        w, h = settings.size
+        order = bricked.visibility_order([p for _, p in placements], cam, whole, aspect=w / h)
+        rgba = compositing.composite_segments([results[i][0] for i in order])
+        out.append(RenderResult(rgba=rgba.astype(np.float32), background=settings.background,
+                                gpu_ms=float(sum(results[i][0].gpu_ms for i in order)),
+                                metadata={"vkvol:mode": settings.mode, "vkvol:chunks": str(len(order)),
+                                          "vkvol:workers": ",".join(results[i][1] for i in order)}))
+    return out if many else out[0]
