@@ -85,14 +85,16 @@ def test_a_lost_device_is_retried_on_a_fresh_renderer(client, serial):
     client.run(lambda dask_worker: dask_worker.plugins["vkvol-renderer"].session.open().ctx.faults.disarm())
 
 
-def test_outputs_written_atomically_on_the_client_equal_serial_files(client, tmp_path):
+def test_outputs_written_atomically_on_the_client_equal_serial_files(client, serial, tmp_path):
     """With outputs, each frame is one complete file (no temporaries left), byte-identical to
-    the serial batch's."""
+    the serial results saved with vkvol.save."""
+    import vkvol
     serial_dir, cluster_dir = tmp_path / "serial", tmp_path / "cluster"
     serial_dir.mkdir()
     cluster_dir.mkdir()
     names = [f"f{i}.png" for i in range(len(SCENES))]
-    vd.render_many(None, SCENES, [serial_dir / n for n in names])
+    for n, result in zip(names, serial):
+        vkvol.save(serial_dir / n, result)
     paths = vd.render_many(client, SCENES, [cluster_dir / n for n in names], progress=True)
     assert paths == [str(cluster_dir / n) for n in names]
     assert sorted(p.name for p in cluster_dir.iterdir()) == sorted(names)
@@ -122,6 +124,7 @@ def test_batch_serial_writes_the_bytes_of_vkvol_render(tmp_path, monkeypatch):
         assert (tmp_path / f"b_{k}.png").read_bytes() == (tmp_path / f"r_{k}.png").read_bytes()
 
 
+@pytest.mark.slow
 def test_batch_on_local_workers_with_a_sweep(tmp_path, monkeypatch, capsys):
     """``--workers 2 --sweep step=...`` writes one file per (scene, value), named by the
     pattern, equal to the serial batch's."""
@@ -201,7 +204,8 @@ def _single_machine(array, scene):
 @pytest.mark.parametrize("scene", [
     dict(size=[40, 32], azimuth=30.0, elevation=25.0),
     dict(size=[32, 32], mode="mip", tf="grayscale", azimuth=200.0, spacing=[1.0, 1.5, 0.75]),
-    dict(size=[36, 28], gradient="central4", azimuth=-70.0, elevation=-40.0, origin=[5.0, -2.0, 1.0]),
+    pytest.param(dict(size=[36, 28], gradient="central4", azimuth=-70.0, elevation=-40.0, origin=[5.0, -2.0, 1.0]),
+                 marks=pytest.mark.slow),
 ], ids=["dvr", "mip-anisotropic", "dvr-central4-below"])
 def test_render_chunked_equals_the_single_machine_image(client, scene):
     """A 36 x 32 x 28 Marschner-Lobb array in 2 x 2 x 2 dask chunks, persisted on the 2 workers:

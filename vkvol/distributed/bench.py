@@ -2,11 +2,17 @@
 1..N workers, timed in interleaved rounds (the ratio survives a loaded machine).
 
     python -m vkvol.distributed.bench --frames 24 --size 256x256 --workers 1,2 --rounds 3 --json out.json
+    python -m vkvol.distributed.bench --chunked --frames 8 --size 256x256 --workers 2 --json out.json
 
 Each cluster is started, given its renderers and warmed (every worker renders the scene's
 volume once) before the rounds, so a round times what a long batch pays per frame: the render,
 the result's trip to the client and its PNG written there. Every round's images are checked
 against the serial render's, bit for bit, before a rate is printed.
+
+``--chunked`` times data-parallel rendering instead (:func:`vkvol.distributed.render_chunked`:
+the volume persisted in 2 x 2 x 2 dask chunks on the cluster, the turntable in one graph)
+against the same frames on one Renderer in this process (ert=1, as the segments composite),
+after checking the images agree to 1e-4; it reports the bytes the segments bring back per frame.
 """
 
 from __future__ import annotations
@@ -38,7 +44,10 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", default="1,2", help="cluster sizes, e.g. 1,2")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--chunked", action="store_true", help="data-parallel (render_chunked) instead")
     args = ap.parse_args(argv)
+    if args.chunked:
+        return chunked(args)
     jobs = turntable(_scene(args), args.frames)
     sizes = [int(n) for n in args.workers.split(",")]
     load0 = os.getloadavg()
@@ -77,6 +86,63 @@ def main(argv=None) -> int:
     for k, v in times.items():
         print(f"{k:<12} {out['fps_median'][k]:6.2f} frames/s  (rounds: {', '.join(f'{t:.2f}' for t in v)} s)")
     print(f"load average before {load0[0]:.1f}, after {out['loadavg_after'][0]:.1f}; {os.cpu_count()} CPUs")
+    if args.json:
+        from ..atomic import write_text
+        write_text(args.json, json.dumps(out, indent=2), "bench JSON")
+    return 0
+
+
+def chunked(args) -> int:
+    """Data-parallel: render_chunked on the largest --workers cluster vs one local Renderer."""
+    import dask.array as da
+
+    from .. import Renderer, Volume
+    from ..commands import load_volume, make_camera, render_settings
+    from .chunked import render_chunked
+    from .cluster import local_client, register
+    from .jobs import normalize, scene_args, turntable
+    vol = load_volume(scene_args(normalize({"volume": args.volume or "phantom:marschner-lobb:128"})))
+    array = np.ascontiguousarray(np.asarray(vol.data))
+    scenes = turntable({"size": list(args.size), "spacing": list(vol.spacing)}, args.frames)
+    n = max(int(v) for v in args.workers.split(","))
+    load0 = os.getloadavg()
+    local = Volume(array, spacing=vol.spacing)
+    client = local_client(n)
+    try:
+        client.wait_for_workers(n, timeout=300)
+        register(client)
+        chunks = tuple(-(-s // 2) for s in array.shape)
+        data = client.persist(da.from_array(array, chunks=chunks))
+        render_chunked(client, data, scenes[:1], register_plugin=False)  # warm: pipelines, bricks resident
+        with Renderer() as r:
+            jobs = [scene_args(normalize(dict(s, ert=1.0))) for s in scenes]
+            cams = [make_camera(a, local) for a in jobs]
+            sets = [render_settings(a, local) for a in jobs]
+            r.render(local, cams[0], sets[0])
+            times = {"one renderer": [], f"render_chunked, {n} workers": []}
+            for _ in range(args.rounds):
+                t0 = time.perf_counter()
+                ref = [r.render(local, c, s).rgba for c, s in zip(cams, sets)]
+                times["one renderer"].append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                got = render_chunked(client, data, scenes, register_plugin=False)
+                times[f"render_chunked, {n} workers"].append(time.perf_counter() - t0)
+                err = max(float(np.abs(g.rgba - f).max()) for g, f in zip(got, ref))
+                if err > 1e-4:
+                    raise SystemExit(f"render_chunked differs from one renderer by {err:g}")
+    finally:
+        cluster = client.cluster
+        client.close()
+        cluster.close()
+    w, h = args.size
+    out = {"frames": args.frames, "size": [w, h], "volume": vol.name, "dims": list(vol.dims), "chunks": 8,
+           "workers": n, "max_abs_difference": err, "loadavg_before": load0, "loadavg_after": os.getloadavg(),
+           "segment_bytes_to_client_per_frame": 8 * w * h * 32, "seconds": times,
+           "fps_median": {k: args.frames / float(np.median(v)) for k, v in times.items()}}
+    for k, v in times.items():
+        print(f"{k:<26} {out['fps_median'][k]:6.2f} frames/s  (rounds: {', '.join(f'{t:.2f}' for t in v)} s)")
+    print(f"max |difference| {err:.2g}; segments back per frame {out['segment_bytes_to_client_per_frame'] / 2**20:.1f} MiB; "
+          f"load average before {load0[0]:.1f}, after {out['loadavg_after'][0]:.1f}")
     if args.json:
         from ..atomic import write_text
         write_text(args.json, json.dumps(out, indent=2), "bench JSON")
