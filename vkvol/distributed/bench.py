@@ -128,6 +128,10 @@ def chunked(args) -> int:
                 got = render_chunked(client, data, scenes, register_plugin=False)
                 times[f"render_chunked, {n} workers"].append(time.perf_counter() - t0)
                 err = max(float(np.abs(g.rgba - f).max()) for g, f in zip(got, ref))
+                # Locality: was each chunk rendered by the worker that holds it?
+                owner = {k[1:]: next(iter(v)) for k, v in client.who_has(data).items()}
+                rendered = got[0].metadata["vkvol:workers"].split(",")
+                held = sum(owner.get(idx) == w for idx, w in zip(np.ndindex(2, 2, 2), rendered))
                 if err > 1e-4:
                     raise SystemExit(f"render_chunked differs from one renderer by {err:g}")
     finally:
@@ -136,11 +140,12 @@ def chunked(args) -> int:
         cluster.close()
     w, h = args.size
     out = {"frames": args.frames, "size": [w, h], "volume": vol.name, "dims": list(vol.dims), "chunks": 8,
-           "workers": n, "max_abs_difference": err, "loadavg_before": load0, "loadavg_after": os.getloadavg(),
+           "workers": n, "max_abs_difference": err, "chunks_rendered_where_they_live": held, "loadavg_before": load0, "loadavg_after": os.getloadavg(),
            "segment_bytes_to_client_per_frame": 8 * w * h * 32, "seconds": times,
            "fps_median": {k: args.frames / float(np.median(v)) for k, v in times.items()}}
     for k, v in times.items():
         print(f"{k:<26} {out['fps_median'][k]:6.2f} frames/s  (rounds: {', '.join(f'{t:.2f}' for t in v)} s)")
+    print(f"{held} of 8 chunks rendered on the worker holding them")
     print(f"max |difference| {err:.2g}; segments back per frame {out['segment_bytes_to_client_per_frame'] / 2**20:.1f} MiB; "
           f"load average before {load0[0]:.1f}, after {out['loadavg_after'][0]:.1f}")
     if args.json:

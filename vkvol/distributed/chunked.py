@@ -76,8 +76,9 @@ def render_chunked(client, data, scene=None, *, camera=None, retries: int = 2, r
     Returns
     -------
     vkvol.RenderResult, or a list of them for a list of scenes
-        The composited image; ``metadata["vkvol:workers"]`` lists, per chunk in visibility order,
-        the worker that rendered it.
+        The composited image; ``metadata["vkvol:workers"]`` lists the worker that rendered each
+        chunk (in ``numpy.ndindex`` order of the chunk grid, z slowest), ``"vkvol:order"`` the
+        chunks' visibility order.
 
     Raises
     ------
@@ -148,5 +149,6 @@ def render_chunked(client, data, scene=None, *, camera=None, retries: int = 2, r
         out.append(RenderResult(rgba=rgba.astype(np.float32), background=settings.background,
                                 gpu_ms=float(sum(results[i][0].gpu_ms for i in order)),
                                 metadata={"vkvol:mode": settings.mode, "vkvol:chunks": str(len(order)),
-                                          "vkvol:workers": ",".join(results[i][1] for i in order)}))
+                                          "vkvol:workers": ",".join(r[1] for r in results),
+                                          "vkvol:order": ",".join(map(str, order))}))
     return out if many else out[0]
