@@ -144,6 +144,19 @@ def test_batch_on_local_workers_with_a_sweep(tmp_path, monkeypatch, capsys):
     assert (tmp_path / "par" / "a_0.png").read_bytes() != (tmp_path / "par" / "a_1.png").read_bytes()
 
 
+def test_batch_camera_path_frames_equal_vkvol_render(tmp_path, monkeypatch):
+    """``--camera-path FILE.json``: frame k is the scene with frame k's keys over it; a frame
+    with camera_pos replaces the scene's orbit (as the flag does): the same bytes as
+    ``vkvol render --scene`` with those flags."""
+    monkeypatch.chdir(tmp_path)
+    scene = _write_scene(tmp_path / "s.toml", 'volume = "phantom:sphere:24"\nsize = [20, 16]\nazimuth = 30\n')
+    (tmp_path / "path.json").write_text('[{"elevation": -10}, {"zoom": 2.5}, {"camera_pos": [90, -20, 30]}]')
+    assert cli.main(["batch", scene, "--camera-path", "path.json", "-o", "b_{frame}.png"]) == 0
+    for k, flags in enumerate((["--elevation", "-10"], ["--zoom", "2.5"], ["--camera-pos", "90,-20,30"])):
+        assert cli.main(["render", "--scene", scene, *flags, "-o", f"r_{k}.png"]) == 0
+        assert (tmp_path / f"b_{k}.png").read_bytes() == (tmp_path / f"r_{k}.png").read_bytes()
+
+
 def test_batch_on_a_running_scheduler(client, tmp_path, monkeypatch, capsys):
     """``--scheduler ADDRESS`` renders on an existing cluster (the fixture's) and leaves it
     running: the same bytes as the serial batch."""
@@ -166,9 +179,13 @@ def test_batch_on_a_running_scheduler(client, tmp_path, monkeypatch, capsys):
     (["-o", "{nope}.png"], "output pattern"),
     (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "not allowed with"),
     (["--scheduler", "nonsense"], "cannot reach the Dask scheduler"),
+    (["--camera-path", "missing.json"], "camera path missing.json"),
+    (["--camera-path", "s.toml"], "not JSON"),
+    (["--camera-path", "s.toml", "--turntable", "2"], "either --turntable or --camera-path"),
 ])
-def test_batch_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, words):
+def test_batch_bad_input_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch, extra, words):
     scene = _write_scene(tmp_path / "s.toml", 'volume = "phantom:sphere:8"\nsize = [8, 8]\n')
+    monkeypatch.chdir(tmp_path)
     try:
         code = cli.main(["batch", scene, *extra])
     except SystemExit as exc:  # argparse's own errors

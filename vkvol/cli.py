@@ -73,6 +73,7 @@ examples:
   vkvol batch a.toml b.toml -o out/{scene}.png          two scene files, one after another
   vkvol batch head.toml --turntable 36 --workers 2 -o frames/{scene}_{frame:03d}.png
   vkvol batch head.toml --sweep "step=0.25;0.5;1" --scheduler tcp://host:8786
+  vkvol batch head.toml --camera-path path.json -o f/{frame:03d}.png   a JSON list of per-frame keys
   vkvol batch *.toml --size 256x256 --workers 4         flags after the scenes override every scene
 
 Each worker keeps one renderer and its last volumes; frames are written on this machine as they

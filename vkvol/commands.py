@@ -379,10 +379,14 @@ def batch_command(args) -> int:
     from .schema import scene_fields
     overrides = {k: getattr(args, k) for k in scene_fields() if k != "volume" and hasattr(args, k)}
     sweeps = [batch_jobs.parse_sweep(text) for text in args.sweep or []]
+    if args.camera_path and args.turntable:
+        raise VkvolError("give either --turntable or --camera-path: both set the camera of every frame")
+    camera_path = batch_jobs.load_camera_path(args.camera_path) if args.camera_path else None
     frames, names = [], []
     for path in args.scenes:
         scene = dict(batch_jobs.load_scene(path), **overrides)
-        expanded = [f for s in batch_jobs.sweep(scene, sweeps) for f in batch_jobs.turntable(s, args.turntable or 1)]
+        expanded = [f for s in batch_jobs.sweep(scene, sweeps)
+                    for f in (batch_jobs.along(s, camera_path) if camera_path else batch_jobs.turntable(s, args.turntable or 1))]
         frames += expanded
         names += [(batch_jobs.scene_name(path), k) for k in range(len(expanded))]
     if len({n for n, _ in names}) < len(args.scenes):

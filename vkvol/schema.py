@@ -464,6 +464,9 @@ BATCH_FIELDS: tuple[Field, ...] = (
     Field("sweep", "strings", "repeatable: render each scene for each value of a scene key, e.g. "
           "step=0.25;0.5;1 (several: every combination)", metavar="KEY=V1;V2;...", scene=False,
           group="batch"),
+    Field("camera_path", "str", "a .json list of frames, each an object of scene keys applied over each "
+          "scene, e.g. [{\"azimuth\": 0, \"zoom\": 1}, {\"camera_pos\": [0, -300, 50]}]", metavar="FILE.json",
+          path=True, scene=False, group="batch"),
     Field("retries", "int", "times a failed frame is tried again on the cluster (default 2)", default=2,
           range=Range(0, 100), scene=False, group="batch"),
     Field("progress", "bool", "progress bar on stderr: always / never (default: on a terminal, once it runs "

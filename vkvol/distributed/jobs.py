@@ -116,6 +116,32 @@ def sweep(scene: dict, sweeps: list[tuple[str, list]]) -> list[dict]:
     return [dict(scene, **dict(zip(keys, combo))) for combo in itertools.product(*(v for _, v in sweeps))]
 
 
+def load_camera_path(path) -> list[dict]:
+    """A camera path file: a JSON list of objects of scene keys (one per frame), checked."""
+    import json
+    try:
+        frames = json.loads(Path(path).expanduser().read_text())
+    except OSError as exc:
+        raise VkvolError(f"camera path {path}: {exc.strerror or exc}") from None
+    except ValueError as exc:
+        raise VkvolError(f"camera path {path}: not JSON ({exc})") from None
+    if not isinstance(frames, list) or not frames or not all(isinstance(f, dict) for f in frames):
+        raise VkvolError(f"camera path {path}: must be a non-empty JSON list of objects of scene keys")
+    return [normalize(f, f"camera path {path}, frame {k}") for k, f in enumerate(frames)]
+
+
+def along(scene: dict, path: list[dict]) -> list[dict]:
+    """``scene`` once per frame of a camera path, each frame's keys over it; a frame that sets
+    camera_pos drops the scene's orbit keys (and the other way round), as a flag would."""
+    from ..commands import ALTERNATIVES
+    from ..scenefile import merge
+    out = []
+    for frame in path:
+        merged = merge({}, scene, frame, alternatives=ALTERNATIVES)
+        out.append({k: v for k, v in merged.items() if v is not None})
+    return out
+
+
 def scene_args(scene: dict):
     """The argparse namespace ``vkvol render`` would have for ``scene`` (defaults below it)."""
     import argparse
