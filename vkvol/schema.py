@@ -445,7 +445,6 @@ def scene_fields() -> dict[str, Field]:
     return {f.name: f for f in sorted(fields, key=lambda f: f.name in _IMAGE_KEYS)}
 
 
-
 #: ``vkvol batch``'s own settings (where frames go and where they are rendered); its scene
 #: overrides are the scene fields above, less the volume (each scene names its own).
 BATCH_FIELDS: tuple[Field, ...] = (
