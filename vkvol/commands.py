@@ -41,6 +41,9 @@ def load_volume(args) -> Volume:
     """The VOLUME argument: a file, ``phantom:NAME[:SIZE]``, or the default head."""
     spec = args.volume
     if spec is None or spec.startswith("phantom:"):
+        if getattr(args, "level", None) is not None or getattr(args, "memory_budget", None) is not None:
+            raise VkvolError("--level and --memory-budget choose a level of an OME-Zarr multiscale image; "
+                             f"{spec or 'the default head'} is not one")
         parts = (spec or "phantom:head").split(":")
         name = parts[1] if len(parts) > 1 else "head"
         if name not in PHANTOM_NAMES:
@@ -57,8 +60,29 @@ def load_volume(args) -> Volume:
                          name=vol.name, analytic=None, channel_axis=vol.channel_axis)
         return vol
     from .formats import load
+    from .formats.omezarr import is_omezarr
+    if is_omezarr(spec):
+        return multiscale_level(args)
+    if getattr(args, "level", None) is not None or getattr(args, "memory_budget", None) is not None:
+        raise VkvolError("--level and --memory-budget choose a level of an OME-Zarr multiscale image; "
+                         f"{spec} is not one")
     return load(spec, spacing=args.spacing, origin=args.origin, shape=args.shape, dtype=args.dtype,
                 endian=args.endian, frame=args.frame)
+
+
+def multiscale_level(args, ms=None) -> Volume:
+    """The level of the OME-Zarr image ``args.volume`` (``ms``: it, read already) that --level and
+    --memory-budget pick for the camera of the flags (framed on the coarsest level, cheap to read)."""
+    from .formats.omezarr import read_multiscale
+    from .multiscale import parse_level, parse_size
+    if args.shape is not None or args.dtype is not None or args.endian != "little" or args.frame:
+        raise VkvolError(f"{args.volume}: shape, dtype, endian and frame apply to other formats; an OME-Zarr "
+                         "image records its own")
+    level, budget = parse_level(args.level), None if args.memory_budget is None else parse_size(args.memory_budget)
+    if ms is None:
+        ms = read_multiscale(args.volume, spacing=args.spacing, origin=args.origin)
+    camera = make_camera(args, ms.volume(len(ms) - 1))
+    return ms.volume(ms.choose(camera, args.size, level, budget, args.gradient, args.precision))
 
 
 def make_camera(args, volume: Volume, azimuth: float | None = None) -> Camera:
@@ -398,14 +422,28 @@ def _version(dist: str) -> str:
         return "not installed"
 
 
+def describe_volume_file(path) -> str:
+    """What ``vkvol info FILE`` prints of a volume file; for an OME-Zarr multiscale image its
+    levels (dims, spacing, bytes), and the rest read from the coarsest level only."""
+    from .formats import describe
+    from .formats.omezarr import is_omezarr, read_multiscale
+    if not is_omezarr(path):
+        return describe(path)
+    ms = read_multiscale(path)
+    coarse = describe(ms.volume(len(ms) - 1)).splitlines()
+    head = [f"{'volume:':<14}{ms.name} (OME-Zarr, {len(ms)} levels; the lines below the table are "
+            "of the coarsest level)"]
+    return "\n".join(head + ["levels:"] + ["  " + line for line in ms.describe().splitlines()] + coarse[1:])
+
+
 def info_command(args) -> int:
-    from .formats import describe, describe_formats
+    from .formats import describe_formats
     volume_file = getattr(args, "volume_file", None)
     # Read the file before printing anything, so a bad one gives just the error line (exit 2).
     if volume_file is not None and str(volume_file).lower().endswith((".toml", ".json")):
         description = describe_scene(volume_file)  # a scene file: its volumes
     else:
-        description = None if volume_file is None else describe(volume_file)
+        description = None if volume_file is None else describe_volume_file(volume_file)
     spec = getattr(args, "labels", None)
     labels = None if spec is None else describe_labels(spec, volume_file)
     from .gpu import Context
@@ -460,6 +498,8 @@ def describe_labels(spec: str, volume_file: str | None) -> list[str]:
     lines.append("  label  name                          colour   opac.  shown" + ("      voxels" if counts else ""))
     lines.extend("  " + line for line in table.describe(counts).splitlines())
     return lines
+
+
 def describe_scene(path) -> str:
     """What ``vkvol info SCENE`` prints of a scene file: each of its volumes (one for a scene
     with a single ``volume``)."""
@@ -473,3 +513,48 @@ def describe_scene(path) -> str:
         one.update({k: list(scene[k]) for k in ("spacing", "origin", "range") if scene.get(k) is not None})
         entries = check_entries([one], f"scene file {path}")
     return describe_entries(entries)
+
+
+def batch_command(args) -> int:
+    """``vkvol batch``: scene files (with the flags' overrides) expanded by --turntable and
+    --sweep into frames, rendered serially or on a Dask cluster, each written as it arrives."""
+    from .distributed import jobs as batch_jobs
+    from .distributed.cluster import connect, local_client, render_many
+    from .schema import scene_fields
+    overrides = {k: getattr(args, k) for k in scene_fields() if k != "volume" and hasattr(args, k)}
+    sweeps = [batch_jobs.parse_sweep(text) for text in args.sweep or []]
+    if args.camera_path and args.turntable:
+        raise VkvolError("give either --turntable or --camera-path: both set the camera of every frame")
+    camera_path = batch_jobs.load_camera_path(args.camera_path) if args.camera_path else None
+    frames, names = [], []
+    for path in args.scenes:
+        scene = dict(batch_jobs.load_scene(path), **overrides)
+        expanded = [f for s in batch_jobs.sweep(scene, sweeps)
+                    for f in (batch_jobs.along(s, camera_path) if camera_path else batch_jobs.turntable(s, args.turntable or 1))]
+        frames += expanded
+        names += [(batch_jobs.scene_name(path), k) for k in range(len(expanded))]
+    if len({n for n, _ in names}) < len(args.scenes):
+        raise VkvolError("two scene files have the same name; {scene} in the output pattern would not tell "
+                         "them apart: rename one")
+    pattern = args.output or ("{scene}.png" if len(frames) == len(args.scenes) else "{scene}_{frame:03d}.png")
+    outputs = batch_jobs.output_names(pattern, names)
+    t0 = time.perf_counter()
+    client = None
+    try:
+        if args.workers:
+            client = local_client(args.workers)
+        elif args.scheduler:
+            client = connect(args.scheduler)
+        render_many(client, frames, outputs, retries=args.retries, progress=args.progress,
+                    device=args.device, validation=True if args.validate else None)
+    finally:
+        if client is not None:
+            cluster = client.cluster if args.workers else None
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    where = (f"{args.workers} local worker{'s' if args.workers > 1 else ''}" if args.workers else args.scheduler if args.scheduler
+             else "this process")
+    print(f"wrote {len(outputs)} frames {outputs[0]} .. {outputs[-1]} ({time.perf_counter() - t0:.2f} s, {where})"
+          if len(outputs) > 1 else f"wrote {outputs[0]} ({time.perf_counter() - t0:.2f} s, {where})")
+    return 0

@@ -284,6 +284,10 @@ RENDER_FIELDS: tuple[Field, ...] = (
     Field("dtype", "str", "raw files: voxel type, e.g. uint16", group="volume"),
     Field("endian", "str", "raw files: byte order", default="little", choices=("little", "big"), group="volume"),
     Field("frame", "int", "4D NIfTI: which volume (from 0)", default=0, range=NON_NEGATIVE, group="volume"),
+    Field("level", "str", "OME-Zarr multiscale: the level to render, auto (default: the one whose voxels "
+          "best match the pixels) or N (0 the finest)", metavar="auto|N", group="volume"),
+    Field("memory_budget", "str", "OME-Zarr multiscale: device memory the volume may take, e.g. 1GiB or "
+          "512MiB: the finest level at or coarser than --level that fits", metavar="SIZE", group="volume"),
 
     # classification
     Field("mode", "str", ", ".join(f"{m.name}: {m.doc}" for m in RENDER_MODES.values()) + " (default dvr)",
@@ -473,3 +477,33 @@ def scene_fields() -> dict[str, Field]:
     fields = [f for f in RENDER_FIELDS if f.scene]
     return {f.name: f for f in sorted(fields, key=lambda f: f.name in _IMAGE_KEYS)}
 
+
+#: ``vkvol batch``'s own settings (where frames go and where they are rendered); its scene
+#: overrides are the scene fields above, less the volume (each scene names its own).
+BATCH_FIELDS: tuple[Field, ...] = (
+    Field("output", "str", "output pattern: {scene} (the scene file's name), {frame} (the frame of "
+          "--turntable/--sweep, from 0) and {index} (the job's number), e.g. out/{scene}_{frame:03d}.png "
+          "(default {scene}.png, or {scene}_{frame:03d}.png for several frames a scene)",
+          flags=("-o", "--output"), metavar="PATTERN", scene=False, group="batch"),
+    Field("workers", "int", "render on a local Dask cluster of N worker processes, one Vulkan device "
+          "context and one thread each (needs vkvol[cluster])", metavar="N", range=Range(1, 256),
+          scene=False, group="batch", exclusive="cluster"),
+    Field("scheduler", "str", "render on the Dask cluster of this scheduler, e.g. tcp://HOST:8786 "
+          "(default: serially in this process)", metavar="ADDRESS", scene=False, group="batch",
+          exclusive="cluster"),
+    Field("turntable", "int", "N frames of each scene, the azimuth turning 360/N degrees from one to the next",
+          range=Range(1, None), metavar="N", scene=False, group="batch"),
+    Field("sweep", "strings", "repeatable: render each scene for each value of a scene key, e.g. "
+          "step=0.25;0.5;1 (several: every combination)", metavar="KEY=V1;V2;...", scene=False,
+          group="batch"),
+    Field("camera_path", "str", "a .json list of frames, each an object of scene keys applied over each "
+          "scene, e.g. [{\"azimuth\": 0, \"zoom\": 1}, {\"camera_pos\": [0, -300, 50]}]", metavar="FILE.json",
+          path=True, scene=False, group="batch"),
+    Field("retries", "int", "times a failed frame is tried again on the cluster (default 2)", default=2,
+          range=Range(0, 100), scene=False, group="batch"),
+    Field("progress", "bool", "progress bar on stderr: always / never (default: on a terminal, once it runs "
+          "longer than a second)", off_flag="--no-progress", scene=False, group="batch"),
+    Field("validate", "bool", "run with the Vulkan validation layer", scene=False, group="device"),
+    Field("device", "str", "Vulkan device of each worker: an index in `vkvol info`, or a name substring "
+          "(default VKVOL_DEVICE, else the best GPU)", scene=False, metavar="N", group="device"),
+)
