@@ -370,3 +370,30 @@ def test_clipped_material_casts_no_shadow_ray_shadow(renderer, cut):
     got = renderer.render(vkvol.Volume(occluded), cam, **kw, **cut_kw).rgba
     assert want[..., 0].mean() > 0.3
     np.testing.assert_allclose(got, want, atol=1e-5)
+
+
+def test_a_clip_or_crop_that_removes_nothing_is_the_unclipped_frame(renderer):
+    """Issue 15: a clip or crop must never make a frame slower than the unclipped one. A plane that
+    keeps every cell of the volume, and a crop box around every cell, are left out of the frame:
+    the unclipped pipeline (same constants) and the same pixels. A plane grazing a corner cell is
+    kept, and does clip."""
+    vol = vkvol.phantom("sphere", N)
+    cam = vkvol.default_camera(vol, azimuth=30, elevation=20)
+    plain = renderer.render(vol, cam, GREY, (48, 48), skip_empty=False)
+    facts = VolumeFacts.of(vol, Upload.choose(vol.data))
+    lo = np.asarray(vol.origin) - 0.5 * np.asarray(vol.spacing)  # world corners of the cells' box
+    hi = lo + np.asarray(vol.spacing) * np.asarray(vol.dims)
+    outside = [Plane((1.0, 0.0, 0.0), point=lo - 0.01), Plane((-1.0, -1.0, -1.0), point=hi + 0.01)]
+    boxed = ((-1.0, N + 1.0),) * 3
+    for options in ({"clip": outside}, {"clip": outside, "clip_cap": True}, {"crop": boxed}):
+        frame = pack_frame(RenderSettings(**options), facts, cam)
+        assert frame.constants[layout.spec_id("CLIP_COUNT")] == 0, options
+        assert frame.constants[layout.spec_id("CROP")] == int(layout.Crop.NONE), options
+        got = renderer.render(vol, cam, GREY, (48, 48), skip_empty=False, **options)
+        np.testing.assert_array_equal(got.rgba, plain.rgba)
+    # a plane through the corner cell (inside the cells' box by 0.25 voxel) is a real cut
+    grazing = Plane((1.0, 1.0, 1.0), point=lo + 0.25)
+    frame = pack_frame(RenderSettings(clip=[grazing]), facts, cam)
+    assert frame.constants[layout.spec_id("CLIP_COUNT")] == 1
+    inverted = pack_frame(RenderSettings(crop=boxed, crop_invert=True), facts, cam)
+    assert inverted.constants[layout.spec_id("CROP")] == int(layout.Crop.INVERT)

@@ -16,8 +16,8 @@ GlobalIlluminationReach 0.82 and VolumetricScatteringBlending 2; a positional li
 (1.3, 0.5, 1.0) aimed at (0, 0.5, 0.2) with a 60-degree cone; camera at (1.85, -1.27, 0.97) toward
 (0.498, 0.498, 0.498), up +z; background 0.2 grey.
 
-Where vkvol differs: it has no nearest interpolation yet (issue 15), so both render with linear
-interpolation here; its point lights have no cone (the cone is wide enough to light the whole
+Both sample the scene at the nearest voxel, as VTK's test does (`--interpolation linear` renders
+both trilinearly). Where vkvol differs: its point lights have no cone (the cone is wide enough to light the whole
 scene); VTK's GPU mapper with VolumetricScatteringBlending > 0 shades by its own phase function and
 shadow rays, vkvol by --scattering-blend 2 --shadows rays (the same formula, see docs/shadows.md).
 """
@@ -68,7 +68,7 @@ def vkvol_tf() -> TransferFunction:
     return TransferFunction(color, opacity, domain=(0, 2))
 
 
-def render_vkvol(size: int, frames: int, shadows: str = "volume"):
+def render_vkvol(size: int, frames: int, shadows: str = "volume", interpolation: str = "nearest"):
     volume = Volume(scene_volume(), spacing=(SPACING,) * 3)
     camera = Camera(position=EYE, target=TARGET, up=UP, fov=30.0)
     kw = dict(size=(size, size), tf=vkvol_tf(), value_range=(0, 2), step=0.5, jitter=True,
@@ -76,7 +76,7 @@ def render_vkvol(size: int, frames: int, shadows: str = "volume"):
               shading=Shading(ka=1.0, kd=1.0, ks=1.0, shininess=100.0, ambient_color=(0.0, 0.0, 0.0)),
               lights=[Light("point", vector=LIGHT_POS)], shadows=shadows, shadow_reach=0.82,
               shadow_step=2.5,  # VTK: VolumeShadowSamplingDistFactor 5 x the sample distance 0.0025
-              scattering_blend=2.0, background=BACKGROUND)
+              scattering_blend=2.0, background=BACKGROUND, interpolation=interpolation)
     with vkvol.Renderer() as r:
         r.render(volume, camera, **kw)
         times, result = [], None
@@ -87,7 +87,7 @@ def render_vkvol(size: int, frames: int, shadows: str = "volume"):
         return result, statistics.median(times), r.ctx.device_name
 
 
-def render_vtk(size: int, frames: int):
+def render_vtk(size: int, frames: int, interpolation: str = "nearest"):
     import vtk
     from vtk.util import numpy_support as nps
     image = vtk.vtkImageData()
@@ -114,7 +114,10 @@ def render_vtk(size: int, frames: int):
     prop.SetColor(color)
     prop.SetScalarOpacity(opacity)
     prop.SetScalarOpacityUnitDistance(UNIT_DISTANCE)
-    prop.SetInterpolationTypeToLinear()
+    if interpolation == "nearest":
+        prop.SetInterpolationTypeToNearest()
+    else:
+        prop.SetInterpolationTypeToLinear()
     prop.ShadeOn()
     prop.SetAmbient(1.0)
     prop.SetDiffuse(1.0)
@@ -167,18 +170,20 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=2)
     ap.add_argument("--json", default=None)
     ap.add_argument("--out", default=str(ROOT / "docs" / "images"))
+    ap.add_argument("--interpolation", choices=("nearest", "linear"), default="nearest",
+                    help="how both sample the scene (VTK's test: nearest)")
     args = ap.parse_args()
     out = Path(args.out)
-    res, t_vkvol, dev = render_vkvol(args.size, args.frames, "volume")
+    res, t_vkvol, dev = render_vkvol(args.size, args.frames, "volume", args.interpolation)
     vkvol.save(out / "vtk-shadows-vkvol.png", res)
-    res_rays, t_rays, _ = render_vkvol(args.size, args.frames, "rays")
+    res_rays, t_rays, _ = render_vkvol(args.size, args.frames, "rays", args.interpolation)
     vkvol.save(out / "vtk-shadows-vkvol-rays.png", res_rays)
     # the two shadow methods, pixel by pixel (the light volume against the shadow rays)
     diff = np.abs(res.rgba[..., :3] - res_rays.rgba[..., :3])
-    rgba, t_vtk, what = render_vtk(args.size, args.frames)
+    rgba, t_vtk, what = render_vtk(args.size, args.frames, args.interpolation)
     from vkvol.imageio import write_image
     write_image(out / "vtk-shadows-vtk.png", rgba.astype(np.float32) / 255.0)
-    report = {"size": args.size, "frames": args.frames, "vkvol_volume_s": t_vkvol, "vkvol_rays_s": t_rays,
+    report = {"size": args.size, "frames": args.frames, "interpolation": args.interpolation, "vkvol_volume_s": t_vkvol, "vkvol_rays_s": t_rays,
               "vkvol_device": dev, "vtk_s": t_vtk, "vtk": what, "ratio_volume": t_vtk / t_vkvol,
               "ratio_rays": t_vtk / t_rays, "volume_vs_rays_mean_abs": float(diff.mean()),
               "volume_vs_rays_p95_abs": float(np.percentile(diff, 95))}

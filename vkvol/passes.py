@@ -423,14 +423,26 @@ def fill_clip(c, s: RenderSettings, facts: VolumeFacts) -> dict:
     A world plane n.x + d >= 0 is (n * spacing).q + (n.origin + d) >= 0 in index space (a
     normal is a covector), scaled there to a unit normal. An index crop x0:x1 keeps the voxels
     x0 .. x1 - 1, whose cells span [x0 - 0.5, x1 - 0.5].
+
+    A plane that keeps every cell of the volume is left out (CLIP_COUNT counts the others), and so
+    is a crop box around every cell, so a clip or crop that removes nothing renders with the
+    unclipped pipeline and costs nothing (issue 15).
     """
     spacing = np.asarray(facts.spacing, np.float64)
     origin = np.asarray(facts.origin, np.float64)
-    for k, plane in enumerate(s.clip):
+    # the corners of the cells' box, [-0.5, n - 0.5] per axis: every sample lies inside it
+    hi = np.asarray(facts.dims, np.float64) - 0.5
+    corners = np.array([[(hi[0] if i & 1 else -0.5), (hi[1] if i & 2 else -0.5), (hi[2] if i & 4 else -0.5)]
+                        for i in range(8)])
+    count = 0
+    for plane in s.clip:
         n = np.asarray(plane.normal, np.float64)
         ni, di = n * spacing, float(np.dot(n, origin) + plane.d)
         m = float(np.linalg.norm(ni))
-        c["planes"][k] = (*(ni / m), di / m)
+        if np.all(corners @ (ni / m) + di / m > 0.0):
+            continue  # the whole box is on the kept side
+        c["planes"][count] = (*(ni / m), di / m)
+        count += 1
     c["cap"] = 1 if s.clip_cap else 0
     crop = layout.Crop.NONE
     if s.crop is not None:
@@ -441,7 +453,10 @@ def fill_clip(c, s: RenderSettings, facts: VolumeFacts) -> dict:
             lo, hi = lo - 0.5, hi - 0.5
         c["crop_lo"], c["crop_hi"] = lo, hi
         crop = layout.Crop.INVERT if s.crop_invert else layout.Crop.BOX
-    return {layout.spec_id("CLIP_COUNT"): len(s.clip), layout.spec_id("CROP"): int(crop)}
+        box_hi = np.asarray(facts.dims, np.float64) - 0.5
+        if crop == layout.Crop.BOX and np.all(lo <= -0.5) and np.all(hi >= box_hi):
+            crop = layout.Crop.NONE  # a box around every cell removes nothing: the unclipped pipeline
+    return {layout.spec_id("CLIP_COUNT"): count, layout.spec_id("CROP"): int(crop)}
 
 
 def fill_labels(lp, s: RenderSettings, facts: VolumeFacts):
