@@ -295,12 +295,19 @@ def test_turntable_writes_numbered_frames_from_one_renderer(monkeypatch, capsys,
     assert np.array_equal(pixels(tmp_path / "again.png"), imgs[1])
 
 
-def test_progress_bar_stays_away_from_quick_turntables(tmp_path):
-    """Without --progress, a turntable that takes well under a second prints no bar on stderr
-    (the bar waits a second before it shows); stderr stays empty."""
-    proc = ok(run("render", *SPHERE, "--turntable", "2", "-o", tmp_path / "f%d.png"))
-    assert proc.stderr == ""
-    assert "2 frames" in proc.stdout
+def test_progress_bar_stays_away_from_quick_turntables(tmp_path, monkeypatch, capsys):
+    """Without --progress, a turntable quicker than the bar's delay prints no bar on stderr; stderr
+    stays empty. The delay (a second) is stretched to a minute here, so that a machine under load,
+    where the first frame's pipeline alone can take a second, still runs a "quick" turntable; with
+    no delay the bar shows, so the test can fail."""
+    monkeypatch.setattr(commands, "PROGRESS_DELAY_S", 60.0)
+    assert cli.main(["render", *map(str, SPHERE), "--turntable", "2", "-o", str(tmp_path / "f%d.png")]) == 0
+    out = capsys.readouterr()
+    assert out.err == ""
+    assert "2 frames" in out.out
+    monkeypatch.setattr(commands, "PROGRESS_DELAY_S", 0.0)
+    assert cli.main(["render", *map(str, SPHERE), "--turntable", "2", "-o", str(tmp_path / "g%d.png")]) == 0
+    assert "vkvol render" in capsys.readouterr().err
 
 
 def test_interrupted_turntable_leaves_only_complete_frames(monkeypatch, capsys, tmp_path):

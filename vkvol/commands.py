@@ -341,12 +341,16 @@ def warn_if_blank(args, settings: RenderSettings, volume: Volume) -> None:
     print(f"vkvol: warning: {one_line('; '.join(reasons))}", file=sys.stderr)
 
 
+# Seconds a run of several frames goes before its progress bar shows (without --progress).
+PROGRESS_DELAY_S = 1.0
+
+
 def _progress(frames: int, setting: bool | None):
-    """A tqdm bar over the frames on stderr: shown after a second (``setting`` None), from the
-    start (True) or never (False); a single frame has nothing to show progress on."""
+    """A tqdm bar over the frames on stderr: shown after PROGRESS_DELAY_S (``setting`` None), from
+    the start (True) or never (False); a single frame has nothing to show progress on."""
     from tqdm import tqdm
     return tqdm(total=frames, desc="vkvol render", unit="frame", file=sys.stderr,
-                disable=frames == 1 or setting is False, delay=0.0 if setting else 1.0)
+                disable=frames == 1 or setting is False, delay=0.0 if setting else PROGRESS_DELAY_S)
 
 
 def render_command(args, fields: dict, given: set) -> int:
