@@ -108,6 +108,8 @@ SHADERS = {
     "gradient_probe.spv": layout.GRADIENT_ORACLE,
     "multivolume.spv": layout.MULTIVOLUME,
 }
+# raycast_lean.spv (layout.LEAN_SPEC frozen, their code removed) keeps only the bindings its code reads.
+SUBSET_SHADERS = {"raycast_lean.spv": layout.RAYCAST}
 
 
 def test_std140_vec3_followed_by_vec3_is_at_16():
@@ -134,6 +136,17 @@ def test_spirv_bindings_match_layout(name):
     want = {(b.set, b.binding): b.kind for b in SHADERS[name].bindings}
     got = module.bindings()
     assert got == want
+
+
+@pytest.mark.parametrize("name", sorted(SUBSET_SHADERS))
+def test_lean_spirv_bindings_are_a_subset_of_layout(name):
+    """The lean ray caster's descriptors each have the set, binding and kind of RAYCAST, and it
+    still reads the parameters, the volume, the TF and writes the output."""
+    got = Module(SPV / name).bindings()
+    want = {(b.set, b.binding): b.kind for b in SUBSET_SHADERS[name].bindings}
+    assert {k: want.get(k) for k in got} == got
+    for b in ("PARAMS", "VOLUME", "TF", "OUTPUT"):
+        assert (layout.SET_MAIN, layout.RAYCAST[b].binding) in got, b
 
 
 @pytest.mark.parametrize("struct", layout.STRUCTS, ids=lambda s: s.name)
@@ -164,15 +177,20 @@ def test_spirv_array_strides_match_layout():
     assert lp["lights"].base.itemsize == 48 and lp.fields["lights"][1] == layout.LIGHTING_PARAMS.offsets["lights"]
 
 
-def test_spirv_spec_ids_match_layout():
+@pytest.mark.parametrize("name", ["raycast.spv", "raycast_lean.spv"])
+def test_spirv_spec_ids_match_layout(name):
     """Every named specialization constant in raycast.spv has the SpecId layout.SPEC gives it,
-    and every variant constant of layout.SPEC exists in the shader."""
-    module = Module(SPV / "raycast.spv")
+    and every variant constant of layout.SPEC exists in the shader; raycast_lean.spv has the same
+    less layout.LEAN_SPEC (frozen into plain constants: no SpecId of theirs is left)."""
+    module = Module(SPV / name)
     named = {module.names[c]: module.decorations[c][DEC_SPEC_ID] for c in module.spec_consts
              if c in module.names and DEC_SPEC_ID in module.decorations.get(c, {})}
+    frozen = layout.LEAN_SPEC if name == "raycast_lean.spv" else ()
     variants = {k: v[0] for k, v in layout.SPEC.items()
                 if not k.startswith("LOCAL_SIZE") and k not in layout.LIGHT_SWEEP_ONLY_SPEC
-                and k not in layout.MULTIVOLUME_ONLY_SPEC}
+                and k not in layout.MULTIVOLUME_ONLY_SPEC and k not in frozen}
+    ids = {d[DEC_SPEC_ID] for d in module.decorations.values() if DEC_SPEC_ID in d}
+    assert not ids & {layout.SPEC[k][0] for k in frozen}
     assert named == variants
     local = sorted(module.decorations[c][DEC_SPEC_ID] for c in module.spec_consts
                    if DEC_SPEC_ID in module.decorations.get(c, {}) and c not in module.names)

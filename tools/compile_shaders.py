@@ -18,6 +18,7 @@ import hashlib
 import json
 import os
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
@@ -50,14 +51,25 @@ TARGETS = {
     "label_mask.spv": ("label_mask.comp", {}),
     "gradient_probe.spv": ("gradient_probe.comp", {}),
     "multivolume.spv": ("multivolume.comp", {}),
+    "raycast_lean.spv": ("raycast.comp", {}),
 }
+
+# output -> the specialization constants frozen in it: glslang's module, those constants turned into
+# plain constants at their defaults (layout.SPEC), then spirv-opt's dead-code passes drop the code
+# they switched off. raycast_lean.spv is the ray caster of plain scenes: lavapipe translates the whole
+# SPIR-V to NIR at every pipeline creation, before specialization removes dead code, so a module
+# without the unused features is a faster first pixel (docs/performance.md, time to first pixel).
+FROZEN = {"raycast_lean.spv": layout.LEAN_SPEC}
+# Dead-code removal only: -O (inlining everything) made the frames slower (docs/performance.md).
+DCE_PASSES = ("--fold-spec-const-op-composite", "--eliminate-dead-branches", "--eliminate-dead-code-aggressive",
+              "--eliminate-dead-functions", "--eliminate-dead-inserts")
 
 
 def sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def input_hash(source: str, defines: dict[str, str], layout_text: str) -> str:
+def input_hash(source: str, defines: dict[str, str], layout_text: str, frozen: tuple = ()) -> str:
     h = hashlib.sha256()
     h.update((GLSL / source).read_bytes())
     for inc in sorted(INCLUDE.glob("*.glsl")):
@@ -65,6 +77,9 @@ def input_hash(source: str, defines: dict[str, str], layout_text: str) -> str:
             h.update(inc.name.encode() + b"\0" + inc.read_bytes())
     h.update(layout_text.encode())
     h.update(json.dumps(defines, sort_keys=True).encode())
+    if frozen:
+        h.update(json.dumps([[name, *layout.SPEC[name]] for name in frozen]).encode())
+        h.update(json.dumps(DCE_PASSES).encode())
     return h.hexdigest()
 
 
@@ -81,7 +96,7 @@ def stale_targets(layout_text: str) -> list[str]:
     for out, (src, defines) in TARGETS.items():
         entry = manifest.get(out)
         spv = SPV / out
-        if (entry is None or not spv.exists() or entry.get("inputs") != input_hash(src, defines, layout_text)
+        if (entry is None or not spv.exists() or entry.get("inputs") != input_hash(src, defines, layout_text, FROZEN.get(out, ()))
                 or entry.get("spv") != sha256(spv.read_bytes())):
             stale.append(out)
     return stale
@@ -99,7 +114,58 @@ def compile_target(out: str, tmp: Path) -> bytes:
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         sys.exit(f"compile_shaders: {src} failed to compile:\n{proc.stdout}{proc.stderr}")
+    if out not in FROZEN:
+        return target.read_bytes()
+    frozen = tmp / (out + ".frozen")
+    frozen.write_bytes(freeze_spec_constants(target.read_bytes(), FROZEN[out], out))
+    opt, val = shutil.which("spirv-opt"), shutil.which("spirv-val")
+    if opt is None or val is None:
+        sys.exit("compile_shaders: spirv-opt or spirv-val not found; install Debian's spirv-tools")
+    for cmd in ([opt, *DCE_PASSES, str(frozen), "-o", str(target)], [val, "--target-env", "vulkan1.0", str(target)]):
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            sys.exit(f"compile_shaders: {out}: {Path(cmd[0]).name} failed:\n{proc.stdout}{proc.stderr}")
     return target.read_bytes()
+
+
+# SPIR-V (spec section 3): OpDecorate ... SpecId, and each OpSpecConstant* -> its OpConstant*.
+_OP_DECORATE, _DEC_SPEC_ID = 71, 1
+_SPEC_TO_CONSTANT = {48: 41, 49: 42, 50: 43}  # OpSpecConstantTrue/False/OpSpecConstant -> OpConstantTrue/False/OpConstant
+
+
+def freeze_spec_constants(code: bytes, names: tuple, out: str) -> bytes:
+    """The module with the specialization constants ``names`` (layout.SPEC) made plain constants:
+    their SpecId decorations dropped and their opcodes changed, values kept. spirv-opt's
+    --freeze-spec-const freezes every constant, the workgroup size and render mode included, so
+    this picks the ones to freeze. Each must exist and have layout.SPEC's default as its value."""
+    words = list(struct.unpack(f"<{len(code) // 4}I", code))
+    wanted = {layout.SPEC[n][0]: n for n in names}
+    targets: dict[int, str] = {}  # result id -> name
+    i = 5
+    while i < len(words):
+        op, count = words[i] & 0xFFFF, words[i] >> 16
+        if op == _OP_DECORATE and words[i + 2] == _DEC_SPEC_ID and words[i + 3] in wanted:
+            targets[words[i + 1]] = wanted[words[i + 3]]
+        i += count
+    missing = set(names) - set(targets.values())
+    if missing:
+        sys.exit(f"compile_shaders: {out}: no specialization constant {sorted(missing)} to freeze")
+    kept, i = words[:5], 5
+    while i < len(words):
+        op, count = words[i] & 0xFFFF, words[i] >> 16
+        inst = words[i:i + count]
+        i += count
+        if op == _OP_DECORATE and inst[1] in targets:
+            continue
+        if op in _SPEC_TO_CONSTANT and inst[2] in targets:
+            name = targets[inst[2]]
+            value = {48: 1, 49: 0}.get(op, struct.unpack("<i", struct.pack("<I", inst[3]))[0] if count > 3 else None)
+            if value != layout.SPEC[name][1]:
+                sys.exit(f"compile_shaders: {out}: the shader's default of {name} is {value}, "
+                         f"layout.SPEC's {layout.SPEC[name][1]}")
+            inst = [(count << 16) | _SPEC_TO_CONSTANT[op], *inst[1:]]
+        kept += inst
+    return struct.pack(f"<{len(kept)}I", *kept)
 
 
 def main(argv=None) -> int:
@@ -137,7 +203,10 @@ def main(argv=None) -> int:
             os.replace(part, SPV / out)
             src, defines = TARGETS[out]
             manifest[out] = {"source": src, "defines": defines,
-                             "inputs": input_hash(src, defines, layout_text), "spv": sha256(code)}
+                             "inputs": input_hash(src, defines, layout_text, FROZEN.get(out, ())),
+                             "spv": sha256(code)}
+            if out in FROZEN:
+                manifest[out]["frozen"] = list(FROZEN[out])
             print(f"compiled spv/{out}")
     manifest = {k: v for k, v in sorted(manifest.items()) if k in TARGETS}
     MANIFEST.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")

@@ -645,6 +645,22 @@ SPEC.update({
 LIGHT_SWEEP_ONLY_SPEC = ("TF_OPACITY",)
 # Constants of multivolume.comp alone (it also reads some of raycast.comp's: tests/test_multivolume.py).
 MULTIVOLUME_ONLY_SPEC = ("MV_COUNT", "MV_LIT", "MV_SKIP")
+# The constants frozen at their defaults in spv/raycast_lean.spv, the ray caster of plain scenes
+# (tools/compile_shaders.py): every feature switch but the render mode, gradient mode, lights
+# (directional), iso values, skipping and the march's own (step, events), so that its SPIR-V holds
+# no code for them and lavapipe's pipeline creation is a third of the full module's
+# (docs/performance.md, time to first pixel). A frame whose constants leave all of these at their
+# defaults renders with it (is_lean), any other with raycast.spv.
+LEAN_SPEC = ("AOV", "COUNT", "GRADIENT_OF", "GRADIENT_OPACITY", "ENV_LIGHTING", "TF2D", "POINT_LIGHTS",
+             "SHADOW_RAYS", "SHADOW_VOLUMES", "SCATTERING", "AO_SAMPLES", "CLIP_COUNT", "CROP", "ATTENUATED_MIP",
+             "LABELS", "NEAREST", "CHANNELS", "DEPENDENT", "ENV_SAMPLING", "ENV_OCCLUSION", "ENV_OCCLUSION_VOLUMES",
+             "SEGMENT")
+
+
+def is_lean(constants: dict[int, int]) -> bool:
+    """Whether specialization ``constants`` (id -> value) leave every LEAN_SPEC constant at its
+    default, so that raycast_lean.spv renders the frame as raycast.spv would."""
+    return all(int(constants.get(SPEC[name][0], SPEC[name][1])) == SPEC[name][1] for name in LEAN_SPEC)
 
 MAX_INT_SHININESS = 256
 

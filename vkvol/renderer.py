@@ -292,6 +292,7 @@ class Renderer:
         self._env_cdf: tuple | None = None
         self.dummy_buffer = gpu.Buffer(ctx, 16, gpu.buffer_usage("storage"), location="device")
         self._programs: dict[str, object] = {}
+        self._no_lean = False  # VKVOL_SPV_DIR names a build without raycast_lean.spv
         # One executor per pass name of vkvol.passes; each returns what it wrote, by the names in
         # the pass's ``writes``, and the raycast pass (render()'s own) binds those.
         self._executors = {"tf": self._run_tf, "tf2d": self._run_tf2d, "gradients": self._run_gradients,
@@ -331,6 +332,22 @@ class Renderer:
     def _program(self, shader_layout, spv_name: str, dispatch_base: bool = False):
         return self._gpu.Program(self.ctx, shader_layout, spv_name, cache=self.pipeline_cache,
                                  dispatch_base=dispatch_base)
+
+    def _raycast_program(self, constants: dict):
+        """raycast_lean.spv when the frame uses none of the features frozen out of it (layout.LEAN_SPEC),
+        else raycast.spv: the lean module's pipelines are a third as slow to create on lavapipe, and
+        render the same pixels. Both have RAYCAST's set layout, so self.dset binds to either. A
+        ``VKVOL_SPV_DIR`` build without raycast_lean.spv (an older tree's, tools/ab_shaders.py) renders
+        every frame with its raycast.spv."""
+        if not layout.is_lean(constants) or self._no_lean:
+            return self.program
+        try:
+            return self._helper_program("raycast_lean", layout.RAYCAST, "raycast_lean.spv")
+        except DeviceError:
+            if not os.environ.get("VKVOL_SPV_DIR"):
+                raise
+            self._no_lean = True
+            return self.program
 
     def _helper_program(self, key: str, shader_layout, spv_name: str, dispatch_base: bool = False):
         """A pass's program, created on first use."""
@@ -776,7 +793,7 @@ class Renderer:
             result.wall_ms = (time.perf_counter() - wall0) * 1e3
             return result
         resources, images = self._raycast_bindings(written, gv, settings)
-        pipeline = self.program.pipeline(frame.constants)
+        pipeline = self._raycast_program(frame.constants).pipeline(frame.constants)
         if settings.count:
             self.counters.fill_zero()
         self.dset.update(resources)
