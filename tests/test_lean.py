@@ -110,3 +110,12 @@ def test_renderer_chooses_full_when_a_frozen_feature_is_on(renderer, name):
     after = _programs(renderer)
     assert after[1] == before[1], f"{name} rendered with the lean module"
     assert after[0] >= before[0]
+
+
+def test_ttfp_reports_the_ray_caster_module(tmp_path):
+    """`vkvol bench --ttfp` says which module the timed command's frame used: the lean one for a
+    plain render, the full one with shadow rays (a LEAN_SPEC feature)."""
+    from vkvol.bench_ttfp import run_ttfp
+    base = ["render", "phantom:sphere:16", "--size", "16x16", "-o", str(tmp_path / "t.png")]
+    assert run_ttfp(runs=1, argv=base)["raycast_module"] == "lean"
+    assert run_ttfp(runs=1, argv=[*base, "--shadows", "rays"])["raycast_module"] == "full"

@@ -31,7 +31,7 @@ STAGES = ("python_start", "import_vkvol", "import_vulkan", "scene", "instance_de
           "brick_pass", "frame", "png", "close", "exit")
 #: The JSON keys of :func:`run_ttfp`'s report.
 REPORT_KEYS = ("target_s", "met", "runs", "argv", "mesa_shader_cache", "first_pixel_s", "process_s", "stages_s",
-               "stages_cpu_s", "device")
+               "stages_cpu_s", "device", "raycast_module")
 _LAUNCH = "VKVOL_TTFP_LAUNCH"
 
 
@@ -86,10 +86,19 @@ def child_main(start_wall: float, start_cpu: float) -> int:
         written.setdefault("first_pixel", time.time())
 
     video.ImageFrames.add = add_and_mark
+    choose = renderer.Renderer._raycast_program
+
+    def choose_and_note(self, constants):
+        # which ray caster the first frame used: the lean module (raycast_lean.spv) or the full one
+        program = choose(self, constants)
+        written.setdefault("raycast_module", "full" if program is self.program else "lean")
+        return program
+
+    renderer.Renderer._raycast_program = choose_and_note
     code = cli.main(argv)
     end = time.time()
     record = {"code": code, "stages": stages, "end": end,
-              "first_pixel": written.get("first_pixel")}
+              "first_pixel": written.get("first_pixel"), "raycast_module": written.get("raycast_module")}
     Path(out).write_text(json.dumps(record))
     return code
 
@@ -140,6 +149,8 @@ def run_ttfp(runs: int = 5, argv: list | None = None) -> dict:
         "stages_cpu_s": {k: (statistics.median(r["stages"].get(k, [0.0, 0.0])[1] for r in records)
                              if k != "exit" else None) for k in STAGES},
         "device": records[0]["device"],
+        # "lean" (spv/raycast_lean.spv: the scene uses no feature of layout.LEAN_SPEC) or "full"
+        "raycast_module": records[0].get("raycast_module"),
     }
 
 
@@ -148,7 +159,8 @@ def format_ttfp(report: dict) -> str:
     lines = [f"time to first pixel (vkvol {' '.join(report['argv'])}), {report['runs']} processes, "
              f"Mesa shader cache {report['mesa_shader_cache']}:",
              f"  first pixel {report['first_pixel_s']['median']:.3f} s (target {report['target_s']} s: "
-             f"{'met' if report['met'] else 'missed'}), whole process {report['process_s']['median']:.3f} s"]
+             f"{'met' if report['met'] else 'missed'}), whole process {report['process_s']['median']:.3f} s, "
+             f"ray caster {report['raycast_module']}"]
     lines.append(f"  {'step':16s} {'wall ms':>8s} {'CPU ms':>8s}")
     for k in STAGES:
         cpu = report["stages_cpu_s"][k]
