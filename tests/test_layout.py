@@ -108,8 +108,9 @@ SHADERS = {
     "gradient_probe.spv": layout.GRADIENT_ORACLE,
     "multivolume.spv": layout.MULTIVOLUME,
 }
-# raycast_lean.spv (layout.LEAN_SPEC frozen, their code removed) keeps only the bindings its code reads.
-SUBSET_SHADERS = {"raycast_lean.spv": layout.RAYCAST}
+# The lean ray casters (layout.LEAN_MODULES: constants frozen, their code removed) keep only the
+# bindings their code reads.
+SUBSET_SHADERS = {name: layout.RAYCAST for name in layout.LEAN_MODULES}
 
 
 def test_std140_vec3_followed_by_vec3_is_at_16():
@@ -177,15 +178,15 @@ def test_spirv_array_strides_match_layout():
     assert lp["lights"].base.itemsize == 48 and lp.fields["lights"][1] == layout.LIGHTING_PARAMS.offsets["lights"]
 
 
-@pytest.mark.parametrize("name", ["raycast.spv", "raycast_lean.spv"])
+@pytest.mark.parametrize("name", ["raycast.spv", *layout.LEAN_MODULES])
 def test_spirv_spec_ids_match_layout(name):
     """Every named specialization constant in raycast.spv has the SpecId layout.SPEC gives it,
-    and every variant constant of layout.SPEC exists in the shader; raycast_lean.spv has the same
-    less layout.LEAN_SPEC (frozen into plain constants: no SpecId of theirs is left)."""
+    and every variant constant of layout.SPEC exists in the shader; a lean module has the same
+    less those layout.LEAN_MODULES freezes (plain constants now: no SpecId of theirs is left)."""
     module = Module(SPV / name)
     named = {module.names[c]: module.decorations[c][DEC_SPEC_ID] for c in module.spec_consts
              if c in module.names and DEC_SPEC_ID in module.decorations.get(c, {})}
-    frozen = layout.LEAN_SPEC if name == "raycast_lean.spv" else ()
+    frozen = layout.LEAN_MODULES.get(name, {})
     variants = {k: v[0] for k, v in layout.SPEC.items()
                 if not k.startswith("LOCAL_SIZE") and k not in layout.LIGHT_SWEEP_ONLY_SPEC
                 and k not in layout.MULTIVOLUME_ONLY_SPEC and k not in frozen}

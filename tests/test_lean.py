@@ -1,10 +1,11 @@
-"""The lean ray caster (spv/raycast_lean.spv, docs/performance.md "time to first pixel"): raycast.spv
-with the feature switches of layout.LEAN_SPEC frozen at their defaults and their code removed.
+"""The lean ray casters (layout.LEAN_MODULES, docs/performance.md "time to first pixel"): raycast.spv
+with the feature switches of layout.LEAN_SPEC frozen at their defaults (raycast_lean.spv; also the
+gradient mode at central: raycast_lean_central.spv) and their code removed.
 
 Contract: for every scene whose specialization constants leave LEAN_SPEC at its defaults, the
-renderer picks the lean module, and its image is bit-identical to the full module's (the peer: the
-same renderer with the choice forced to raycast.spv); a scene that turns on any frozen feature
-renders with raycast.spv. Validation layer on (conftest), so binding the full module's descriptor
+renderer picks a lean module (the central one for central gradients), and its image is
+bit-identical to the full module's (the peer: the same renderer with the choice forced to
+raycast.spv); a scene that turns on any frozen feature renders with raycast.spv. Validation layer on (conftest), so binding the full module's descriptor
 set with the lean pipeline is checked as well.
 """
 
@@ -54,9 +55,10 @@ def _volume(name: str) -> vkvol.Volume:
 
 
 def _programs(renderer):
-    """(pipelines of raycast.spv, pipelines of raycast_lean.spv) created so far."""
-    lean = renderer._programs.get("raycast_lean")
-    return renderer.program.pipeline_count(), lean.pipeline_count() if lean is not None else 0
+    """(pipelines of raycast.spv, pipelines of each lean module) created so far."""
+    lean = {name: renderer._programs[name].pipeline_count() if name in renderer._programs else 0
+            for name in layout.LEAN_MODULES}
+    return renderer.program.pipeline_count(), lean
 
 
 def _constants(renderer, volume, kw) -> dict:
@@ -65,32 +67,39 @@ def _constants(renderer, volume, kw) -> dict:
                       workgroup=renderer.workgroup, cpu_device=renderer.ctx.device_type == "cpu").constants
 
 
-def test_lean_spec_names_are_spec_constants_with_defaults():
-    """LEAN_SPEC names raycast.comp's constants (not the workgroup size, render or gradient mode),
-    and is_lean holds exactly when each is at its layout.SPEC default."""
+def test_lean_modules_freeze_lean_spec_and_are_chosen_by_their_values():
+    """Every lean module freezes LEAN_SPEC at the defaults (not the workgroup size or render mode);
+    lean_module picks the first whose frozen values a frame has, and none when any differs."""
     assert set(layout.LEAN_SPEC) <= set(layout.SPEC)
-    assert not {"LOCAL_SIZE_X", "LOCAL_SIZE_Y", "RENDER_MODE", "GRADIENT_MODE"} & set(layout.LEAN_SPEC)
     defaults = {sid: d for sid, d in layout.SPEC.values()}
-    assert layout.is_lean(defaults) and layout.is_lean({})
+    for name, frozen in layout.LEAN_MODULES.items():
+        assert {k: frozen[k] for k in layout.LEAN_SPEC} == {k: layout.SPEC[k][1] for k in layout.LEAN_SPEC}
+        assert not {"LOCAL_SIZE_X", "LOCAL_SIZE_Y", "RENDER_MODE"} & set(frozen)
+    central = {**defaults, layout.spec_id("GRADIENT_MODE"): int(layout.GradientMode.CENTRAL)}
+    assert layout.lean_module(central) == "raycast_lean_central.spv"
+    assert layout.lean_module(defaults) == layout.lean_module({}) == "raycast_lean.spv"
     for name in layout.LEAN_SPEC:
         sid, d = layout.SPEC[name]
-        assert not layout.is_lean({**defaults, sid: d + 1}), name
+        assert layout.lean_module({**central, sid: d + 1}) is None, name
     # The kept constants change nothing about the choice.
-    assert layout.is_lean({**defaults, layout.spec_id("RENDER_MODE"): 2, layout.spec_id("SKIP"): 1})
+    assert layout.lean_module({**central, layout.spec_id("RENDER_MODE"): 2, layout.spec_id("SKIP"): 1,
+                               layout.spec_id("LIGHT_COUNT"): 3}) == "raycast_lean_central.spv"
 
 
 @pytest.mark.parametrize("name", sorted(PLAIN))
 def test_lean_renders_plain_scenes_bit_identical_to_full(renderer, monkeypatch, name):
-    """A plain scene renders with raycast_lean.spv, and exactly (every float) as raycast.spv renders it."""
+    """A plain scene renders with its lean module, and exactly (every float) as raycast.spv renders it."""
     vol, kw = _volume(name), PLAIN[name]
     cam = vkvol.default_camera(vol, azimuth=30, elevation=20)
-    assert layout.is_lean(_constants(renderer, vol, kw))
+    module = layout.lean_module(_constants(renderer, vol, kw))
+    assert module == ("raycast_lean_central.spv" if kw.get("gradient", "central") == "central" else "raycast_lean.spv")
     before = _programs(renderer)
     lean = renderer.render(vol, cam, size=SIZE, **kw).rgba
     after = _programs(renderer)
     assert after[0] == before[0], "a plain scene made a pipeline of the full module"
+    assert after[1][module] >= 1
     with monkeypatch.context() as m:
-        m.setattr(layout, "is_lean", lambda constants: False)
+        m.setattr(layout, "lean_module", lambda constants: None)
         full = renderer.render(vol, cam, size=SIZE, **kw).rgba
     assert _programs(renderer)[1] == after[1]
     assert lean.max() > 0.05, "the scene shows nothing, so the comparison would prove nothing"
@@ -104,7 +113,7 @@ def test_renderer_chooses_full_when_a_frozen_feature_is_on(renderer, name):
     vol = _volume(name)
     constants = _constants(renderer, vol, kw)
     sid, default = layout.SPEC[constant]
-    assert constants[sid] != default and not layout.is_lean(constants)
+    assert constants[sid] != default and layout.lean_module(constants) is None
     before = _programs(renderer)
     renderer.render(vol, size=SIZE, **kw)
     after = _programs(renderer)
@@ -117,5 +126,5 @@ def test_ttfp_reports_the_ray_caster_module(tmp_path):
     plain render, the full one with shadow rays (a LEAN_SPEC feature)."""
     from vkvol.bench_ttfp import run_ttfp
     base = ["render", "phantom:sphere:16", "--size", "16x16", "-o", str(tmp_path / "t.png")]
-    assert run_ttfp(runs=1, argv=base)["raycast_module"] == "lean"
-    assert run_ttfp(runs=1, argv=[*base, "--shadows", "rays"])["raycast_module"] == "full"
+    assert run_ttfp(runs=1, argv=base)["raycast_module"] == "raycast_lean_central.spv"
+    assert run_ttfp(runs=1, argv=[*base, "--shadows", "rays"])["raycast_module"] == "raycast.spv"

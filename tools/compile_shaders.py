@@ -51,15 +51,15 @@ TARGETS = {
     "label_mask.spv": ("label_mask.comp", {}),
     "gradient_probe.spv": ("gradient_probe.comp", {}),
     "multivolume.spv": ("multivolume.comp", {}),
-    "raycast_lean.spv": ("raycast.comp", {}),
+    **{name: ("raycast.comp", {}) for name in layout.LEAN_MODULES},
 }
 
-# output -> the specialization constants frozen in it: glslang's module, those constants turned into
-# plain constants at their defaults (layout.SPEC), then spirv-opt's dead-code passes drop the code
-# they switched off. raycast_lean.spv is the ray caster of plain scenes: lavapipe translates the whole
-# SPIR-V to NIR at every pipeline creation, before specialization removes dead code, so a module
-# without the unused features is a faster first pixel (docs/performance.md, time to first pixel).
-FROZEN = {"raycast_lean.spv": layout.LEAN_SPEC}
+# output -> the specialization constants frozen in it (name -> value): glslang's module, those
+# constants made plain constants of that value, then spirv-opt's dead-code passes drop the code they
+# switch off. These are the lean ray casters of plain scenes (layout.LEAN_MODULES): lavapipe
+# translates a whole SPIR-V module to NIR at every pipeline creation, before specialization removes
+# dead code, so a module without the unused features is a faster first pixel (docs/performance.md).
+FROZEN = dict(layout.LEAN_MODULES)
 # Dead-code removal only: -O (inlining everything) made the frames slower (docs/performance.md).
 DCE_PASSES = ("--fold-spec-const-op-composite", "--eliminate-dead-branches", "--eliminate-dead-code-aggressive",
               "--eliminate-dead-functions", "--eliminate-dead-inserts")
@@ -69,7 +69,7 @@ def sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def input_hash(source: str, defines: dict[str, str], layout_text: str, frozen: tuple = ()) -> str:
+def input_hash(source: str, defines: dict[str, str], layout_text: str, frozen: dict | None = None) -> str:
     h = hashlib.sha256()
     h.update((GLSL / source).read_bytes())
     for inc in sorted(INCLUDE.glob("*.glsl")):
@@ -78,7 +78,7 @@ def input_hash(source: str, defines: dict[str, str], layout_text: str, frozen: t
     h.update(layout_text.encode())
     h.update(json.dumps(defines, sort_keys=True).encode())
     if frozen:
-        h.update(json.dumps([[name, *layout.SPEC[name]] for name in frozen]).encode())
+        h.update(json.dumps([[name, *layout.SPEC[name], frozen[name]] for name in frozen]).encode())
         h.update(json.dumps(DCE_PASSES).encode())
     return h.hexdigest()
 
@@ -96,7 +96,7 @@ def stale_targets(layout_text: str) -> list[str]:
     for out, (src, defines) in TARGETS.items():
         entry = manifest.get(out)
         spv = SPV / out
-        if (entry is None or not spv.exists() or entry.get("inputs") != input_hash(src, defines, layout_text, FROZEN.get(out, ()))
+        if (entry is None or not spv.exists() or entry.get("inputs") != input_hash(src, defines, layout_text, FROZEN.get(out))
                 or entry.get("spv") != sha256(spv.read_bytes())):
             stale.append(out)
     return stale
@@ -133,13 +133,13 @@ _OP_DECORATE, _DEC_SPEC_ID = 71, 1
 _SPEC_TO_CONSTANT = {48: 41, 49: 42, 50: 43}  # OpSpecConstantTrue/False/OpSpecConstant -> OpConstantTrue/False/OpConstant
 
 
-def freeze_spec_constants(code: bytes, names: tuple, out: str) -> bytes:
-    """The module with the specialization constants ``names`` (layout.SPEC) made plain constants:
-    their SpecId decorations dropped and their opcodes changed, values kept. spirv-opt's
-    --freeze-spec-const freezes every constant, the workgroup size and render mode included, so
-    this picks the ones to freeze. Each must exist and have layout.SPEC's default as its value."""
+def freeze_spec_constants(code: bytes, frozen: dict, out: str) -> bytes:
+    """The module with the specialization constants ``frozen`` (layout.SPEC name -> value) made
+    plain constants of that value: their SpecId decorations dropped, their opcodes changed.
+    spirv-opt's --freeze-spec-const freezes every constant (the workgroup size and render mode
+    too), so this picks the ones to freeze. Each must exist with layout.SPEC's default."""
     words = list(struct.unpack(f"<{len(code) // 4}I", code))
-    wanted = {layout.SPEC[n][0]: n for n in names}
+    wanted = {layout.SPEC[n][0]: n for n in frozen}
     targets: dict[int, str] = {}  # result id -> name
     i = 5
     while i < len(words):
@@ -147,7 +147,7 @@ def freeze_spec_constants(code: bytes, names: tuple, out: str) -> bytes:
         if op == _OP_DECORATE and words[i + 2] == _DEC_SPEC_ID and words[i + 3] in wanted:
             targets[words[i + 1]] = wanted[words[i + 3]]
         i += count
-    missing = set(names) - set(targets.values())
+    missing = set(frozen) - set(targets.values())
     if missing:
         sys.exit(f"compile_shaders: {out}: no specialization constant {sorted(missing)} to freeze")
     kept, i = words[:5], 5
@@ -163,7 +163,10 @@ def freeze_spec_constants(code: bytes, names: tuple, out: str) -> bytes:
             if value != layout.SPEC[name][1]:
                 sys.exit(f"compile_shaders: {out}: the shader's default of {name} is {value}, "
                          f"layout.SPEC's {layout.SPEC[name][1]}")
-            inst = [(count << 16) | _SPEC_TO_CONSTANT[op], *inst[1:]]
+            if op == 50:  # a 32-bit int (bools are OpSpecConstantTrue/False)
+                inst = [(count << 16) | _SPEC_TO_CONSTANT[op], inst[1], inst[2], frozen[name] & 0xFFFFFFFF]
+            else:
+                inst = [(count << 16) | (41 if frozen[name] else 42), *inst[1:]]
         kept += inst
     return struct.pack(f"<{len(kept)}I", *kept)
 
@@ -203,10 +206,10 @@ def main(argv=None) -> int:
             os.replace(part, SPV / out)
             src, defines = TARGETS[out]
             manifest[out] = {"source": src, "defines": defines,
-                             "inputs": input_hash(src, defines, layout_text, FROZEN.get(out, ())),
+                             "inputs": input_hash(src, defines, layout_text, FROZEN.get(out)),
                              "spv": sha256(code)}
             if out in FROZEN:
-                manifest[out]["frozen"] = list(FROZEN[out])
+                manifest[out]["frozen"] = FROZEN[out]
             print(f"compiled spv/{out}")
     manifest = {k: v for k, v in sorted(manifest.items()) if k in TARGETS}
     MANIFEST.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")

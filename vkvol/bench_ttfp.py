@@ -89,9 +89,10 @@ def child_main(start_wall: float, start_cpu: float) -> int:
     choose = renderer.Renderer._raycast_program
 
     def choose_and_note(self, constants):
-        # which ray caster the first frame used: the lean module (raycast_lean.spv) or the full one
+        # which ray caster the first frame used: raycast.spv or a lean module (layout.LEAN_MODULES)
         program = choose(self, constants)
-        written.setdefault("raycast_module", "full" if program is self.program else "lean")
+        written.setdefault("raycast_module", next((k for k, v in self._programs.items() if v is program),
+                                                  "raycast.spv"))
         return program
 
     renderer.Renderer._raycast_program = choose_and_note
@@ -149,7 +150,7 @@ def run_ttfp(runs: int = 5, argv: list | None = None) -> dict:
         "stages_cpu_s": {k: (statistics.median(r["stages"].get(k, [0.0, 0.0])[1] for r in records)
                              if k != "exit" else None) for k in STAGES},
         "device": records[0]["device"],
-        # "lean" (spv/raycast_lean.spv: the scene uses no feature of layout.LEAN_SPEC) or "full"
+        # the ray caster's .spv: raycast.spv, or a lean one (layout.LEAN_MODULES) for a plain scene
         "raycast_module": records[0].get("raycast_module"),
     }
 

@@ -645,22 +645,32 @@ SPEC.update({
 LIGHT_SWEEP_ONLY_SPEC = ("TF_OPACITY",)
 # Constants of multivolume.comp alone (it also reads some of raycast.comp's: tests/test_multivolume.py).
 MULTIVOLUME_ONLY_SPEC = ("MV_COUNT", "MV_LIT", "MV_SKIP")
-# The constants frozen at their defaults in spv/raycast_lean.spv, the ray caster of plain scenes
-# (tools/compile_shaders.py): every feature switch but the render mode, gradient mode, lights
-# (directional), iso values, skipping and the march's own (step, events), so that its SPIR-V holds
-# no code for them and lavapipe's pipeline creation is a third of the full module's
-# (docs/performance.md, time to first pixel). A frame whose constants leave all of these at their
-# defaults renders with it (is_lean), any other with raycast.spv.
+# The lean ray casters: raycast.comp's SPIR-V with some constants frozen into plain constants and
+# the code they switch off removed (tools/compile_shaders.py). lavapipe translates a whole module
+# to NIR at every pipeline creation, before specialization drops dead code, so a smaller module is
+# a faster first pixel (docs/performance.md, time to first pixel). LEAN_SPEC: frozen at their
+# defaults in every lean module, every feature switch but the render mode, gradient mode,
+# directional lights, iso values, skipping and the march's own (step, events).
 LEAN_SPEC = ("AOV", "COUNT", "GRADIENT_OF", "GRADIENT_OPACITY", "ENV_LIGHTING", "TF2D", "POINT_LIGHTS",
              "SHADOW_RAYS", "SHADOW_VOLUMES", "SCATTERING", "AO_SAMPLES", "CLIP_COUNT", "CROP", "ATTENUATED_MIP",
              "LABELS", "NEAREST", "CHANNELS", "DEPENDENT", "ENV_SAMPLING", "ENV_OCCLUSION", "ENV_OCCLUSION_VOLUMES",
              "SEGMENT")
+_LEAN_DEFAULTS = {name: SPEC[name][1] for name in LEAN_SPEC}
+# spv name -> the constants frozen in it (name -> value), most specific first. The default
+# gradient mode gets its own module: the other modes' estimators are half of what remains.
+LEAN_MODULES = {
+    "raycast_lean_central.spv": {**_LEAN_DEFAULTS, "GRADIENT_MODE": int(GradientMode.CENTRAL)},
+    "raycast_lean.spv": dict(_LEAN_DEFAULTS),
+}
 
 
-def is_lean(constants: dict[int, int]) -> bool:
-    """Whether specialization ``constants`` (id -> value) leave every LEAN_SPEC constant at its
-    default, so that raycast_lean.spv renders the frame as raycast.spv would."""
-    return all(int(constants.get(SPEC[name][0], SPEC[name][1])) == SPEC[name][1] for name in LEAN_SPEC)
+def lean_module(constants: dict[int, int]) -> str | None:
+    """The first of LEAN_MODULES whose frozen values ``constants`` (id -> value, absent: the
+    default) all have, so that it renders the frame as raycast.spv would; None: raycast.spv."""
+    for name, frozen in LEAN_MODULES.items():
+        if all(int(constants.get(SPEC[k][0], SPEC[k][1])) == v for k, v in frozen.items()):
+            return name
+    return None
 
 MAX_INT_SHININESS = 256
 

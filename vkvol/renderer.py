@@ -292,7 +292,7 @@ class Renderer:
         self._env_cdf: tuple | None = None
         self.dummy_buffer = gpu.Buffer(ctx, 16, gpu.buffer_usage("storage"), location="device")
         self._programs: dict[str, object] = {}
-        self._no_lean = False  # VKVOL_SPV_DIR names a build without raycast_lean.spv
+        self._no_lean: set[str] = set()  # lean modules a VKVOL_SPV_DIR build lacks
         # One executor per pass name of vkvol.passes; each returns what it wrote, by the names in
         # the pass's ``writes``, and the raycast pass (render()'s own) binds those.
         self._executors = {"tf": self._run_tf, "tf2d": self._run_tf2d, "gradients": self._run_gradients,
@@ -334,19 +334,19 @@ class Renderer:
                                  dispatch_base=dispatch_base)
 
     def _raycast_program(self, constants: dict):
-        """raycast_lean.spv when the frame uses none of the features frozen out of it (layout.LEAN_SPEC),
-        else raycast.spv: the lean module's pipelines are a third as slow to create on lavapipe, and
-        render the same pixels. Both have RAYCAST's set layout, so self.dset binds to either. A
-        ``VKVOL_SPV_DIR`` build without raycast_lean.spv (an older tree's, tools/ab_shaders.py) renders
-        every frame with its raycast.spv."""
-        if not layout.is_lean(constants) or self._no_lean:
+        """The lean ray caster for these constants (layout.lean_module), else raycast.spv: a lean
+        module's pipelines are two to six times faster to create on lavapipe, and render the same
+        pixels. All have RAYCAST's set layout, so self.dset binds to any. A ``VKVOL_SPV_DIR`` build
+        without the lean module (an older tree's, tools/ab_shaders.py) renders with its raycast.spv."""
+        name = layout.lean_module(constants)
+        if name is None or name in self._no_lean:
             return self.program
         try:
-            return self._helper_program("raycast_lean", layout.RAYCAST, "raycast_lean.spv")
+            return self._helper_program(name, layout.RAYCAST, name)
         except DeviceError:
             if not os.environ.get("VKVOL_SPV_DIR"):
                 raise
-            self._no_lean = True
+            self._no_lean.add(name)
             return self.program
 
     def _helper_program(self, key: str, shader_layout, spv_name: str, dispatch_base: bool = False):
