@@ -7,8 +7,10 @@ compile glsl/ into spv/.
     python tools/compile_shaders.py --check   # exit 1 when layout.glsl or any .spv is stale
 
 spv/manifest.json records, for every .spv, the hash of everything it was built from (its
-source, every include, its defines) and the hash of the .spv itself, so --check needs no
-compiler: users and CI can verify the shipped SPIR-V without glslang.
+source, every include, its defines, the constants frozen in it) and the hash of the .spv itself,
+so --check needs no compiler: users and CI can verify the shipped SPIR-V without glslang.
+Compiling the lean ray casters (FROZEN) also needs spirv-opt and spirv-val (Debian's
+spirv-tools, a dependency of glslang-tools).
 """
 
 from __future__ import annotations
