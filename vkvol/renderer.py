@@ -292,7 +292,7 @@ class Renderer:
         self._env_cdf: tuple | None = None
         self.dummy_buffer = gpu.Buffer(ctx, 16, gpu.buffer_usage("storage"), location="device")
         self._programs: dict[str, object] = {}
-        self._no_lean: set[str] = set()  # lean modules a VKVOL_SPV_DIR build lacks
+        self._lean = self._lean_programs()
         # One executor per pass name of vkvol.passes; each returns what it wrote, by the names in
         # the pass's ``writes``, and the raycast pass (render()'s own) binds those.
         self._executors = {"tf": self._run_tf, "tf2d": self._run_tf2d, "gradients": self._run_gradients,
@@ -333,21 +333,24 @@ class Renderer:
         return self._gpu.Program(self.ctx, shader_layout, spv_name, cache=self.pipeline_cache,
                                  dispatch_base=dispatch_base)
 
+    def _lean_programs(self) -> dict:
+        """The lean ray casters by .spv name (layout.LEAN_MODULES), loaded (modules only, no
+        pipeline) with raycast.spv so that all come from one build; a ``VKVOL_SPV_DIR`` build
+        without them (an older tree's, tools/ab_shaders.py) has none and renders with its raycast.spv."""
+        programs = {}
+        for name in layout.LEAN_MODULES:
+            try:
+                programs[name] = self._helper_program(name, layout.RAYCAST, name)
+            except DeviceError:
+                if not os.environ.get("VKVOL_SPV_DIR"):
+                    raise
+        return programs
+
     def _raycast_program(self, constants: dict):
         """The lean ray caster for these constants (layout.lean_module), else raycast.spv: a lean
         module's pipelines are two to six times faster to create on lavapipe, and render the same
-        pixels. All have RAYCAST's set layout, so self.dset binds to any. A ``VKVOL_SPV_DIR`` build
-        without the lean module (an older tree's, tools/ab_shaders.py) renders with its raycast.spv."""
-        name = layout.lean_module(constants)
-        if name is None or name in self._no_lean:
-            return self.program
-        try:
-            return self._helper_program(name, layout.RAYCAST, name)
-        except DeviceError:
-            if not os.environ.get("VKVOL_SPV_DIR"):
-                raise
-            self._no_lean.add(name)
-            return self.program
+        pixels. All have RAYCAST's set layout, so self.dset binds to any."""
+        return self._lean.get(layout.lean_module(constants), self.program)
 
     def _helper_program(self, key: str, shader_layout, spv_name: str, dispatch_base: bool = False):
         """A pass's program, created on first use."""
