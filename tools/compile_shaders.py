@@ -98,7 +98,8 @@ def stale_targets(layout_text: str) -> list[str]:
     for out, (src, defines) in TARGETS.items():
         entry = manifest.get(out)
         spv = SPV / out
-        if (entry is None or not spv.exists() or entry.get("inputs") != input_hash(src, defines, layout_text, FROZEN.get(out))
+        inputs = input_hash(src, defines, layout_text, FROZEN.get(out))
+        if (entry is None or not spv.exists() or entry.get("inputs") != inputs
                 or entry.get("spv") != sha256(spv.read_bytes())):
             stale.append(out)
     return stale
@@ -130,9 +131,10 @@ def compile_target(out: str, tmp: Path) -> bytes:
     return target.read_bytes()
 
 
-# SPIR-V (spec section 3): OpDecorate ... SpecId, and each OpSpecConstant* -> its OpConstant*.
+# SPIR-V opcodes and the SpecId decoration (SPIR-V spec, section 3).
 _OP_DECORATE, _DEC_SPEC_ID = 71, 1
-_SPEC_TO_CONSTANT = {48: 41, 49: 42, 50: 43}  # OpSpecConstantTrue/False/OpSpecConstant -> OpConstantTrue/False/OpConstant
+_OP_CONSTANT_TRUE, _OP_CONSTANT_FALSE, _OP_CONSTANT = 41, 42, 43
+_OP_SPEC_CONSTANT_TRUE, _OP_SPEC_CONSTANT_FALSE, _OP_SPEC_CONSTANT = 48, 49, 50
 
 
 def freeze_spec_constants(code: bytes, frozen: dict, out: str) -> bytes:
@@ -159,16 +161,17 @@ def freeze_spec_constants(code: bytes, frozen: dict, out: str) -> bytes:
         i += count
         if op == _OP_DECORATE and inst[1] in targets:
             continue
-        if op in _SPEC_TO_CONSTANT and inst[2] in targets:
-            name = targets[inst[2]]
-            value = {48: 1, 49: 0}.get(op, struct.unpack("<i", struct.pack("<I", inst[3]))[0] if count > 3 else None)
-            if value != layout.SPEC[name][1]:
-                sys.exit(f"compile_shaders: {out}: the shader's default of {name} is {value}, "
+        if op in (_OP_SPEC_CONSTANT_TRUE, _OP_SPEC_CONSTANT_FALSE, _OP_SPEC_CONSTANT) and inst[2] in targets:
+            name, value = targets[inst[2]], frozen[targets[inst[2]]]
+            if op == _OP_SPEC_CONSTANT:  # a 32-bit int: result type, result id, the literal
+                default = struct.unpack("<i", struct.pack("<I", inst[3]))[0]
+                inst = [(count << 16) | _OP_CONSTANT, inst[1], inst[2], value & 0xFFFFFFFF]
+            else:  # a bool: the opcode is its value
+                default = int(op == _OP_SPEC_CONSTANT_TRUE)
+                inst = [(count << 16) | (_OP_CONSTANT_TRUE if value else _OP_CONSTANT_FALSE), *inst[1:]]
+            if default != layout.SPEC[name][1]:
+                sys.exit(f"compile_shaders: {out}: the shader's default of {name} is {default}, "
                          f"layout.SPEC's {layout.SPEC[name][1]}")
-            if op == 50:  # a 32-bit int (bools are OpSpecConstantTrue/False)
-                inst = [(count << 16) | _SPEC_TO_CONSTANT[op], inst[1], inst[2], frozen[name] & 0xFFFFFFFF]
-            else:
-                inst = [(count << 16) | (41 if frozen[name] else 42), *inst[1:]]
         kept += inst
     return struct.pack(f"<{len(kept)}I", *kept)
 
