@@ -7,8 +7,10 @@ compile glsl/ into spv/.
     python tools/compile_shaders.py --check   # exit 1 when layout.glsl or any .spv is stale
 
 spv/manifest.json records, for every .spv, the hash of everything it was built from (its
-source, every include, its defines) and the hash of the .spv itself, so --check needs no
-compiler: users and CI can verify the shipped SPIR-V without glslang.
+source, every include, its defines, the constants frozen in it) and the hash of the .spv itself,
+so --check needs no compiler: users and CI can verify the shipped SPIR-V without glslang.
+Compiling the lean ray casters (FROZEN) also needs spirv-opt and spirv-val (Debian's
+spirv-tools, a dependency of glslang-tools).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import hashlib
 import json
 import os
 import shutil
+import struct
 import subprocess
 import sys
 import tempfile
@@ -50,14 +53,25 @@ TARGETS = {
     "label_mask.spv": ("label_mask.comp", {}),
     "gradient_probe.spv": ("gradient_probe.comp", {}),
     "multivolume.spv": ("multivolume.comp", {}),
+    **{name: ("raycast.comp", {}) for name in layout.LEAN_MODULES},
 }
+
+# output -> the specialization constants frozen in it (name -> value): glslang's module, those
+# constants made plain constants of that value, then spirv-opt's dead-code passes drop the code they
+# switch off. These are the lean ray casters of plain scenes (layout.LEAN_MODULES): lavapipe
+# translates a whole SPIR-V module to NIR at every pipeline creation, before specialization removes
+# dead code, so a module without the unused features is a faster first pixel (docs/performance.md).
+FROZEN = dict(layout.LEAN_MODULES)
+# Dead-code removal only: -O (inlining everything) made the frames slower (docs/performance.md).
+DCE_PASSES = ("--fold-spec-const-op-composite", "--eliminate-dead-branches", "--eliminate-dead-code-aggressive",
+              "--eliminate-dead-functions", "--eliminate-dead-inserts")
 
 
 def sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def input_hash(source: str, defines: dict[str, str], layout_text: str) -> str:
+def input_hash(source: str, defines: dict[str, str], layout_text: str, frozen: dict | None = None) -> str:
     h = hashlib.sha256()
     h.update((GLSL / source).read_bytes())
     for inc in sorted(INCLUDE.glob("*.glsl")):
@@ -65,6 +79,9 @@ def input_hash(source: str, defines: dict[str, str], layout_text: str) -> str:
             h.update(inc.name.encode() + b"\0" + inc.read_bytes())
     h.update(layout_text.encode())
     h.update(json.dumps(defines, sort_keys=True).encode())
+    if frozen:
+        h.update(json.dumps([[name, *layout.SPEC[name], frozen[name]] for name in frozen]).encode())
+        h.update(json.dumps(DCE_PASSES).encode())
     return h.hexdigest()
 
 
@@ -81,7 +98,8 @@ def stale_targets(layout_text: str) -> list[str]:
     for out, (src, defines) in TARGETS.items():
         entry = manifest.get(out)
         spv = SPV / out
-        if (entry is None or not spv.exists() or entry.get("inputs") != input_hash(src, defines, layout_text)
+        inputs = input_hash(src, defines, layout_text, FROZEN.get(out))
+        if (entry is None or not spv.exists() or entry.get("inputs") != inputs
                 or entry.get("spv") != sha256(spv.read_bytes())):
             stale.append(out)
     return stale
@@ -99,7 +117,63 @@ def compile_target(out: str, tmp: Path) -> bytes:
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         sys.exit(f"compile_shaders: {src} failed to compile:\n{proc.stdout}{proc.stderr}")
+    if out not in FROZEN:
+        return target.read_bytes()
+    frozen = tmp / (out + ".frozen")
+    frozen.write_bytes(freeze_spec_constants(target.read_bytes(), FROZEN[out], out))
+    opt, val = shutil.which("spirv-opt"), shutil.which("spirv-val")
+    if opt is None or val is None:
+        sys.exit("compile_shaders: spirv-opt or spirv-val not found; install Debian's spirv-tools")
+    for cmd in ([opt, *DCE_PASSES, str(frozen), "-o", str(target)], [val, "--target-env", "vulkan1.0", str(target)]):
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            sys.exit(f"compile_shaders: {out}: {Path(cmd[0]).name} failed:\n{proc.stdout}{proc.stderr}")
     return target.read_bytes()
+
+
+# SPIR-V opcodes and the SpecId decoration (SPIR-V spec, section 3).
+_OP_DECORATE, _DEC_SPEC_ID = 71, 1
+_OP_CONSTANT_TRUE, _OP_CONSTANT_FALSE, _OP_CONSTANT = 41, 42, 43
+_OP_SPEC_CONSTANT_TRUE, _OP_SPEC_CONSTANT_FALSE, _OP_SPEC_CONSTANT = 48, 49, 50
+
+
+def freeze_spec_constants(code: bytes, frozen: dict, out: str) -> bytes:
+    """The module with the specialization constants ``frozen`` (layout.SPEC name -> value) made
+    plain constants of that value: their SpecId decorations dropped, their opcodes changed.
+    spirv-opt's --freeze-spec-const freezes every constant (the workgroup size and render mode
+    too), so this picks the ones to freeze. Each must exist with layout.SPEC's default."""
+    words = list(struct.unpack(f"<{len(code) // 4}I", code))
+    wanted = {layout.SPEC[n][0]: n for n in frozen}
+    targets: dict[int, str] = {}  # result id -> name
+    i = 5
+    while i < len(words):
+        op, count = words[i] & 0xFFFF, words[i] >> 16
+        if op == _OP_DECORATE and words[i + 2] == _DEC_SPEC_ID and words[i + 3] in wanted:
+            targets[words[i + 1]] = wanted[words[i + 3]]
+        i += count
+    missing = set(frozen) - set(targets.values())
+    if missing:
+        sys.exit(f"compile_shaders: {out}: no specialization constant {sorted(missing)} to freeze")
+    kept, i = words[:5], 5
+    while i < len(words):
+        op, count = words[i] & 0xFFFF, words[i] >> 16
+        inst = words[i:i + count]
+        i += count
+        if op == _OP_DECORATE and inst[1] in targets:
+            continue
+        if op in (_OP_SPEC_CONSTANT_TRUE, _OP_SPEC_CONSTANT_FALSE, _OP_SPEC_CONSTANT) and inst[2] in targets:
+            name, value = targets[inst[2]], frozen[targets[inst[2]]]
+            if op == _OP_SPEC_CONSTANT:  # a 32-bit int: result type, result id, the literal
+                default = struct.unpack("<i", struct.pack("<I", inst[3]))[0]
+                inst = [(count << 16) | _OP_CONSTANT, inst[1], inst[2], value & 0xFFFFFFFF]
+            else:  # a bool: the opcode is its value
+                default = int(op == _OP_SPEC_CONSTANT_TRUE)
+                inst = [(count << 16) | (_OP_CONSTANT_TRUE if value else _OP_CONSTANT_FALSE), *inst[1:]]
+            if default != layout.SPEC[name][1]:
+                sys.exit(f"compile_shaders: {out}: the shader's default of {name} is {default}, "
+                         f"layout.SPEC's {layout.SPEC[name][1]}")
+        kept += inst
+    return struct.pack(f"<{len(kept)}I", *kept)
 
 
 def main(argv=None) -> int:
@@ -137,7 +211,10 @@ def main(argv=None) -> int:
             os.replace(part, SPV / out)
             src, defines = TARGETS[out]
             manifest[out] = {"source": src, "defines": defines,
-                             "inputs": input_hash(src, defines, layout_text), "spv": sha256(code)}
+                             "inputs": input_hash(src, defines, layout_text, FROZEN.get(out)),
+                             "spv": sha256(code)}
+            if out in FROZEN:
+                manifest[out]["frozen"] = FROZEN[out]
             print(f"compiled spv/{out}")
     manifest = {k: v for k, v in sorted(manifest.items()) if k in TARGETS}
     MANIFEST.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
