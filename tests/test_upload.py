@@ -185,3 +185,151 @@ def test_in_memory_upload_stays_within_source_plus_256_mib(tmp_path):
     got = _peak_host_bytes(path, "ram")
     overhead = got["peak"] - got["base"] - got["device"]
     assert overhead <= got["source"] + (256 << 20), {k: v / 2**20 for k, v in got.items()}
+
+
+def _upload_and_read_back(renderer, data, depth, buffers):
+    """Upload ``data`` slab by slab (``depth`` z-slices, ``buffers`` staging buffers) into a fresh
+    image and read its texels back."""
+    from vkvol import gpu
+    from vkvol.gpu.image import READBACK
+    u = Upload.choose(data)
+    fill, _ = u.slab_filler(data)
+    nz, ny, nx = data.shape
+    img = gpu.Image(renderer.ctx, (nx, ny, nz), u.fmt, gpu.SAMPLED | READBACK, view="3d")
+    try:
+        img.upload_slabs(renderer.submitter, fill, depth, buffers=buffers)
+        return img.download(renderer.submitter), u
+    finally:
+        img.destroy()
+
+
+@pytest.mark.parametrize("dtype", ["uint8", "uint16"])
+def test_double_buffered_upload_writes_exactly_the_texels(renderer, tmp_path, monkeypatch, dtype):
+    """Two (or three) staging buffers in flight, slabs that do not divide the depth (1, 3, 4 of
+    11 slices, and one slab larger than the volume), from memory and from a memmap, with the
+    background prefault of the image's pages on (tiny chunks, so it runs on a small image):
+    the image read back holds exactly the texel contract's values (R16 t = v * 257 for uint8,
+    t = v for uint16), computed independently in float64."""
+    from vkvol.gpu import memory
+    monkeypatch.setattr(memory.Prefault, "CHUNK", 4096)
+    rng = np.random.default_rng(11)
+    info = np.iinfo(dtype)
+    data = rng.integers(info.min, info.max, (11, 37, 53), endpoint=True).astype(dtype)
+    data.flat[:2] = info.min, info.max
+    path = tmp_path / "v.npy"
+    np.save(path, data)
+    mapped = np.load(path, mmap_mode="r")
+    want = _reference_texels(data, Upload.choose(data))
+    for source in (data, mapped):
+        for depth, buffers in ((1, 2), (3, 2), (4, 3), (64, 2), (3, 1)):
+            got, u = _upload_and_read_back(renderer, source, depth, buffers)
+            assert u.fmt == "r16" and got.dtype == np.uint16
+            np.testing.assert_array_equal(got, want, err_msg=f"depth {depth}, {buffers} buffers")
+
+
+def test_staging_memory_never_exceeds_its_bound(renderer, monkeypatch):
+    """A render's upload never holds more than STAGING_BUFFERS staging slabs of at most
+    UPLOAD_SLAB_BYTES each at once, and never has more copies in flight than buffers (every
+    buffer's copy is waited on before it is rewritten): live transfer-source buffers are
+    counted as they are made and destroyed."""
+    from vkvol.gpu import image as gimage
+    slab = 5 * 40 * 48 * 2  # five R16 slices of 48 x 40
+    monkeypatch.setattr(upload, "UPLOAD_SLAB_BYTES", slab)
+    live, peak, sizes, active = [0], [0], [], [False]
+
+    class Counted(gimage.Buffer):  # the staging buffers made inside upload_slabs
+        def __init__(self, ctx, size, usage, location="host"):
+            super().__init__(ctx, size, usage, location)
+            self.counted = active[0]
+            if self.counted:
+                sizes.append(self.size)
+                live[0] += self.size
+                peak[0] = max(peak[0], live[0])
+
+        def destroy(self):
+            if self.counted and self._handles:
+                live[0] -= self.size
+            super().destroy()
+
+    fills = []
+    orig_upload_slabs = gimage.Image.upload_slabs
+
+    def upload_slabs(self, submitter, fill, depth, buffers=None):
+        def counting(z0, z1, out):
+            fills.append(z1 - z0)
+            fill(z0, z1, out)
+        active[0] = True
+        try:
+            return orig_upload_slabs(self, submitter, counting, depth, buffers)
+        finally:
+            active[0] = False
+
+    monkeypatch.setattr(gimage, "Buffer", Counted)
+    monkeypatch.setattr(gimage.Image, "upload_slabs", upload_slabs)
+    data = (vkvol.phantom("sphere", 48).data[:, 4:44] * 200).astype(np.uint8)  # 48 x 40 x 48
+    vol = vkvol.Volume(data)
+    renderer.render(vol, size=(16, 16))
+    renderer.release(vol)
+    assert sum(fills) == 48 and max(fills) <= 5 and len(fills) >= 10
+    assert sizes and max(sizes) <= slab
+    assert peak[0] <= gimage.STAGING_BUFFERS * slab, (peak[0], sizes)
+    assert live[0] == 0  # every staging buffer was destroyed
+
+
+def test_bricks_of_a_memmap_are_uploaded_in_lockstep(renderer, tmp_path, monkeypatch):
+    """Forced bricks of a memory-mapped volume (3 along x, 2 along z) are filled row by row in
+    lockstep: at each step every brick of a row reads the same source slices, and the mapping's
+    pages are let go once per step (not once per brick and slab); the render is bit for bit the
+    one the same bricks give when each is uploaded on its own."""
+    from vkvol import renderer as rmod
+    z, y, x = np.meshgrid(*(np.linspace(-1, 1, n) for n in (24, 12, 40)), indexing="ij")
+    data = (np.clip(1 - (x * x + y * y + z * z), 0, 1) * 250).astype(np.uint8)
+    path = tmp_path / "b.npy"
+    np.save(path, data)
+    monkeypatch.setattr(upload, "UPLOAD_SLAB_BYTES", 3 * 17 * 26 * 2)  # about 3 slices of a brick
+    kw = dict(size=(24, 20), brick_size=16)
+
+    def render():
+        vol = vkvol.Volume(np.load(path, mmap_mode="r"))
+        assert slabs.shared_mapping(vol.data) is not None
+        out = renderer.render(vol, **kw).rgba
+        renderer.release(vol)
+        return out
+
+    together = rmod.Renderer._upload_bricks
+    monkeypatch.setattr(rmod.Renderer, "_upload_bricks", lambda self, parts: None)
+    per_brick = render()
+    monkeypatch.setattr(rmod.Renderer, "_upload_bricks", together)
+    fills, releases = [], []
+    orig_filler = Upload.slab_filler
+
+    def slab_filler(self, d, release=True):
+        fill, depth = orig_filler(self, d, release)
+
+        def recorded(z0, z1, out):
+            fills.append((id(d), d.shape, z0, z1))
+            fill(z0, z1, out)
+        return recorded, depth
+
+    monkeypatch.setattr(Upload, "slab_filler", slab_filler)
+    monkeypatch.setattr(slabs, "release_pages", lambda m: releases.append(len(fills)))
+    lock = render()
+    np.testing.assert_array_equal(lock, per_brick)
+    assert per_brick[..., 3].max() > 0.1
+    bricks = {}
+    for key, shape, *_ in fills:
+        bricks.setdefault(key, shape)
+    assert len(bricks) == 6
+    # rows of three bricks (same z size), each step: three distinct bricks, the same slices
+    steps = [fills[i:i + 3] for i in range(0, len(fills), 3)]
+    assert len(fills) % 3 == 0 and len(steps) > 2
+    for step in steps:
+        assert len({f[0] for f in step}) == 3 and len({f[1][0] for f in step}) == 1
+        assert len({(f[2], f[3]) for f in step}) == 1, step
+    # pages let go once after each step (other passes, e.g. the value range, release too)
+    during = [n for n in releases if 0 < n <= len(fills)]
+    assert during == list(range(3, len(fills) + 1, 3)), (during, len(fills))
+    for key, shape in bricks.items():  # every brick got every slice once
+        got = sorted((f[2], f[3]) for f in fills if f[0] == key)
+        assert got[0][0] == 0 and got[-1][1] == shape[0]
+        assert all(a[1] == b[0] for a, b in zip(got, got[1:]))

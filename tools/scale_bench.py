@@ -11,8 +11,10 @@ into memory first, ``zarr``: a zarr copy in --dir), opens a Renderer, uploads an
 256x256 frame, then renders a second. Reported per volume: source MiB, device MiB (the
 renderer's images: on lavapipe device memory is host memory, so it is in RSS too), peak RSS,
 peak RSS less device memory less the baseline RSS before the volume was touched ("host
-overhead", the figure the issue bounds), upload s (image filled), first frame s (upload + brick
-pass + frame), upload GB/s of source voxels, later frame s.
+overhead", the figure the issue bounds), upload s (image filled; from a loaded source: reading
+the .npy into memory for ``ram`` is load s, not upload), its CPU time over all threads, first
+frame s (load + upload + brick pass + frame), upload GB/s of source voxels, later frame s.
+``PYTHONPATH=OTHER_TREE`` runs another tree's vkvol (before/after comparisons).
 """
 
 from __future__ import annotations
@@ -76,8 +78,10 @@ def child(path: str, source: str, size: int) -> dict:
     else:
         vol = vkvol.load(path)
     t_load = time.perf_counter()
+    c_load = time.process_time()  # every thread's CPU time: the driver's queue thread included
     r.upload(vol)
     t_up = time.perf_counter()
+    c_up = time.process_time()
     r.render(vol, size=(size, size))
     t_first = time.perf_counter()
     r.render(vol, size=(size, size))
@@ -87,8 +91,9 @@ def child(path: str, source: str, size: int) -> dict:
     src = vol.data.size * vol.data.dtype.itemsize / 2**20
     out = {"source_mib": round(src), "device_mib": round(device), "base_rss_mib": round(base),
            "peak_rss_mib": round(peak), "host_overhead_mib": round(peak - base - device),
-           "load_s": round(t_load - t0, 3), "upload_s": round(t_up - t0, 3),
-           "upload_gb_s": round(src * 2**20 / 1e9 / max(t_up - t0, 1e-9), 2),
+           "load_s": round(t_load - t0, 3), "upload_s": round(t_up - t_load, 3),
+           "upload_cpu_s": round(c_up - c_load, 3),
+           "upload_gb_s": round(src * 2**20 / 1e9 / max(t_up - t_load, 1e-9), 2),
            "first_frame_s": round(t_first - t0, 3), "later_frame_s": round(t_second - t_first, 3)}
     r.close()
     return out

@@ -40,7 +40,7 @@ VOLUME_BUDGET = 0.9
 class _GpuVolume:
     """A volume's GPU images (value, lazily the precomputed gradients) and its facts."""
 
-    def __init__(self, renderer: "Renderer", volume: Volume, precision: str):
+    def __init__(self, renderer: "Renderer", volume: Volume, precision: str, defer: bool = False):
         from . import gpu
         ctx = renderer.ctx
         check_extent(volume)  # a box without thickness shows nothing: refuse it in words
@@ -55,9 +55,12 @@ class _GpuVolume:
                              "or store float data as half precision")
         self.facts = VolumeFacts.of(volume, upload)
         self.image = gpu.Image(ctx, volume.dims, upload.fmt, gpu.SAMPLED, view="3d")
+        # deferred (bricks uploaded together, Renderer._upload_bricks): the (fill, depth) to run
+        self.deferred = upload.slab_filler(volume.data, release=False) if defer else None
         try:
             # Slab by slab: the host holds one slab of texels, never a full-size copy.
-            self.image.upload_slabs(renderer.submitter, *upload.slab_filler(volume.data))
+            if not defer:
+                self.image.upload_slabs(renderer.submitter, *upload.slab_filler(volume.data))
         except Exception:
             self.image.destroy()
             raise
@@ -353,13 +356,16 @@ class Renderer:
         if gv is None and max(volume.dims) > self.ctx.max_image_dimension_3d:
             # beyond one 3D image: its bricks (those of the last bricked render, else the default settings')
             if volume in self._bricked:
+                self._upload_bricks(self._bricked[volume][1])
                 return _BrickSet([self.upload(bv) for _, bv in self._bricked[volume][1]])
             from . import bricked
             whole = bricked.WholeVolume(volume.dims, volume.spacing, volume.origin, volume.value_range,
                                         volume.data.dtype)
             ghost = bricked.default_ghost()
             size = bricked.auto_brick_size(volume.dims, self.ctx.max_image_dimension_3d, ghost)
-            return _BrickSet([self.upload(bv) for _, bv in self._bricks_of(volume, whole, size, ghost)])
+            parts = self._bricks_of(volume, whole, size, ghost)
+            self._upload_bricks(parts)
+            return _BrickSet([self.upload(bv) for _, bv in parts])
         if gv is None:
             held = self._bricked.pop(volume, None)  # rendered as one image now: its forced bricks go
             for _, bv in held[1] if held is not None else ():
@@ -368,6 +374,45 @@ class Renderer:
             self._volumes[volume] = gv
             weakref.finalize(volume, _free_volume, self._lock, self._pending, gv)
         return gv
+
+    def _upload_bricks(self, parts) -> None:
+        """Make the bricks ``(placement, brick Volume)`` of one volume resident together. Bricks
+        at the same height are uploaded in lockstep (``gpu.upload_slabs_together``): step k reads
+        the same source slices for each of them, so a memory-mapped source's pages are read
+        and let go once per step, not once per brick (bricks cut along x each touch every page
+        of their slices: 6000x512x512 read the file 12 times). Already resident bricks are kept."""
+        from . import gpu
+        from .slabs import SLAB_BYTES, release_pages, shared_mapping, slab_depth
+        todo = [(pl, bv) for pl, bv in parts if bv not in self._volumes]
+        if len(todo) < 2:
+            return
+        made = []
+        try:
+            for _, bv in todo:
+                made.append(_GpuVolume(self, bv, self.precision, defer=True))
+            rows: dict = {}  # (z offset, z size) -> indices of todo
+            for i, (pl, _) in enumerate(todo):
+                rows.setdefault((pl.offset[2], pl.shape[2]), []).append(i)
+            for members in rows.values():
+                source = todo[members[0]][1].data
+                whole_slice = int(np.prod(todo[members[0]][0].dims[:2], dtype=np.int64))
+                # one depth for the row (step k: the same slices for every brick), its source
+                # slices together within SLAB_BYTES
+                depth = min([made[i].deferred[1] for i in members]
+                            + [slab_depth((todo[members[0]][0].shape[2], 1, whole_slice),
+                                          source.dtype.itemsize, SLAB_BYTES)])
+                mapped = shared_mapping(source)
+                gpu.upload_slabs_together(
+                    self.submitter, [(made[i].image, made[i].deferred[0], depth) for i in members],
+                    after_step=None if mapped is None else (lambda k, m=mapped: release_pages(m)))
+        except Exception:
+            for gv in made:
+                gv.destroy()
+            raise
+        for (_, bv), gv in zip(todo, made):
+            gv.deferred = None
+            self._volumes[bv] = gv
+            weakref.finalize(bv, _free_volume, self._lock, self._pending, gv)
 
     @_serialized(needs_open=False)
     def release(self, volume: Volume) -> None:
@@ -987,6 +1032,8 @@ class Renderer:
         pos = np.full((h, w, 4), np.nan, np.float32)
         pos[..., 3] = 0.0
         gpu_ms, counts, outs = 0.0, None, []
+        if chained:  # every brick of the volume: uploaded together (source slabs read once)
+            self._upload_bricks(parts)
         for n, (placement, bvol) in enumerate(parts):
             last = chained and n == len(parts) - 1
             gv = self.upload(bvol)

@@ -30,15 +30,24 @@ class Submitter(Resource):
         self._handles.append((self._free_cmd, self.cmd))
         self.fence = vk.vkCreateFence(ctx.device, vk.VkFenceCreateInfo(), None)
         self._handles.append((vk.vkDestroyFence, self.fence))
+        self.pending = False  # a submission in flight (record(wait=False)) not yet waited for
         ctx.register(self)
 
     def _free_cmd(self, device, cmd, allocator):
         vk.vkFreeCommandBuffers(device, self.ctx.command_pool, 1, [cmd])
 
-    def record(self) -> "_Recording":
-        return _Recording(self)
+    def record(self, wait: bool = True) -> "_Recording":
+        """Record into the command buffer; leaving the block submits it, and with ``wait`` (the
+        default) waits for it. With ``wait=False`` the submission stays in flight until
+        :meth:`wait` (or the next ``record``) waits for it."""
+        return _Recording(self, wait)
 
     def submit_and_wait(self) -> None:
+        self.submit()
+        self.wait()
+
+    def submit(self) -> None:
+        """Submit the recorded command buffer without waiting for it (one in flight at a time)."""
         cmds = [self.cmd]
         info = vk.VkSubmitInfo(commandBufferCount=1, pCommandBuffers=cmds)
         infos = [info]
@@ -48,6 +57,14 @@ class Submitter(Resource):
             vk.vkQueueSubmit(self.ctx.queue, 1, infos, self.fence)
         except vk.VkError as exc:  # out of memory (nothing was submitted) or a lost device
             raise vulkan_error(self.ctx, exc) from None
+        self.pending = True
+
+    def wait(self) -> None:
+        """Wait for the submission in flight, if any, then check the validation layer's messages."""
+        if not self.pending:
+            return
+        self.pending = False
+        fences = [self.fence]
         try:
             vk.vkWaitForFences(self.ctx.device, 1, fences, vk.VK_TRUE, FENCE_TIMEOUT_NS)
         except vk.VkTimeout:
@@ -60,10 +77,12 @@ class Submitter(Resource):
 
 
 class _Recording:
-    def __init__(self, submitter: Submitter):
+    def __init__(self, submitter: Submitter, wait: bool = True):
         self.s = submitter
+        self.wait = wait
 
     def __enter__(self):
+        self.s.wait()  # the command buffer is reused: its last submission must have finished
         vk.vkResetCommandBuffer(self.s.cmd, 0)
         begin = vk.VkCommandBufferBeginInfo(flags=vk.VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT)
         vk.vkBeginCommandBuffer(self.s.cmd, begin)
@@ -72,7 +91,9 @@ class _Recording:
     def __exit__(self, exc_type, exc, tb):
         vk.vkEndCommandBuffer(self.s.cmd)
         if exc_type is None:
-            self.s.submit_and_wait()
+            self.s.submit()
+            if self.wait:
+                self.s.wait()
 
 
 def image_barrier(cmd, image, old_layout, new_layout, src_access, dst_access, src_stage, dst_stage,

@@ -10,9 +10,12 @@ import numpy as np
 import vulkan as vk
 
 from ..errors import DeviceError
-from .commands import Submitter, image_barrier
+from .commands import Submitter, buffer_barrier, image_barrier
 from .context import Context, Resource
-from .memory import DEVICE, Buffer, allocate
+from .memory import DEVICE, Buffer, Prefault, allocate
+
+# Staging buffers of a slab upload: the host fills one while the device copies the other.
+STAGING_BUFFERS = 2
 
 # name -> (VkFormat, bytes per texel, numpy dtype of one channel, channels)
 FORMATS = {
@@ -34,6 +37,7 @@ SAMPLED = vk.VK_IMAGE_USAGE_SAMPLED_BIT | vk.VK_IMAGE_USAGE_TRANSFER_DST_BIT
 STORAGE = (vk.VK_IMAGE_USAGE_STORAGE_BIT | vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT
            | vk.VK_IMAGE_USAGE_TRANSFER_DST_BIT)  # transfer dst: cleared when partly written
 STORAGE_SAMPLED = vk.VK_IMAGE_USAGE_STORAGE_BIT | vk.VK_IMAGE_USAGE_SAMPLED_BIT
+READBACK = vk.VK_IMAGE_USAGE_TRANSFER_SRC_BIT  # or'ed in where a test reads an image back (download)
 
 
 class Image(Resource):
@@ -88,7 +92,9 @@ class Image(Resource):
         try:
             req = vk.vkGetImageMemoryRequirements(ctx.device, self.handle)
             self.memory_bytes = int(req.size)
+            self.memory_type = ctx.memory_type(req.memoryTypeBits, DEVICE)  # the type allocate() picks
             self.memory = allocate(ctx, req, DEVICE)
+            self.fresh = True  # never written: its pages are not faulted in yet on a CPU device
             self._handles.insert(0, (vk.vkFreeMemory, self.memory))
             vk.vkBindImageMemory(ctx.device, self.handle, self.memory, 0)
             view_type = (vk.VK_IMAGE_VIEW_TYPE_CUBE if cube else
@@ -121,6 +127,7 @@ class Image(Resource):
         if len(arrays) != self.mips:
             raise ValueError("one array per mip level")
         total = sum(a.nbytes for a in arrays)
+        self.fresh = False
         staging = Buffer(self.ctx, total, vk.VK_BUFFER_USAGE_TRANSFER_SRC_BIT)
         try:
             offsets, off = [], 0
@@ -156,50 +163,46 @@ class Image(Resource):
         finally:
             staging.destroy()
 
-    def upload_slabs(self, submitter: Submitter, fill, depth: int) -> None:
-        """Fill a single-mip 3D image slab by slab of ``depth`` z-slices through one staging
-        buffer of one slab's size, and leave it ready for sampling; the host never holds more
-        than one slab of texels.
+    def upload_slabs(self, submitter: Submitter, fill, depth: int, buffers: int | None = None) -> None:
+        """Fill a single-mip 3D image slab by slab of ``depth`` z-slices and leave it ready for
+        sampling; the host holds ``buffers`` (default :data:`STAGING_BUFFERS`) staging slabs of
+        texels, never more.
 
         ``fill(z0, z1, out)`` writes texels ``z0 .. z1 - 1`` into ``out``, an array of shape
         ``(z1 - z0, h, w[, c])`` of the format's channel dtype that maps the staging memory
-        (write it in place; it is unmapped when ``fill`` returns). Two alternating staging
-        buffers, filled while the other is copied, measured no faster on lavapipe
-        (docs/scaling.md), so one submission per slab is waited on before the next fill.
+        (write it in place; it is unmapped when ``fill`` returns). With two buffers the host
+        fills slab k + 1 while the device copies slab k (each buffer has its own command buffer
+        and fence, waited on before the buffer is rewritten). On a CPU device the first upload
+        into the image also faults its pages in on a background thread (:class:`Prefault`).
         """
-        if not self.is_3d or self.mips != 1:
-            raise ValueError("upload_slabs fills single-mip 3D images; use upload()")
+        upload_slabs_together(submitter, [(self, fill, depth)], buffers)
+
+    def download(self, submitter: Submitter) -> np.ndarray:
+        """Mip 0, layer 0 as a numpy array of shape (d, h, w[, c]) (3D) or (h, w[, c]); the image
+        needs :data:`READBACK` usage. Its layout is restored afterwards (tests read uploads back)."""
         w, h, d = self.extent
-        depth = max(1, min(int(depth), d))
-        texel_shape = (h, w) if self.channels == 1 else (h, w, self.channels)
-        staging = Buffer(self.ctx, depth * self.texel_bytes * w * h, vk.VK_BUFFER_USAGE_TRANSFER_SRC_BIT)
+        d = d if self.is_3d else 1
+        buf = Buffer(self.ctx, self.texel_bytes * w * h * d, vk.VK_BUFFER_USAGE_TRANSFER_DST_BIT)
         try:
-            for z0 in range(0, d, depth):
-                z1 = min(z0 + depth, d)
-                with staging.mapped(self.channel_dtype) as flat:
-                    fill(z0, z1, flat[:(z1 - z0) * h * w * self.channels].reshape((z1 - z0,) + texel_shape))
-                with submitter.record() as cmd:
-                    # host write -> transfer read is ordered by the submission itself; the previous
-                    # slab's copy finished (its fence was waited on) before the staging was rewritten.
-                    if z0 == 0:  # undefined -> transfer-dst once: every texel is written below
-                        self.layout = vk.VK_IMAGE_LAYOUT_UNDEFINED
-                        self.transition(cmd, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0,
-                                        vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT,
-                                        vk.VK_PIPELINE_STAGE_TRANSFER_BIT)
-                    layers = vk.VkImageSubresourceLayers(aspectMask=vk.VK_IMAGE_ASPECT_COLOR_BIT, mipLevel=0,
-                                                         baseArrayLayer=0, layerCount=1)
-                    region = vk.VkBufferImageCopy(bufferOffset=0, imageSubresource=layers,
-                                                  imageOffset=vk.VkOffset3D(x=0, y=0, z=z0),
-                                                  imageExtent=vk.VkExtent3D(width=w, height=h, depth=z1 - z0))
-                    regions = [region]
-                    vk.vkCmdCopyBufferToImage(cmd, staging.handle, self.handle,
-                                              vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 1, regions)
-                    if z1 == d:  # transfer write -> compute shader read
-                        self.transition(cmd, vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL,
-                                        vk.VK_ACCESS_TRANSFER_WRITE_BIT, vk.VK_ACCESS_SHADER_READ_BIT,
-                                        vk.VK_PIPELINE_STAGE_TRANSFER_BIT, vk.VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT)
+            with submitter.record() as cmd:
+                old = self.layout
+                # earlier transfer and shader writes -> this copy's transfer read
+                self.transition(cmd, vk.VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL,
+                                vk.VK_ACCESS_TRANSFER_WRITE_BIT | vk.VK_ACCESS_SHADER_WRITE_BIT,
+                                vk.VK_ACCESS_TRANSFER_READ_BIT, vk.VK_PIPELINE_STAGE_ALL_COMMANDS_BIT,
+                                vk.VK_PIPELINE_STAGE_TRANSFER_BIT)
+                self.record_copy_to_buffer(cmd, buf)
+                # transfer write -> host read after the fence
+                buffer_barrier(cmd, buf.handle, buf.size, vk.VK_ACCESS_TRANSFER_WRITE_BIT,
+                               vk.VK_ACCESS_HOST_READ_BIT, vk.VK_PIPELINE_STAGE_TRANSFER_BIT,
+                               vk.VK_PIPELINE_STAGE_HOST_BIT)
+                if old != vk.VK_IMAGE_LAYOUT_UNDEFINED:  # transfer read -> later shader reads
+                    self.transition(cmd, old, 0, vk.VK_ACCESS_SHADER_READ_BIT, vk.VK_PIPELINE_STAGE_TRANSFER_BIT,
+                                    vk.VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT)
+            shape = (d, h, w) if self.is_3d else (h, w)
+            return buf.read(self.channel_dtype).reshape(shape + ((self.channels,) if self.channels > 1 else ()))
         finally:
-            staging.destroy()
+            buf.destroy()
 
     def record_copy_to_buffer(self, cmd, buffer: Buffer) -> None:
         """Copy mip 0, layer 0 into ``buffer`` (tightly packed); the image must be TRANSFER_SRC."""
@@ -221,6 +224,97 @@ class Image(Resource):
                                          levelCount=self.mips, baseArrayLayer=0, layerCount=self.layers)
         ranges = [rng]
         vk.vkCmdClearColorImage(cmd, self.handle, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, color, 1, ranges)
+
+
+def upload_slabs_together(submitter: Submitter, jobs, buffers: int | None = None, after_step=None) -> None:
+    """:meth:`Image.upload_slabs` of several images in lockstep through one set of staging buffers:
+    slab 0 of every image, then slab 1 of every image, ... ``jobs`` holds ``(image, fill, depth)``.
+    ``after_step(k)`` runs once every image's slab ``k`` has been filled (the bricks of one
+    volume read the same source slices at step k: the caller lets their pages go there).
+    """
+    plans = []
+    for image, fill, depth in jobs:
+        if not image.is_3d or image.mips != 1:
+            raise ValueError("upload_slabs fills single-mip 3D images; use upload()")
+        w, h, d = image.extent
+        depth = max(1, min(int(depth), d))
+        plans.append((image, fill, depth, -(-d // depth)))
+    if not plans:
+        return
+    steps = max(p[3] for p in plans)
+    n = max(1, min(int(buffers or STAGING_BUFFERS), sum(p[3] for p in plans)))
+    slab_bytes = max(p[2] * p[0].texel_bytes * p[0].extent[0] * p[0].extent[1] for p in plans)
+    ctx = plans[0][0].ctx
+    stagings, subs, prefaults = [], [submitter], {}
+    try:
+        for _ in range(n):
+            stagings.append(Buffer(ctx, slab_bytes, vk.VK_BUFFER_USAGE_TRANSFER_SRC_BIT))
+        subs += [Submitter(ctx) for _ in range(n - 1)]
+        queued = 0
+        for k in range(steps):
+            for i, (image, fill, depth, count) in enumerate(plans):
+                if k >= count:
+                    continue
+                if k == 0 and image.fresh:
+                    prefaults[i] = Prefault(ctx, image.memory, image.memory_bytes, image.memory_type)
+                image.fresh = False
+                staging, sub = stagings[queued % n], subs[queued % n]
+                queued += 1
+                _queue_slab(image, staging, sub, fill, k * depth, depth)
+                if i in prefaults:
+                    w, h, d = image.extent
+                    prefaults[i].written = min((k + 1) * depth, d) * image.texel_bytes * w * h
+                    if k == count - 1:
+                        prefaults.pop(i).join()
+            if after_step is not None:
+                after_step(k)
+        for sub in subs:
+            sub.wait()
+    finally:
+        for sub in subs:  # nothing is destroyed while a copy from it may still run
+            try:
+                sub.wait()
+            except Exception:  # only after another error (a failed fill or wait): that one propagates
+                pass
+        for p in prefaults.values():
+            p.join()
+        for sub in subs[1:]:
+            sub.destroy()
+        for staging in stagings:
+            staging.destroy()
+
+
+def _queue_slab(image: Image, staging: Buffer, sub: Submitter, fill, z0: int, depth: int) -> None:
+    """Fill slices ``z0 .. z0 + depth - 1`` (clipped) of ``image`` into ``staging`` and submit their
+    copy on ``sub`` without waiting for it."""
+    w, h, d = image.extent
+    z1 = min(z0 + depth, d)
+    texel_shape = (h, w) if image.channels == 1 else (h, w, image.channels)
+    sub.wait()  # this buffer's previous copy has finished before it is rewritten
+    with staging.mapped(image.channel_dtype) as flat:
+        fill(z0, z1, flat[:(z1 - z0) * h * w * image.channels].reshape((z1 - z0,) + texel_shape))
+    with sub.record(wait=False) as cmd:
+        # host write -> transfer read is ordered by the submission itself.
+        if z0 == 0:  # undefined -> transfer-dst once: every texel is written. A barrier orders
+            # every later command in submission order, so it also precedes the other command
+            # buffers' copies into this image.
+            image.layout = vk.VK_IMAGE_LAYOUT_UNDEFINED
+            image.transition(cmd, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, 0, vk.VK_ACCESS_TRANSFER_WRITE_BIT,
+                             vk.VK_PIPELINE_STAGE_TOP_OF_PIPE_BIT, vk.VK_PIPELINE_STAGE_TRANSFER_BIT)
+        layers = vk.VkImageSubresourceLayers(aspectMask=vk.VK_IMAGE_ASPECT_COLOR_BIT, mipLevel=0,
+                                             baseArrayLayer=0, layerCount=1)
+        region = vk.VkBufferImageCopy(bufferOffset=0, imageSubresource=layers,
+                                      imageOffset=vk.VkOffset3D(x=0, y=0, z=z0),
+                                      imageExtent=vk.VkExtent3D(width=w, height=h, depth=z1 - z0))
+        regions = [region]
+        vk.vkCmdCopyBufferToImage(cmd, staging.handle, image.handle, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+                                  1, regions)
+        if z1 == d:  # transfer write -> compute shader read; the barrier's first scope holds every
+            # copy submitted before it (slabs go to disjoint texels: the copies need no order
+            # among themselves)
+            image.transition(cmd, vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL, vk.VK_ACCESS_TRANSFER_WRITE_BIT,
+                             vk.VK_ACCESS_SHADER_READ_BIT, vk.VK_PIPELINE_STAGE_TRANSFER_BIT,
+                             vk.VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT)
 
 
 class Sampler(Resource):

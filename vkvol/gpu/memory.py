@@ -9,6 +9,9 @@ own command buffer (:meth:`Buffer.record_update`, used by ``run_to_host(updates=
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import sys
+import threading
 
 import numpy as np
 import vulkan as vk
@@ -37,6 +40,64 @@ def allocate(ctx: Context, requirements, wanted: int, fallback: int = 0):
         amount = f"{size / 2**20:.1f} MiB" if size >= 2**20 else f"{-(-size // 1024)} KiB"
         raise DeviceError(f"out of memory on {ctx.device_name} allocating {amount}; "
                           "use a smaller volume or image") from None
+
+
+class Prefault:
+    """Fault in the pages of a freshly allocated host-visible memory object on a CPU device
+    (lavapipe keeps "device" memory in anonymous host pages) on a background thread, from the
+    end towards the start, while the caller writes it from the start.
+
+    The first write to each 4 KiB page of a new allocation costs a page fault (the kernel
+    allocates and zeroes it): 0.3-1 s per GiB here, more than the copy itself. One
+    ``madvise(MADV_POPULATE_WRITE)`` per 16 MiB chunk does the same work in bulk, without a
+    fault per page, and on another core; it writes nothing, so contents stay whatever the
+    caller wrote. Nothing happens on a GPU, on memory that cannot be mapped, or on a kernel
+    without MADV_POPULATE_WRITE (Linux < 5.14).
+    """
+
+    CHUNK = 16 << 20
+    _MADV_POPULATE_WRITE = 23
+
+    def __init__(self, ctx: Context, memory, size: int, memory_type: int):
+        self.ctx, self.memory = ctx, memory
+        self.written = 0  # bytes from the start the caller has written (or queued) so far
+        self._stop = False
+        self._thread = None
+        flags = ctx.memory_properties.memoryTypes[memory_type].propertyFlags
+        if (ctx.device_type != "cpu" or not sys.platform.startswith("linux") or size < 2 * self.CHUNK
+                or not flags & vk.VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT):
+            return
+        raw = vk.vkMapMemory(ctx.device, memory, 0, size, 0)  # unmapped in join()
+        start = int(vk.ffi.cast("uintptr_t", vk.ffi.from_buffer(raw)))
+        self._thread = threading.Thread(target=self._run, args=(start, size), daemon=True,
+                                        name="vkvol-prefault")
+        self._thread.start()
+
+    def _run(self, start: int, size: int) -> None:
+        try:
+            madvise = ctypes.CDLL(None, use_errno=True).madvise
+            madvise.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
+        except (OSError, AttributeError):
+            return
+        page = 4096
+        first = start // page * page
+        end = start + size
+        hi = end
+        while not self._stop and hi > first:
+            lo = max(first, hi - self.CHUNK) // page * page
+            if lo - start < self.written:  # the caller has reached this chunk: it faults the rest itself
+                return
+            if madvise(lo, hi - lo, self._MADV_POPULATE_WRITE) != 0:
+                return  # EINVAL on an old kernel, ENOMEM: leave the pages to their first write
+            hi = lo
+
+    def join(self) -> None:
+        """Stop (the pages left fault in on first write) and unmap; idempotent."""
+        self._stop = True
+        thread, self._thread = self._thread, None
+        if thread is not None:
+            thread.join()
+            vk.vkUnmapMemory(self.ctx.device, self.memory)
 
 
 class Buffer(Resource):
