@@ -187,17 +187,18 @@ def test_in_memory_upload_stays_within_source_plus_256_mib(tmp_path):
     assert overhead <= got["source"] + (256 << 20), {k: v / 2**20 for k, v in got.items()}
 
 
-def _upload_and_read_back(renderer, data, depth, buffers):
+def _upload_and_read_back(renderer, data, depth, buffers, host_fill=False):
     """Upload ``data`` slab by slab (``depth`` z-slices, ``buffers`` staging buffers) into a fresh
-    image and read its texels back."""
+    image (``host_fill``: written in place where the device allows it) and read its texels back."""
     from vkvol import gpu
     from vkvol.gpu.image import READBACK
     u = Upload.choose(data)
     fill, _ = u.slab_filler(data)
     nz, ny, nx = data.shape
-    img = gpu.Image(renderer.ctx, (nx, ny, nz), u.fmt, gpu.SAMPLED | READBACK, view="3d")
+    img = gpu.Image(renderer.ctx, (nx, ny, nz), u.fmt, gpu.SAMPLED | READBACK, view="3d", host_fill=host_fill)
     try:
         img.upload_slabs(renderer.submitter, fill, depth, buffers=buffers)
+        assert img.linear == (host_fill and renderer.ctx.device_type == "cpu")
         return img.download(renderer.submitter), u
     finally:
         img.destroy()
@@ -207,7 +208,8 @@ def _upload_and_read_back(renderer, data, depth, buffers):
 def test_double_buffered_upload_writes_exactly_the_texels(renderer, tmp_path, monkeypatch, dtype):
     """Two (or three) staging buffers in flight, slabs that do not divide the depth (1, 3, 4 of
     11 slices, and one slab larger than the volume), from memory and from a memmap, with the
-    background prefault of the image's pages on (tiny chunks, so it runs on a small image):
+    background prefault of the image's pages on (tiny chunks, so it runs on a small image), and
+    the in-place fill of a LINEAR image on a CPU device (rows of 53 texels: padded pitches):
     the image read back holds exactly the texel contract's values (R16 t = v * 257 for uint8,
     t = v for uint16), computed independently in float64."""
     from vkvol.gpu import memory
@@ -221,10 +223,11 @@ def test_double_buffered_upload_writes_exactly_the_texels(renderer, tmp_path, mo
     mapped = np.load(path, mmap_mode="r")
     want = _reference_texels(data, Upload.choose(data))
     for source in (data, mapped):
-        for depth, buffers in ((1, 2), (3, 2), (4, 3), (64, 2), (3, 1)):
-            got, u = _upload_and_read_back(renderer, source, depth, buffers)
+        for depth, buffers, host_fill in ((1, 2, False), (3, 2, False), (4, 3, False), (64, 2, False),
+                                          (3, 1, False), (3, 2, True), (64, 2, True)):
+            got, u = _upload_and_read_back(renderer, source, depth, buffers, host_fill)
             assert u.fmt == "r16" and got.dtype == np.uint16
-            np.testing.assert_array_equal(got, want, err_msg=f"depth {depth}, {buffers} buffers")
+            np.testing.assert_array_equal(got, want, err_msg=f"depth {depth}, {buffers} buffers, {host_fill}")
 
 
 def test_staging_memory_never_exceeds_its_bound(renderer, monkeypatch):
@@ -267,13 +270,24 @@ def test_staging_memory_never_exceeds_its_bound(renderer, monkeypatch):
     monkeypatch.setattr(gimage, "Buffer", Counted)
     monkeypatch.setattr(gimage.Image, "upload_slabs", upload_slabs)
     data = (vkvol.phantom("sphere", 48).data[:, 4:44] * 200).astype(np.uint8)  # 48 x 40 x 48
+    host_fill = gimage._linear_fill_ok
+    monkeypatch.setattr(gimage, "_linear_fill_ok", lambda *a: False)  # the staging path (GPUs)
     vol = vkvol.Volume(data)
-    renderer.render(vol, size=(16, 16))
+    want = renderer.render(vol, size=(16, 16)).rgba
     renderer.release(vol)
     assert sum(fills) == 48 and max(fills) <= 5 and len(fills) >= 10
     assert sizes and max(sizes) <= slab
     assert peak[0] <= gimage.STAGING_BUFFERS * slab, (peak[0], sizes)
     assert live[0] == 0  # every staging buffer was destroyed
+    # a CPU device fills the image in place: no staging at all, the same image
+    monkeypatch.setattr(gimage, "_linear_fill_ok", host_fill)
+    sizes.clear()
+    vol = vkvol.Volume(data)
+    got = renderer.render(vol, size=(16, 16)).rgba
+    renderer.release(vol)
+    np.testing.assert_array_equal(got, want)
+    if renderer.ctx.device_type == "cpu":
+        assert sizes == []
 
 
 def test_bricks_of_a_memmap_are_uploaded_in_lockstep(renderer, tmp_path, monkeypatch):

@@ -54,7 +54,8 @@ class _GpuVolume:
                              f"{ctx.device_local_heap_bytes() / 2**20:.0f} MiB heap); downsample it, "
                              "or store float data as half precision")
         self.facts = VolumeFacts.of(volume, upload)
-        self.image = gpu.Image(ctx, volume.dims, upload.fmt, gpu.SAMPLED, view="3d")
+        # host_fill: on a CPU device, texels are written straight into the image (no staging)
+        self.image = gpu.Image(ctx, volume.dims, upload.fmt, gpu.SAMPLED, view="3d", host_fill=True)
         # deferred (bricks uploaded together, Renderer._upload_bricks): the (fill, depth) to run
         self.deferred = upload.slab_filler(volume.data, release=False) if defer else None
         try:

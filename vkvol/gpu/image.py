@@ -12,7 +12,7 @@ import vulkan as vk
 from ..errors import DeviceError
 from .commands import Submitter, buffer_barrier, image_barrier
 from .context import Context, Resource
-from .memory import DEVICE, Buffer, Prefault, allocate
+from .memory import DEVICE, HOST, Buffer, Prefault, allocate
 
 # Staging buffers of a slab upload: the host fills one while the device copies the other.
 STAGING_BUFFERS = 2
@@ -59,7 +59,7 @@ class Image(Resource):
     kind = "image"
 
     def __init__(self, ctx: Context, extent, fmt: str, usage: int, *, view: str = "2d",
-                 mips: int = 1):
+                 mips: int = 1, host_fill: bool = False):
         super().__init__(ctx)
         self.extent = tuple(int(e) for e in extent)
         self.fmt = fmt
@@ -68,7 +68,6 @@ class Image(Resource):
         self.cube = cube
         self.layers = 6 if cube else 1
         self.mips = mips
-        self.layout = vk.VK_IMAGE_LAYOUT_UNDEFINED
         w, h, d = self.extent
         self.is_3d = view == "3d"
         # The texels alone beyond the heap: refuse before vkCreateImage warns of a resource beyond
@@ -80,20 +79,29 @@ class Image(Resource):
                               f"{texels / 2**20:.0f} MiB, more than its whole {heap / 2**20:.0f} MiB heap; "
                               "use a smaller volume or image")
         image_type = vk.VK_IMAGE_TYPE_3D if self.is_3d else vk.VK_IMAGE_TYPE_2D
+        # host_fill on a CPU device (lavapipe: device memory is host memory, and its textures are
+        # stored linearly whatever the tiling): a LINEAR image in host-visible device memory that
+        # upload_slabs writes directly, with no staging buffer and no copy (docs/scaling.md)
+        self.linear = bool(host_fill) and self.is_3d and mips == 1 and _linear_fill_ok(ctx, self.vk_format, usage, self.extent)
+        wanted = DEVICE | HOST if self.linear else DEVICE
         info = vk.VkImageCreateInfo(
             flags=vk.VK_IMAGE_CREATE_CUBE_COMPATIBLE_BIT if cube else 0,
             imageType=image_type, format=self.vk_format,
             extent=vk.VkExtent3D(width=w, height=h, depth=d if self.is_3d else 1),
             mipLevels=mips, arrayLayers=self.layers, samples=vk.VK_SAMPLE_COUNT_1_BIT,
-            tiling=vk.VK_IMAGE_TILING_OPTIMAL, usage=usage,
-            sharingMode=vk.VK_SHARING_MODE_EXCLUSIVE, initialLayout=vk.VK_IMAGE_LAYOUT_UNDEFINED)
+            tiling=vk.VK_IMAGE_TILING_LINEAR if self.linear else vk.VK_IMAGE_TILING_OPTIMAL, usage=usage,
+            sharingMode=vk.VK_SHARING_MODE_EXCLUSIVE,
+            initialLayout=vk.VK_IMAGE_LAYOUT_PREINITIALIZED if self.linear else vk.VK_IMAGE_LAYOUT_UNDEFINED)
+        self.layout = info.initialLayout
         self.handle = vk.vkCreateImage(ctx.device, info, None)
         self._handles.append((vk.vkDestroyImage, self.handle))
         try:
             req = vk.vkGetImageMemoryRequirements(ctx.device, self.handle)
             self.memory_bytes = int(req.size)
-            self.memory_type = ctx.memory_type(req.memoryTypeBits, DEVICE)  # the type allocate() picks
-            self.memory = allocate(ctx, req, DEVICE)
+            self.memory_type = ctx.memory_type(req.memoryTypeBits, wanted, DEVICE)  # the type allocate() picks
+            if self.linear and not ctx.memory_properties.memoryTypes[self.memory_type].propertyFlags & HOST:
+                self.linear = False  # not mappable after all: filled through staging like any image
+            self.memory = allocate(ctx, req, wanted, DEVICE)
             self.fresh = True  # never written: its pages are not faulted in yet on a CPU device
             self._handles.insert(0, (vk.vkFreeMemory, self.memory))
             vk.vkBindImageMemory(ctx.device, self.handle, self.memory, 0)
@@ -226,6 +234,51 @@ class Image(Resource):
         vk.vkCmdClearColorImage(cmd, self.handle, vk.VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, color, 1, ranges)
 
 
+def _linear_fill_ok(ctx: Context, vk_format, usage: int, extent) -> bool:
+    """Whether a 3D image of this format can be LINEAR and host-filled with the same sampling
+    as an optimal one: only on a CPU device, with the optimal tiling's sampling features."""
+    if ctx.device_type != "cpu":
+        return False
+    try:
+        props = vk.vkGetPhysicalDeviceImageFormatProperties(
+            ctx.physical_device, vk_format, vk.VK_IMAGE_TYPE_3D, vk.VK_IMAGE_TILING_LINEAR, usage, 0)
+    except vk.VkError:
+        return False
+    m = props.maxExtent
+    if any(e > lim for e, lim in zip(extent, (m.width, m.height, m.depth))):
+        return False
+    feats = vk.vkGetPhysicalDeviceFormatProperties(ctx.physical_device, vk_format)
+    need = feats.optimalTilingFeatures & (vk.VK_FORMAT_FEATURE_SAMPLED_IMAGE_BIT
+                                          | vk.VK_FORMAT_FEATURE_SAMPLED_IMAGE_FILTER_LINEAR_BIT)
+    return (feats.linearTilingFeatures & need) == need
+
+
+class _HostFill:
+    """The mapped texels of a LINEAR image still in PREINITIALIZED layout: slabs are written
+    straight into the image's memory (its row and slice pitches from the driver)."""
+
+    def __init__(self, image: "Image"):
+        ctx = image.ctx
+        self.image = image
+        sub = vk.VkImageSubresource(aspectMask=vk.VK_IMAGE_ASPECT_COLOR_BIT, mipLevel=0, arrayLayer=0)
+        lay = vk.vkGetImageSubresourceLayout(ctx.device, image.handle, sub)
+        w, h, d = image.extent
+        raw = vk.vkMapMemory(ctx.device, image.memory, 0, image.memory_bytes, 0)
+        self.mapped = True
+        self.address = int(vk.ffi.cast("uintptr_t", vk.ffi.from_buffer(raw)))
+        item = np.dtype(image.channel_dtype).itemsize
+        shape, strides = (d, h, w), (int(lay.depthPitch), int(lay.rowPitch), image.texel_bytes)
+        if image.channels > 1:
+            shape, strides = shape + (image.channels,), strides + (item,)
+        self.texels = np.ndarray(shape, image.channel_dtype, buffer=raw, offset=int(lay.offset), strides=strides)
+
+    def close(self) -> None:
+        if self.mapped:
+            self.mapped = False
+            self.texels = None
+            vk.vkUnmapMemory(self.image.ctx.device, self.image.memory)
+
+
 def upload_slabs_together(submitter: Submitter, jobs, buffers: int | None = None, after_step=None) -> None:
     """:meth:`Image.upload_slabs` of several images in lockstep through one set of staging buffers:
     slab 0 of every image, then slab 1 of every image, ... ``jobs`` holds ``(image, fill, depth)``.
@@ -242,10 +295,13 @@ def upload_slabs_together(submitter: Submitter, jobs, buffers: int | None = None
     if not plans:
         return
     steps = max(p[3] for p in plans)
-    n = max(1, min(int(buffers or STAGING_BUFFERS), sum(p[3] for p in plans)))
-    slab_bytes = max(p[2] * p[0].texel_bytes * p[0].extent[0] * p[0].extent[1] for p in plans)
+    # LINEAR images never written yet are filled in place; the others through staging buffers
+    direct = {i for i, p in enumerate(plans) if p[0].linear and p[0].layout == vk.VK_IMAGE_LAYOUT_PREINITIALIZED}
+    staged = [p for i, p in enumerate(plans) if i not in direct]
+    n = max(1, min(int(buffers or STAGING_BUFFERS), sum(p[3] for p in staged))) if staged else 0
+    slab_bytes = max([p[2] * p[0].texel_bytes * p[0].extent[0] * p[0].extent[1] for p in staged] or [0])
     ctx = plans[0][0].ctx
-    stagings, subs, prefaults = [], [submitter], {}
+    stagings, subs, prefaults, fills = [], [submitter], {}, {}
     try:
         for _ in range(n):
             stagings.append(Buffer(ctx, slab_bytes, vk.VK_BUFFER_USAGE_TRANSFER_SRC_BIT))
@@ -255,12 +311,29 @@ def upload_slabs_together(submitter: Submitter, jobs, buffers: int | None = None
             for i, (image, fill, depth, count) in enumerate(plans):
                 if k >= count:
                     continue
+                if k == 0 and i in direct:
+                    fills[i] = _HostFill(image)
                 if k == 0 and image.fresh:
-                    prefaults[i] = Prefault(ctx, image.memory, image.memory_bytes, image.memory_type)
+                    prefaults[i] = Prefault(ctx, image.memory, image.memory_bytes, image.memory_type,
+                                            fills[i].address if i in direct else None)
                 image.fresh = False
-                staging, sub = stagings[queued % n], subs[queued % n]
-                queued += 1
-                _queue_slab(image, staging, sub, fill, k * depth, depth)
+                z0, z1 = k * depth, min((k + 1) * depth, image.extent[2])
+                if i in direct:
+                    fill(z0, z1, fills[i].texels[z0:z1])
+                    if k == count - 1:
+                        if i in prefaults:  # it uses the mapping: stopped before the unmap
+                            prefaults.pop(i).join()
+                        fills.pop(i).close()
+                        with submitter.record() as cmd:
+                            # host writes -> shader reads: the submission makes them visible; the
+                            # preinitialized -> read-only transition keeps the texels
+                            image.transition(cmd, vk.VK_IMAGE_LAYOUT_SHADER_READ_ONLY_OPTIMAL,
+                                             vk.VK_ACCESS_HOST_WRITE_BIT, vk.VK_ACCESS_SHADER_READ_BIT,
+                                             vk.VK_PIPELINE_STAGE_HOST_BIT, vk.VK_PIPELINE_STAGE_COMPUTE_SHADER_BIT)
+                else:
+                    staging, sub = stagings[queued % n], subs[queued % n]
+                    queued += 1
+                    _queue_slab(image, staging, sub, fill, z0, depth)
                 if i in prefaults:
                     w, h, d = image.extent
                     prefaults[i].written = min((k + 1) * depth, d) * image.texel_bytes * w * h
@@ -278,6 +351,8 @@ def upload_slabs_together(submitter: Submitter, jobs, buffers: int | None = None
                 pass
         for p in prefaults.values():
             p.join()
+        for f in fills.values():
+            f.close()
         for sub in subs[1:]:
             sub.destroy()
         for staging in stagings:

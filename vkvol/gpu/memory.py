@@ -58,8 +58,10 @@ class Prefault:
     CHUNK = 16 << 20
     _MADV_POPULATE_WRITE = 23
 
-    def __init__(self, ctx: Context, memory, size: int, memory_type: int):
+    def __init__(self, ctx: Context, memory, size: int, memory_type: int, address: int | None = None):
+        """``address``: where the caller has the memory mapped already (else it is mapped here)."""
         self.ctx, self.memory = ctx, memory
+        self._unmap = address is None
         self.written = 0  # bytes from the start the caller has written (or queued) so far
         self._stop = False
         self._thread = None
@@ -67,8 +69,10 @@ class Prefault:
         if (ctx.device_type != "cpu" or not sys.platform.startswith("linux") or size < 2 * self.CHUNK
                 or not flags & vk.VK_MEMORY_PROPERTY_HOST_VISIBLE_BIT):
             return
-        raw = vk.vkMapMemory(ctx.device, memory, 0, size, 0)  # unmapped in join()
-        start = int(vk.ffi.cast("uintptr_t", vk.ffi.from_buffer(raw)))
+        if address is None:
+            raw = vk.vkMapMemory(ctx.device, memory, 0, size, 0)  # unmapped in join()
+            address = int(vk.ffi.cast("uintptr_t", vk.ffi.from_buffer(raw)))
+        start = address
         self._thread = threading.Thread(target=self._run, args=(start, size), daemon=True,
                                         name="vkvol-prefault")
         self._thread.start()
@@ -97,7 +101,8 @@ class Prefault:
         thread, self._thread = self._thread, None
         if thread is not None:
             thread.join()
-            vk.vkUnmapMemory(self.ctx.device, self.memory)
+            if self._unmap:
+                vk.vkUnmapMemory(self.ctx.device, self.memory)
 
 
 class Buffer(Resource):
