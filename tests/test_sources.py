@@ -158,3 +158,19 @@ def test_a_zarr_group_without_a_volume_is_refused_in_one_line(tmp_path):
     proc = _cli("render", tmp_path / "g.zarr", "-o", tmp_path / "g.png")
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert "'a', 'b'" in proc.stderr and not (tmp_path / "g.png").exists()
+
+
+@pytest.mark.parametrize("dtype", ["uint8", "int16"])
+def test_an_upload_reads_an_8_or_16_bit_source_once(renderer, small_slabs, dtype):
+    """Uploading a fresh 8- or 16-bit volume reads each voxel once: the value range is taken
+    from each slab while the upload converts it, not in a pass of its own; it equals numpy's."""
+    data = _data(dtype)
+    rec = _Recorder(data)
+    vol = vkvol.Volume(rec)
+    renderer.upload(vol)
+    assert sum(rec.reads) == data.nbytes and len(rec.reads) > 3
+    assert vol.value_range == (float(data.min()), float(data.max()))
+    got = renderer.render(vol, size=(36, 28)).rgba
+    renderer.release(vol)
+    want = renderer.render(vkvol.Volume(data.copy()), size=(36, 28)).rgba
+    np.testing.assert_array_equal(got, want)

@@ -3,6 +3,7 @@ fresh subprocess so that one volume's pages never count towards the next.
 
     python tools/scale_bench.py --dir /tmp/vkvol-scale [--source mmap|ram|zarr] [--json out.json]
     python tools/scale_bench.py --brick-ratio [--json out.json]   # bricked / one-image frames
+    python tools/scale_bench.py --ab-upload [--source ram]        # upload paths, interleaved
 
 Volumes are written once as .npy files (memory-mappable) in --dir: 768^3 uint16,
 1024x1024x512 uint8, 1024x1024x880 uint8 (a smooth blob field with a gradient, so skipping has
@@ -125,6 +126,43 @@ def warm_upload(path: str, reps: int = 6) -> dict:
     return {f"{mib}MiB_slabs_gb_s": round(m.nbytes / 1e9 / s, 2) for mib, s in best.items()}
 
 
+def ab_upload(path: str, source: str, reps: int = 4) -> dict:
+    """One upload into a fresh image per path, the paths interleaved in one process (the ratio
+    survives a loaded machine): ``one-buffer`` (one staging buffer, no prefault: the upload
+    before issue 16's throughput work), ``staged`` (two staging buffers, prefault: what a GPU
+    gets), ``in-place`` (a CPU device's LINEAR image written directly: what the renderer uses
+    on lavapipe). Medians of wall and CPU seconds (all threads), and GB/s of source voxels."""
+    import vkvol
+    from vkvol import gpu
+    from vkvol.gpu import memory
+    from vkvol.upload import Upload
+    m = np.load(path, mmap_mode="r") if source == "mmap" else np.load(path)
+    u = Upload.choose(m)
+    fill, depth = u.slab_filler(m)
+    nz, ny, nx = m.shape
+    paths = {"one-buffer": (False, 1, False), "staged": (False, 2, True), "in-place": (True, 2, True)}
+    times = {k: [] for k in paths}
+    chunk = memory.Prefault.CHUNK
+    with vkvol.Renderer(validation=False) as r:
+        for _ in range(reps):
+            for name, (host_fill, buffers, prefault) in paths.items():
+                memory.Prefault.CHUNK = chunk if prefault else 1 << 62  # larger than any image: off
+                img = gpu.Image(r.ctx, (nx, ny, nz), u.fmt, gpu.SAMPLED, view="3d", host_fill=host_fill)
+                try:
+                    t, c = time.perf_counter(), time.process_time()
+                    img.upload_slabs(r.submitter, fill, depth, buffers=buffers)
+                    times[name].append((time.perf_counter() - t, time.process_time() - c))
+                finally:
+                    img.destroy()
+    memory.Prefault.CHUNK = chunk
+    out = {}
+    for name, ts in times.items():
+        wall, cpu = float(np.median([a for a, _ in ts])), float(np.median([b for _, b in ts]))
+        out[name] = {"wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "gb_s": round(m.nbytes / 1e9 / wall, 2),
+                     "cpu_gb_s": round(m.nbytes / 1e9 / cpu, 2)}
+    return out
+
+
 def brick_ratio(size: int = 192, pairs: int = 5, bricks=(96, 64), image: int = 256) -> dict:
     """Bricked / one-image frame wall time (docs/scaling.md, "Bricked volumes"): Marschner-Lobb
     ``size``^3, DVR, MIP and iso, each brick size against the one image, frames interleaved in one
@@ -166,6 +204,8 @@ def main(argv=None) -> int:
                     help="instead: upload throughput into an already-touched image, per slab size")
     ap.add_argument("--brick-ratio", action="store_true",
                     help="instead: bricked / one-image frame time of Marschner-Lobb 192^3, interleaved")
+    ap.add_argument("--ab-upload", action="store_true",
+                    help="instead: the upload paths (one buffer, two + prefault, in place) interleaved in one process")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.brick_ratio:
@@ -174,7 +214,8 @@ def main(argv=None) -> int:
             Path(args.json).write_text(json.dumps({"brick_ratio": out}, indent=1) + "\n")
         return 0
     if args.child:
-        out = warm_upload(args.child) if args.warm_upload else child(args.child, args.source, args.size)
+        out = (warm_upload(args.child) if args.warm_upload else ab_upload(args.child, args.source)
+               if args.ab_upload else child(args.child, args.source, args.size))
         print(json.dumps(out))
         return 0
     d = Path(args.dir)
@@ -192,7 +233,8 @@ def main(argv=None) -> int:
             for z0 in range(0, src.shape[0], 64):
                 z[z0:z0 + 64] = src[z0:z0 + 64]
         proc = subprocess.run([sys.executable, __file__, "--child", str(path), "--source", args.source,
-                               "--size", str(args.size)] + ["--warm-upload"] * args.warm_upload,
+                               "--size", str(args.size)] + ["--warm-upload"] * args.warm_upload
+                              + ["--ab-upload"] * args.ab_upload,
                               capture_output=True, text=True)
         if proc.returncode:
             results[name] = {"error": proc.stderr.strip().splitlines()[-1:]}

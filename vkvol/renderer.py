@@ -45,7 +45,11 @@ class _GpuVolume:
         ctx = renderer.ctx
         check_extent(volume)  # a box without thickness shows nothing: refuse it in words
         gpu.check_extent_3d(ctx, volume.dims)
-        upload = Upload.choose(volume.data, precision, volume.value_range)
+        # 8- and 16-bit integers map to texels without their range: it is taken from each slab
+        # as the upload converts it (one pass over the source instead of two)
+        gather = (volume._range is None and not defer and volume.data.ndim == 3
+                  and np.dtype(volume.data.dtype) in (np.dtype(t) for t in ("uint8", "int8", "uint16", "int16")))
+        upload = Upload.choose(volume.data, precision, None if gather else volume.value_range)
         need = int(np.prod(volume.data.shape[:3], dtype=np.int64)) * upload.texel_bytes
         budget = ctx.device_local_heap_bytes() * VOLUME_BUDGET
         if need > budget:
@@ -53,15 +57,18 @@ class _GpuVolume:
                              f"{budget / 2**20:.0f} MiB one volume may use ({VOLUME_BUDGET:.0%} of the "
                              f"{ctx.device_local_heap_bytes() / 2**20:.0f} MiB heap); downsample it, "
                              "or store float data as half precision")
-        self.facts = VolumeFacts.of(volume, upload)
         # host_fill: on a CPU device, texels are written straight into the image (no staging)
         self.image = gpu.Image(ctx, volume.dims, upload.fmt, gpu.SAMPLED, view="3d", host_fill=True)
         # deferred (bricks uploaded together, Renderer._upload_bricks): the (fill, depth) to run
         self.deferred = upload.slab_filler(volume.data, release=False) if defer else None
         try:
             # Slab by slab: the host holds one slab of texels, never a full-size copy.
+            ranges = [] if gather else None
             if not defer:
-                self.image.upload_slabs(renderer.submitter, *upload.slab_filler(volume.data))
+                self.image.upload_slabs(renderer.submitter, *upload.slab_filler(volume.data, ranges=ranges))
+            if ranges:
+                volume._range = (min(lo for lo, _ in ranges), max(hi for _, hi in ranges))  # Volume's own cache
+            self.facts = VolumeFacts.of(volume, upload)
         except Exception:
             self.image.destroy()
             raise

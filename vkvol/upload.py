@@ -115,16 +115,21 @@ class Upload:
         else:
             np.copyto(out, np.subtract(data, int(self.offset), dtype=np.int64), casting="unsafe")
 
-    def slab_filler(self, data, release: bool = True):
+    def slab_filler(self, data, release: bool = True, ranges: list | None = None):
         """``(fill, depth)`` for ``Image.upload_slabs``: ``fill(z0, z1, out)`` reads slices
         ``z0 .. z1 - 1`` of ``data`` (in memory, mapped or lazy) and writes their texels into
         ``out``; a mapped source's pages are let go after each slab (unless ``release`` is
         False: the bricks of one volume, uploaded in lockstep, let them go once all have read
-        the slab). ``depth`` keeps both the source slab and its texels within SLAB_BYTES."""
+        the slab). ``depth`` keeps both the source slab and its texels within SLAB_BYTES.
+        ``ranges``: a list that gets each slab's ``(min, max)``, taken while the slab is in cache
+        (the value range without a second pass over the source)."""
         mapped = shared_mapping(data) if release else None
 
         def fill(z0: int, z1: int, out: np.ndarray) -> None:
-            self.texels_into(read_slab(data, z0, z1), out)
+            slab = read_slab(data, z0, z1)
+            self.texels_into(slab, out)
+            if ranges is not None:
+                ranges.append((float(slab.min()), float(slab.max())))
             if mapped is not None:
                 release_pages(mapped)
 
