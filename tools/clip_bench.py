@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
 from pathlib import Path
 
@@ -26,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from vkvol import Plane, Renderer, phantom  # noqa: E402
 from vkvol.atomic import write_text  # noqa: E402
+from vkvol.bench import interleaved_ratios  # noqa: E402
 from vkvol.renderer import default_camera  # noqa: E402
 
 
@@ -77,16 +77,9 @@ def main(argv=None) -> int:
                     raise SystemExit(f"clip_bench: variant {name} cut nothing from the {mode} frame")
             if np.abs(images["plane-keeps-all"] - images["none"]).max() > 1e-6:
                 raise SystemExit("clip_bench: a plane that keeps the whole volume changed the frame")
-            times = {name: [] for name in vs}
-            for _ in range(args.frames):
-                for name, v in vs.items():
-                    times[name].append(r.render(vol, cam, **kw, **v).gpu_ms)
-            base = statistics.median(times["none"])
-            rows = {}
-            for name, t in times.items():
-                med = statistics.median(t)
-                rows[name] = {"gpu_ms": round(med, 3), "ratio": round(med / base, 3)}
-                print(f"{mode:4s} {name:12s} {med:8.2f} ms  x{med / base:.3f}")
+            rows = interleaved_ratios(lambda v: r.render(vol, cam, **kw, **v), vs, args.frames, "none")
+            for name, row in rows.items():
+                print(f"{mode:4s} {name:12s} {row['gpu_ms']:8.2f} ms  x{row['ratio']:.3f}")
             out["results"][mode] = rows
     if args.json:
         write_text(args.json, json.dumps(out, indent=2) + "\n")

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
 from pathlib import Path
 
@@ -38,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from vkvol import LabelTable, Renderer, TransferFunction, phantom  # noqa: E402
 from vkvol.atomic import write_text  # noqa: E402
+from vkvol.bench import interleaved_ratios  # noqa: E402
 from vkvol.phantoms import head_segmentation, label_phantom, label_phantom_table  # noqa: E402
 from vkvol.renderer import default_camera  # noqa: E402
 
@@ -91,16 +91,9 @@ def main(argv=None) -> int:
             else:
                 if np.abs(images["overlay"] - images["scalar"]).max() < 1e-3:
                     raise SystemExit("label_bench: the overlay changed nothing")
-            times = {v: [] for v in variants}
-            for _ in range(args.frames):
-                for v, opts in variants.items():
-                    times[v].append(r.render(vol, cam, **kw, **opts).gpu_ms)
-            base = statistics.median(times["scalar"])
-            rows = {}
-            for v, t in times.items():
-                med = statistics.median(t)
-                rows[v] = {"gpu_ms": round(med, 3), "ratio": round(med / base, 3)}
-                print(f"{name:6s} {v:13s} {med:8.2f} ms  x{med / base:.3f}")
+            rows = interleaved_ratios(lambda opts: r.render(vol, cam, **kw, **opts), variants, args.frames, "scalar")
+            for v, row in rows.items():
+                print(f"{name:6s} {v:13s} {row['gpu_ms']:8.2f} ms  x{row['ratio']:.3f}")
             out["results"][name] = rows
     if args.json:
         write_text(args.json, json.dumps(out, indent=2) + "\n")

@@ -176,6 +176,19 @@ def _per_second(count, ms) -> float | None:
     return count / (ms / 1e3) if count is not None and ms else None
 
 
+def interleaved_ratios(render, variants: dict, frames: int, base: str) -> dict:
+    """The tools' A/B timing: ``frames`` rounds, each rendering every variant once in turn
+    (``render(options) -> RenderResult``), so a change of load hits all alike; each variant's
+    median GPU time and its ratio to variant ``base``'s: ``{name: {"gpu_ms", "ratio"}}``."""
+    times = {name: [] for name in variants}
+    for _ in range(frames):
+        for name, options in variants.items():
+            times[name].append(render(options).gpu_ms)
+    ref = float(np.median(times[base]))
+    return {name: {"gpu_ms": round(float(np.median(t)), 3), "ratio": round(float(np.median(t)) / ref, 3)}
+            for name, t in times.items()}
+
+
 # --------------------------------------------------------------------------------------------
 # Measuring
 # --------------------------------------------------------------------------------------------
