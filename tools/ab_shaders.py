@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from vkvol import Iso, Renderer, phantom  # noqa: E402
-from vkvol import bench  # noqa: E402
+from vkvol.bench import harness as bench  # noqa: E402
 
 
 def scene(name: str, volume_size: int):

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Regenerate glsl/include/layout.glsl and modes.glsl from vkvol/layout.py and vkvol/modes.py, and
+"""Regenerate glsl/include/layout.glsl and modes.glsl from vkvol/contract/layout.py and vkvol/contract/modes.py, and
 compile glsl/ into spv/.
 
     python tools/compile_shaders.py           # regenerate + compile what is stale
@@ -33,7 +33,7 @@ SPV = ROOT / "spv"
 MANIFEST = SPV / "manifest.json"
 sys.path.insert(0, str(ROOT))
 
-from vkvol import layout, modes  # noqa: E402  (needs ROOT on the path)
+from vkvol.contract import layout, modes  # noqa: E402  (needs ROOT on the path)
 
 # Headers generated from Python: the single sources of truth for the host/shader contract and
 # the mode tables.

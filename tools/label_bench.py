@@ -16,7 +16,7 @@ volume's scalar frame are printed, and written as JSON with --json.
   faint``, the scalar frame through a TF that makes value 1 as faint (opacity 0.03) and the rest
   opaque.
 * ``head`` (the MRI head, default camera): ``scalar`` alone; ``overlay`` with a segmentation of
-  itself (``vkvol.phantoms.head_segmentation``: thresholds of the scan in its left half) at
+  itself (``vkvol.sources.phantoms.head_segmentation``: thresholds of the scan in its left half) at
   opacity 0.5.
 
 Every frame is checked to show something, and the label frames of the same solid (``labels
@@ -36,10 +36,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from vkvol import LabelTable, Renderer, TransferFunction, phantom  # noqa: E402
-from vkvol.atomic import write_text  # noqa: E402
-from vkvol.bench import interleaved_ratios  # noqa: E402
-from vkvol.phantoms import head_segmentation, label_phantom, label_phantom_table  # noqa: E402
-from vkvol.renderer import default_camera  # noqa: E402
+from vkvol.util.atomic import write_text  # noqa: E402
+from vkvol.bench.harness import interleaved_ratios  # noqa: E402
+from vkvol.sources.phantoms import head_segmentation, label_phantom, label_phantom_table  # noqa: E402
+from vkvol.render.renderer import default_camera  # noqa: E402
 
 # Clear below data value 0.5, opaque white above, over the window 0..20.
 SOLID = TransferFunction.from_points([(0, 1, 1, 1), (1, 1, 1, 1)], [(0, 0), (0.02, 0), (0.03, 1), (1, 1)])

@@ -17,11 +17,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import vkvol  # noqa: E402
-from vkvol.channels import color_tf  # noqa: E402
-from vkvol.envmap import load_environment  # noqa: E402
-from vkvol.modes import GRADIENTS  # noqa: E402
-from vkvol.renderer import default_camera  # noqa: E402
-from vkvol.settings import Environment  # noqa: E402
+from vkvol.classify.channels import color_tf  # noqa: E402
+from vkvol.lighting.envmap import load_environment  # noqa: E402
+from vkvol.contract.modes import GRADIENTS  # noqa: E402
+from vkvol.render.renderer import default_camera  # noqa: E402
+from vkvol.scene.settings import Environment  # noqa: E402
 
 OUT = ROOT / "docs" / "images"
 SHARED = ROOT.parent / "shared" / "data"
@@ -53,8 +53,8 @@ def _pet_over_head(head):
     """The head with a translucent skin TF and a PET-like hot spot on its own grid: 24^3 voxels of
     4 mm, turned 15 degrees about z, centred in the head's box (docs/multivolume.md)."""
     import numpy as np
-    from vkvol.math3d import rotation_about
-    from vkvol.multivolume import placement
+    from vkvol.util.math3d import rotation_about
+    from vkvol.render.multivolume import placement
     m = placement(spacing=(4.0, 4.0, 4.0), direction=rotation_about((0, 0, 1), 15.0))
     m[:3, 3] = head.center - m[:3, :3] @ np.full(3, 11.5)
     skin = vkvol.TransferFunction.from_points([(0, 0.9, 0.8, 0.7), (1, 0.9, 0.8, 0.7)],
@@ -131,8 +131,8 @@ def main() -> int:
         # label maps (docs/labels.md): the label phantom through a 3D Slicer colour table, and a
         # segmentation of the head (thresholds of the scan in its left half) over the head
         import tempfile
-        from vkvol.formats.colortable import write_slicer
-        from vkvol.phantoms import LABEL_PHANTOM, head_segmentation, label_phantom, label_phantom_table
+        from vkvol.classify.colortable import write_slicer
+        from vkvol.sources.phantoms import LABEL_PHANTOM, head_segmentation, label_phantom, label_phantom_table
         frog = label_phantom(128)
         with tempfile.TemporaryDirectory() as tmp:
             write_slicer(Path(tmp) / "frog.txt", label_phantom_table(), sorted({0} | {e[0] for e in LABEL_PHANTOM}))

@@ -215,7 +215,7 @@ def main(argv=None) -> int:
         print("mitsuba_compare: the mitsuba package is not installed (pip install mitsuba)", file=sys.stderr)
         return 2
     import vkvol
-    from vkvol.imageio import write_image
+    from vkvol.util.imageio import write_image
     report = {"voxels": args.voxels, "size": args.size, "spp": args.spp, "mitsuba_spp": args.mitsuba_spp, "scenes": {}}
     with vkvol.Renderer() as renderer:
         for sc in scenes(args.voxels):

@@ -497,7 +497,7 @@ def compare(scene: Scene, names, frames: int, warmup: int = 2, save: Path | None
     judge(results)
     print_table(scene, results, frames)
     if json_path is not None:
-        from vkvol.atomic import write_text
+        from vkvol.util.atomic import write_text
         write_text(json_path, json.dumps(report(scene, results, frames, warmup), indent=1) + "\n", "peer report")
     return results
 
@@ -505,7 +505,7 @@ def compare(scene: Scene, names, frames: int, warmup: int = 2, save: Path | None
 def _save(path: Path, image: np.ndarray) -> None:
     """Write a frame as PNG: vkvol's linear float RGBA as vkvol saves it, a peer's 8-bit display
     values unchanged (decoded from sRGB here, encoded again by the writer)."""
-    from vkvol.imageio import write_image
+    from vkvol.util.imageio import write_image
     img = np.asarray(image)
     if img.dtype == np.uint8:
         c = img[..., :3].astype(np.float64) / 255.0

@@ -105,7 +105,7 @@ def warm_upload(path: str, reps: int = 6) -> dict:
     page faults), per slab size: best of ``reps``."""
     import vkvol
     from vkvol import gpu
-    from vkvol.upload import Upload
+    from vkvol.sources.upload import Upload
     m = np.load(path, mmap_mode="r")
     u = Upload.choose(m)
     fill, _ = u.slab_filler(m)
@@ -135,7 +135,7 @@ def ab_upload(path: str, source: str, reps: int = 4) -> dict:
     import vkvol
     from vkvol import gpu
     from vkvol.gpu import memory
-    from vkvol.upload import Upload
+    from vkvol.sources.upload import Upload
     m = np.load(path, mmap_mode="r") if source == "mmap" else np.load(path)
     u = Upload.choose(m)
     fill, depth = u.slab_filler(m)
@@ -169,7 +169,7 @@ def brick_ratio(size: int = 192, pairs: int = 5, bricks=(96, 64), image: int = 2
     process (the ratio survives a loaded machine); medians, and the largest |difference|."""
     import vkvol
     from vkvol import Iso
-    from vkvol.renderer import default_camera
+    from vkvol.render.renderer import default_camera
     vol = vkvol.phantom("marschner-lobb", size)
     cam = default_camera(vol)
     cases = {"dvr": {}, "mip": {"mode": "mip"}, "iso": {"mode": "iso", "iso": (Iso(0.5, opacity=0.6),)}}

@@ -23,12 +23,18 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import vkvol  # noqa: E402
-from vkvol.envmap import load_environment  # noqa: E402
+try:
+    from vkvol.lighting.envmap import load_environment  # noqa: E402
+except ImportError:  # a tree from before the wings
+    from vkvol.envmap import load_environment  # noqa: E402
 
 Environment = vkvol.Environment
-# Older trees keep the 2D TF in vkvol.transfer: look for classification.py beside the vkvol
-# imported, so an editable install never pulls a module from the other tree.
-if (Path(vkvol.__file__).parent / "classification.py").exists():
+# Older trees keep the 2D TF in vkvol/classify/transfer.py or vkvol/classify/classification.py (before the wings):
+# look beside the vkvol imported, so an editable install never pulls a module from the other tree.
+_PKG = Path(vkvol.__file__).parent
+if (_PKG / "classify").is_dir():
+    from vkvol.classify.classification import TransferFunction2D
+elif (_PKG / "classification.py").exists():
     from vkvol.classification import TransferFunction2D
 else:
     from vkvol.transfer import TransferFunction2D

@@ -1,16 +1,16 @@
 #!/usr/bin/env bash
 # All set-up for vkvol on Debian 12, idempotent: the Debian packages it needs (when missing),
 # a virtualenv in .venv/ and vkvol installed into it (editable, with the test and scale extras; the
-# test extras include every peer the tests compare with, e.g. mitsuba for tests/test_mitsuba.py).
+# test extras include every peer the tests compare with, e.g. mitsuba for tests/lighting/test_mitsuba.py).
 # Used by the README's two commands and by .ci/run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 need=()
-# libegl1, libegl-mesa0 and libgl1-mesa-dri: VTK's offscreen EGL on llvmpipe, for tests/test_peers.py.
+# libegl1, libegl-mesa0 and libgl1-mesa-dri: VTK's offscreen EGL on llvmpipe, for tests/bench/test_peers.py.
 # xvfb, xdotool and the X libraries glfw loads (libxrandr2 ... libxkbcommon0): `vkvol view` in a
-# real window for tests/test_viewer_desktop.py (PyPI's glfw wheel brings libglfw itself);
-# chromium and chromium-driver: the notebook widget in a browser, tests/test_viewer_notebook.py.
+# real window for tests/viewer/test_viewer_desktop.py (PyPI's glfw wheel brings libglfw itself);
+# chromium and chromium-driver: the notebook widget in a browser, tests/viewer/test_viewer_notebook.py.
 for pkg in mesa-vulkan-drivers libvulkan1 glslang-tools vulkan-validationlayers libegl1 libegl-mesa0 libgl1-mesa-dri \
            xvfb xdotool libx11-6 libx11-xcb1 libxrandr2 libxinerama1 libxcursor1 libxi6 libxkbcommon0 \
            chromium chromium-driver; do

@@ -181,7 +181,7 @@ def main() -> int:
     # the two shadow methods, pixel by pixel (the light volume against the shadow rays)
     diff = np.abs(res.rgba[..., :3] - res_rays.rgba[..., :3])
     rgba, t_vtk, what = render_vtk(args.size, args.frames, args.interpolation)
-    from vkvol.imageio import write_image
+    from vkvol.util.imageio import write_image
     write_image(out / "vtk-shadows-vtk.png", rgba.astype(np.float32) / 255.0)
     report = {"size": args.size, "frames": args.frames, "interpolation": args.interpolation, "vkvol_volume_s": t_vkvol, "vkvol_rays_s": t_rays,
               "vkvol_device": dev, "vtk_s": t_vtk, "vtk": what, "ratio_volume": t_vtk / t_vkvol,

@@ -14,16 +14,16 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 from .errors import DeviceError, VkvolError
-from .phantoms import phantom
-from .channels import Channel
-from .classification import Classification
-from .labels import Label, LabelTable
-from .renderer import Renderer, RenderResult, default_camera
-from .scene import Camera, Iso, Light, Plane, Shading
-from .multivolume import Scene, SceneVolume
-from .settings import Environment, RenderSettings
-from .transfer import TransferFunction
-from .volume import Volume
+from .sources.phantoms import phantom
+from .classify.channels import Channel
+from .classify.classification import Classification
+from .classify.labels import Label, LabelTable
+from .render.renderer import Renderer, RenderResult, default_camera
+from .scene.objects import Camera, Iso, Light, Plane, Shading
+from .render.multivolume import Scene, SceneVolume
+from .scene.settings import Environment, RenderSettings
+from .classify.transfer import TransferFunction
+from .sources.volume import Volume
 
 
 def save(path, result: RenderResult, *, background=None, aov=None, metadata=None) -> None:
@@ -32,7 +32,7 @@ def save(path, result: RenderResult, *, background=None, aov=None, metadata=None
     PNG and TIFF are sRGB-encoded and composited over ``background`` (default: the render's);
     EXR is linear, premultiplied float with the result's AOVs as extra channels.
     """
-    from .imageio import write_image
+    from .util.imageio import write_image
     bg = result.background if background is None else background
     meta = dict(result.metadata)
     meta.update(metadata or {})
@@ -45,8 +45,8 @@ def save(path, result: RenderResult, *, background=None, aov=None, metadata=None
 
 
 def load(path, **kwargs) -> Volume:
-    """Read a volume file (see :mod:`vkvol.formats`)."""
-    from .formats import load as _load
+    """Read a volume file (see :mod:`vkvol.sources.formats`)."""
+    from .sources.formats import load as _load
     return _load(path, **kwargs)
 
 

@@ -1,11 +1,11 @@
 """Data-parallel, sort-last rendering on Dask distributed: a dask array's chunks are the bricks.
 
 Each chunk, with ghost voxels from its neighbours (``dask.array.overlap``, no padding on the
-volume's faces: a brick's layout, :func:`vkvol.bricked.Placement.around`), is rendered where the
+volume's faces: a brick's layout, :func:`vkvol.render.bricked.Placement.around`), is rendered where the
 scheduler keeps it, on that worker's persistent Renderer, through the segment API
 (:meth:`vkvol.Renderer.render_segment`): the ray segments inside the chunk's interior, from an
 empty ray, to premultiplied RGBA. The client composites the partial images front to back in
-:func:`vkvol.bricked.visibility_order` (:func:`vkvol.compositing.composite_segments`).
+:func:`vkvol.render.bricked.visibility_order` (:func:`vkvol.render.compositing.composite_segments`).
 
 The result equals the one-image render with ``ert=1`` (no early ray termination: a segment
 cannot know what lies in front of it); a render with ERT differs by at most the transmittance it
@@ -26,7 +26,7 @@ KEEP_BRICKS = 64
 
 
 class _Geometry:
-    """What :func:`vkvol.commands.make_camera` reads of a volume, without its data."""
+    """What :func:`vkvol.cli.commands.make_camera` reads of a volume, without its data."""
 
     def __init__(self, whole, name: str):
         self.name = name
@@ -39,7 +39,7 @@ def _render_brick(block, key, placement, whole, camera, settings, precision):
     """A worker's task: one chunk's segment image (its brick Volume kept resident by ``key``)."""
     from distributed import get_worker
 
-    from ..bricked import brick_volume
+    from ..render.bricked import brick_volume
     session = worker_session()
     renderer = session.open(precision)  # a new renderer (lost device, other precision) drops the bricks
     volume = session.bricks.pop(key, None)
@@ -63,7 +63,7 @@ def render_chunked(client, data, scene=None, *, camera=None, retries: int = 2, r
     client : distributed.Client
     data : dask.array.Array, shape (nz, ny, nx)
         The volume, indexed [z, y, x]; its chunks (at least the ghost width on every axis, see
-        :func:`vkvol.bricked.ghost_voxels`) are the bricks. Persist it first
+        :func:`vkvol.render.bricked.ghost_voxels`) are the bricks. Persist it first
         (``client.persist``) so each chunk lives on one worker between frames.
     scene : dict or list of dict, optional
         Scene keys as :func:`render_many` takes them, without ``volume``; ``spacing`` and
@@ -90,9 +90,9 @@ def render_chunked(client, data, scene=None, *, camera=None, retries: int = 2, r
     import dask
     import dask.array as da
 
-    from .. import bricked, compositing
-    from ..commands import make_camera, render_settings
-    from ..renderer import RenderResult
+    from ..render import bricked, compositing
+    from ..cli.commands import make_camera, render_settings
+    from ..render.renderer import RenderResult
     if not isinstance(data, da.Array) or data.ndim != 3:
         raise VkvolError("render_chunked needs a 3D dask array indexed [z, y, x]")
     many = isinstance(scene, (list, tuple))

@@ -168,7 +168,7 @@ def render_many(client, scenes, outputs=None, *, retries: int = 2, progress=Fals
         after its retries (the first such error, the other tasks cancelled).
     """
     from .. import save
-    from ..imageio import check_output_path
+    from ..util.imageio import check_output_path
     jobs = [normalize(s, f"scene {i}") for i, s in enumerate(scenes)]
     if outputs is not None:
         outputs = [str(o) for o in outputs]

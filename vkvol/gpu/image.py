@@ -24,7 +24,7 @@ FORMATS = {
     "r16f": (vk.VK_FORMAT_R16_SFLOAT, 2, np.float16, 1),
     "r32f": (vk.VK_FORMAT_R32_SFLOAT, 4, np.float32, 1),
     "rgba8": (vk.VK_FORMAT_R8G8B8A8_UNORM, 4, np.uint8, 4),
-    # multi-channel volumes (vkvol.channels): 2 or 4 components of the scalar formats
+    # multi-channel volumes (vkvol.classify.channels): 2 or 4 components of the scalar formats
     "rg16": (vk.VK_FORMAT_R16G16_UNORM, 4, np.uint16, 2),
     "rgba16": (vk.VK_FORMAT_R16G16B16A16_UNORM, 8, np.uint16, 4),
     "rg16f": (vk.VK_FORMAT_R16G16_SFLOAT, 4, np.float16, 2),

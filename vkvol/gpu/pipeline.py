@@ -1,4 +1,4 @@
-"""Descriptor-set layouts, pipeline layouts and compute pipelines built from vkvol.layout."""
+"""Descriptor-set layouts, pipeline layouts and compute pipelines built from vkvol.contract.layout."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from pathlib import Path
 
 import vulkan as vk
 
-from ..atomic import write_bytes
+from ..util.atomic import write_bytes
 from ..errors import VkvolError
-from ..layout import Kind, ShaderLayout
+from ..contract.layout import Kind, ShaderLayout
 from .context import Context, Resource
 from .shader import Specialization, load_spirv
 

@@ -32,8 +32,8 @@ import time
 import numpy as np
 
 from ..errors import VkvolError
-from ..modes import RENDER_MODES, SHADOW_RESOLUTIONS
-from ..settings import STEP_RANGE
+from ..contract.modes import RENDER_MODES, SHADOW_RESOLUTIONS
+from ..scene.settings import STEP_RANGE
 from .orbit import WHEEL_UNITS_PER_STEP, Orbit
 from .state import ViewState
 
@@ -163,7 +163,7 @@ class Viewer:
         self._title = title
         self._own_renderer = renderer is None
         if renderer is None:
-            from ..renderer import Renderer
+            from ..render.renderer import Renderer
             renderer = Renderer(precision=self.state.args.precision,
                                 validation=True if getattr(self.state.args, "validate", False) else None)
         self.renderer = renderer
@@ -336,7 +336,7 @@ class Viewer:
                 result = self.render(quality)
                 if _progressive(self.state.settings):
                     self._measured(result, float(result.metadata.get("vkvol:spp", 1)), time.perf_counter() - t0)
-            from ..imageio import display_pixels
+            from ..util.imageio import display_pixels
             rgb = display_pixels(result.rgba, background=result.background)
             bitmap = np.empty(rgb.shape[:2] + (4,), np.uint8)
             bitmap[..., :3], bitmap[..., 3] = rgb, 255
@@ -520,7 +520,7 @@ class Viewer:
 
     @camera.setter
     def camera(self, camera) -> None:
-        from ..scene import Camera
+        from ..scene.objects import Camera
         if not isinstance(camera, Camera):
             raise VkvolError(f"camera must be a vkvol Camera, got {type(camera).__name__}")
         self._camera, self._orbit = camera, None
@@ -566,7 +566,7 @@ class Viewer:
         """Render the current view at full quality and write it through :func:`vkvol.save`,
         with the scene in the image's metadata (``vkvol render --scene IMAGE`` reads it)."""
         from .. import __version__, save
-        from ..imageio import check_output_path
+        from ..util.imageio import check_output_path
         check_output_path(path)
         result = self.render("full")
         save(path, result, metadata={"vkvol:scene": self.state.scene_json(self._camera, self.state.settings.size),
@@ -587,7 +587,7 @@ class Viewer:
         widget = self.widget
         if widget is not None:
             return widget._repr_mimebundle_(**kwargs)
-        from ..imageio import encode_png
+        from ..util.imageio import encode_png
         return {"image/png": encode_png(self.render("full").rgba, background=self.state.settings.background)}
 
     def show(self) -> None:

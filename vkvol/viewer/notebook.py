@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from ..envmap import BUILTINS
+from ..lighting.envmap import BUILTINS
 from ..errors import VkvolError
-from ..modes import GRADIENTS, RENDER_MODES
-from ..presets import PRESETS
+from ..contract.modes import GRADIENTS, RENDER_MODES
+from ..classify.presets import PRESETS
 from .state import SHADOW_CYCLE
 
 NO_ENV = "none"

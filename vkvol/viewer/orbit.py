@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..math3d import look_at_basis, normalize
-from ..scene import Camera
+from ..util.math3d import look_at_basis, normalize
+from ..scene.objects import Camera
 
 DEGREES_PER_WIDTH = 180.0
 MAX_ELEVATION = 89.0

@@ -1,8 +1,8 @@
 """What a viewer shows, held as ``vkvol render`` holds it: the parsed render flags.
 
-The viewer keeps the same namespace the CLI parses (every scene key of :mod:`vkvol.schema`),
-builds its :class:`~vkvol.settings.RenderSettings` and camera with the CLI's own code
-(:mod:`vkvol.commands`), and changes it key by key when the user switches a mode. So the scene
+The viewer keeps the same namespace the CLI parses (every scene key of :mod:`vkvol.config.schema`),
+builds its :class:`~vkvol.scene.settings.RenderSettings` and camera with the CLI's own code
+(:mod:`vkvol.cli.commands`), and changes it key by key when the user switches a mode. So the scene
 text it writes is exactly what ``vkvol render --scene`` reads back, and a refined frame is the
 frame ``vkvol render`` makes of that scene.
 """
@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import copy
 
-from .. import commands, schema
+from ..cli import commands
+from ..config import schema
 from ..errors import VkvolError
-from ..modes import GRADIENTS, RENDER_MODES
-from ..presets import PRESETS
-from ..scene import Camera
-from ..scenefile import to_json, to_toml
-from ..volume import Volume
+from ..contract.modes import GRADIENTS, RENDER_MODES
+from ..classify.presets import PRESETS
+from ..scene.objects import Camera
+from ..config.scenefile import to_json, to_toml
+from ..sources.volume import Volume
 
 #: The camera keys a viewer writes (its camera is explicit once the user has turned it).
 CAMERA_KEYS = ("azimuth", "elevation", "zoom", "camera_pos", "camera_target", "up", "fov", "ortho")
@@ -39,7 +40,7 @@ SHADED_KEYS = {"shadows": "none", "ao": False, "scattering_blend": None, "phase"
 
 def default_args():
     """The render flags' namespace with every default, as ``vkvol render`` parses no flags."""
-    from ..cli import build_parser, parse
+    from ..cli.main import build_parser, parse
     return parse(build_parser(), ["render"])
 
 
