@@ -239,7 +239,7 @@ def _channels(args) -> tuple:
     return channels_from_text(args.channel_tf, args.channel_window, args.channel_weight, resolve_tf)
 
 
-def _is_path(key: str, value: str) -> bool:
+def is_path(key: str, value: str) -> bool:
     """Whether a scene value names a file or folder: a field the schema marks as a path, unless
     the value is a phantom, preset or built-in name."""
     from ..config.schema import RENDER
@@ -264,7 +264,7 @@ def apply_scene(args, fields: dict, given: set) -> None:
     from ..config.scenefile import load, merge
     if not args.scene:
         return
-    from_file = load(args.scene, fields, is_path=_is_path)
+    from_file = load(args.scene, fields, is_path=is_path)
     # A scene's volumes list (vkvol.render.multivolume); a volume named on the command line replaces it.
     volumes = from_file.pop("volumes", None)
     if "volume" not in given:
@@ -280,7 +280,7 @@ def effective_scene(args, fields: dict) -> dict:
     scene = {}
     for key, field in fields.items():
         value = getattr(args, key)
-        if isinstance(value, str) and _is_path(key, value):
+        if isinstance(value, str) and is_path(key, value):
             value = os.path.abspath(os.path.expanduser(value))
         if value is not None:
             scene[key] = field.to_value(value)
@@ -511,7 +511,7 @@ def describe_scene(path) -> str:
     from ..render.multivolume import check_entries, describe_entries
     from ..config.scenefile import load
     from ..config.schema import scene_fields
-    scene = load(path, scene_fields(), is_path=_is_path)
+    scene = load(path, scene_fields(), is_path=is_path)
     entries = scene.get("volumes")
     if entries is None:
         one = {"file": scene.get("volume") or "phantom:head"}

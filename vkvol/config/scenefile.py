@@ -37,7 +37,7 @@ IMAGE_EXTENSIONS = (".png", ".exr", ".tif", ".tiff")
 METADATA_KEY = "vkvol:scene"
 
 
-def _convert(field: Field, value, where: str):
+def convert_value(field: Field, value, where: str):
     """A file's value for ``field`` as the parsed flag would hold it; VkvolError if it cannot be."""
     try:
         return field.from_value(value)
@@ -136,7 +136,7 @@ def load(path, fields: dict[str, Field], is_path: Callable[[str, str], bool] | N
             raise VkvolError(f"{where}: unknown key '{key}'{hint}")
         if value is None:
             continue
-        value = _convert(field, value, where)
+        value = convert_value(field, value, where)
         if is_path is not None and isinstance(value, str) and is_path(key, value):
             value = os.path.join(path.parent, os.path.expanduser(value))  # an absolute one stays as is
         scene[key] = value

@@ -46,8 +46,8 @@ def normalize(scene, where: str = "scene") -> dict:
     VkvolError
         An unknown key or a value the key does not take.
     """
-    from ..cli.commands import _is_path
-    from ..config.scenefile import _convert
+    from ..cli.commands import is_path
+    from ..config.scenefile import convert_value
     if not isinstance(scene, dict):
         raise VkvolError(f"{where} must be a dict of scene keys or a scene file, got {type(scene).__name__}")
     fields = _fields()
@@ -58,8 +58,8 @@ def normalize(scene, where: str = "scene") -> dict:
             raise VkvolError(f"{where}: unknown key {key!r}; keys are the render flags' long names with _ for -")
         if value is None:
             continue
-        value = _convert(field, field.to_value(value), where)
-        if isinstance(value, str) and _is_path(key, value):
+        value = convert_value(field, field.to_value(value), where)
+        if isinstance(value, str) and is_path(key, value):
             value = os.path.abspath(os.path.expanduser(value))
         out[key] = value
     return out
@@ -67,10 +67,10 @@ def normalize(scene, where: str = "scene") -> dict:
 
 def load_scene(path) -> dict:
     """A scene file (.toml, .json, or an image vkvol wrote) as a normalized job."""
-    from ..cli.commands import _is_path
+    from ..cli.commands import is_path
     from ..config.scenefile import load
-    scene = load(path, _fields(), is_path=_is_path)
-    return {k: os.path.abspath(v) if isinstance(v, str) and _is_path(k, v) else v for k, v in scene.items()}
+    scene = load(path, _fields(), is_path=is_path)
+    return {k: os.path.abspath(v) if isinstance(v, str) and is_path(k, v) else v for k, v in scene.items()}
 
 
 def turntable(scene: dict, frames: int) -> list[dict]:
@@ -207,7 +207,7 @@ class Session:
         self.volumes[key] = source
         while len(self.volumes) > self.keep:
             _, old = self.volumes.popitem(last=False)
-            for vol in old._volumes.values() if hasattr(old, "levels") else [old]:
+            for vol in old.loaded() if hasattr(old, "levels") else [old]:
                 if self.renderer is not None:
                     self.renderer.release(vol)
         if not multiscale:

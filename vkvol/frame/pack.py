@@ -59,6 +59,10 @@ class VolumeFacts:
                    -t_lo * s_scale, weakref.ref(volume), channels=volume.channels,
                    channel_ranges=volume.channel_ranges if volume.channels is not None else ())
 
+    def volume(self):
+        """The volume these facts were taken of, or None once it has been released (a weak reference)."""
+        return self._volume() if self._volume is not None else None
+
     def gradient_scale(self) -> float:
         """The 99th-percentile |grad v| (see :func:`vkvol.sources.upload.gradient_scale`), computed once."""
         if self._gradient_scale is None:
@@ -134,13 +138,13 @@ def fill_volume(v, facts: VolumeFacts, lo: float, a: float) -> None:
     v["stored_offset"] = (up.offset - lo) * a - up.scale * a * facts.s_offset / facts.s_scale
 
 
-def _fill_camera(c, camera: Camera, aspect: float) -> None:
+def fill_camera(c, camera: Camera, aspect: float) -> None:
     eye, right, up, forward = camera.rays_basis(aspect)
     c["eye"], c["right"], c["up"], c["forward"] = eye, right, up, forward
     c["orthographic"] = 1 if camera.orthographic else 0
 
 
-def _fill_lighting(li, s: RenderSettings, camera: Camera) -> int:
+def fill_lighting(li, s: RenderSettings, camera: Camera) -> int:
     """Material and lights; returns the POINT_LIGHTS mask."""
     sh = s.shading
     li["ka"], li["kd"], li["ks"], li["shininess"] = sh.ka, sh.kd, sh.ks, sh.shininess
@@ -519,13 +523,13 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     a = 1.0 / (hi - lo)  # u = (v - lo) * a
     table, tf_rows, table2d, alpha, grad_max, m_max = classify_tables(s, facts, a)
     p = layout.render_params()
-    _fill_camera(p["camera"], camera, s.size[0] / s.size[1])
+    fill_camera(p["camera"], camera, s.size[0] / s.size[1])
     fill_volume(p["volume"], facts, lo, a)
     gr = p["gradient"]
     gr["h"], gr["gate"] = s.shading.gradient_step, s.shading.gradient_threshold
     gr["directional_scale"] = facts.gradient_scale() * a if g.directional else 1.0
     gr["opacity_max"], gr["stored_to_u"], gr["tf2d_max"] = grad_max, p["volume"]["stored_scale"], m_max
-    point_mask = _fill_lighting(p["lighting"], s, camera)
+    point_mask = fill_lighting(p["lighting"], s, camera)
     iso_u = _fill_iso(p["iso"], s, table, lo, a)
     march = p["march"]
     march["step"], march["ert"] = s.step, s.ert

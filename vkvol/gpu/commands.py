@@ -27,9 +27,9 @@ class Submitter(Resource):
                                                level=vk.VK_COMMAND_BUFFER_LEVEL_PRIMARY,
                                                commandBufferCount=1)
         self.cmd = vk.vkAllocateCommandBuffers(ctx.device, ainfo)[0]
-        self._handles.append((self._free_cmd, self.cmd))
+        self.own(self._free_cmd, self.cmd)
         self.fence = vk.vkCreateFence(ctx.device, vk.VkFenceCreateInfo(), None)
-        self._handles.append((vk.vkDestroyFence, self.fence))
+        self.own(vk.vkDestroyFence, self.fence)
         self.pending = False  # a submission in flight (record(wait=False)) not yet waited for
         ctx.register(self)
 
@@ -136,7 +136,7 @@ class Timestamps(Resource):
         self.count = count
         info = vk.VkQueryPoolCreateInfo(queryType=vk.VK_QUERY_TYPE_TIMESTAMP, queryCount=count)
         self.pool = vk.vkCreateQueryPool(ctx.device, info, None)
-        self._handles.append((vk.vkDestroyQueryPool, self.pool))
+        self.own(vk.vkDestroyQueryPool, self.pool)
         ctx.register(self)
 
     @property

@@ -127,7 +127,7 @@ def _device_type_name(t: int) -> str:
 class Resource:
     """Base of every Vulkan object vkvol creates: one owner, destroyed once.
 
-    Subclasses set ``self._handles`` (a list of ``(destroy_fn, handle)`` pairs, destroyed in
+    Subclasses hand each handle to :meth:`own` (``(destroy_fn, handle)`` pairs, destroyed in
     reverse order) and call ``ctx.register(self)`` once the handles exist.
 
     Attributes
@@ -145,8 +145,27 @@ class Resource:
         self.uid = -1
         self._handles: list[tuple] = []
 
-    def destroy(self) -> None:
+    def own(self, destroy_fn, handle, first: bool = False) -> None:
+        """Destroy ``handle`` with ``destroy_fn`` when this resource goes; ``first``: after every
+        other handle (memory freed after the image or buffer bound to it)."""
+        if first:
+            self._handles.insert(0, (destroy_fn, handle))
+        else:
+            self._handles.append((destroy_fn, handle))
+
+    @property
+    def alive(self) -> bool:
+        """Whether any handle is still owned (not yet destroyed)."""
+        return bool(self._handles)
+
+    def take_handles(self) -> list[tuple]:
+        """The owned ``(destroy_fn, handle)`` pairs, handed over once: swapped out first, so a
+        second destroy finds nothing."""
         handles, self._handles = self._handles, []
+        return handles
+
+    def destroy(self) -> None:
+        handles = self.take_handles()
         if not handles:
             return
         for destroy_fn, handle in reversed(handles):

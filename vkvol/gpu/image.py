@@ -94,7 +94,7 @@ class Image(Resource):
             initialLayout=vk.VK_IMAGE_LAYOUT_PREINITIALIZED if self.linear else vk.VK_IMAGE_LAYOUT_UNDEFINED)
         self.layout = info.initialLayout
         self.handle = vk.vkCreateImage(ctx.device, info, None)
-        self._handles.append((vk.vkDestroyImage, self.handle))
+        self.own(vk.vkDestroyImage, self.handle)
         try:
             req = vk.vkGetImageMemoryRequirements(ctx.device, self.handle)
             self.memory_bytes = int(req.size)
@@ -103,7 +103,7 @@ class Image(Resource):
                 self.linear = False  # not mappable after all: filled through staging like any image
             self.memory = allocate(ctx, req, wanted, DEVICE)
             self.fresh = True  # never written: its pages are not faulted in yet on a CPU device
-            self._handles.insert(0, (vk.vkFreeMemory, self.memory))
+            self.own(vk.vkFreeMemory, self.memory, first=True)
             vk.vkBindImageMemory(ctx.device, self.handle, self.memory, 0)
             view_type = (vk.VK_IMAGE_VIEW_TYPE_CUBE if cube else
                          vk.VK_IMAGE_VIEW_TYPE_3D if self.is_3d else vk.VK_IMAGE_VIEW_TYPE_2D)
@@ -112,9 +112,9 @@ class Image(Resource):
             vinfo = vk.VkImageViewCreateInfo(image=self.handle, viewType=view_type,
                                              format=self.vk_format, subresourceRange=rng)
             self.view = vk.vkCreateImageView(ctx.device, vinfo, None)
-            self._handles.append((vk.vkDestroyImageView, self.view))
+            self.own(vk.vkDestroyImageView, self.view)
         except Exception:
-            handles, self._handles = self._handles, []  # swap first: released once, never again
+            handles = self.take_handles()  # swap first: released once, never again
             for fn, h in reversed(handles):
                 fn(ctx.device, h, None)
             raise
@@ -407,7 +407,7 @@ class Sampler(Resource):
             addressModeU=clamp, addressModeV=clamp, addressModeW=clamp,
             minLod=0.0, maxLod=float(max_lod), borderColor=vk.VK_BORDER_COLOR_FLOAT_TRANSPARENT_BLACK)
         self.handle = vk.vkCreateSampler(ctx.device, info, None)
-        self._handles.append((vk.vkDestroySampler, self.handle))
+        self.own(vk.vkDestroySampler, self.handle)
         ctx.register(self)
 
 

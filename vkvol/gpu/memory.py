@@ -137,14 +137,14 @@ class Buffer(Resource):
         info = vk.VkBufferCreateInfo(size=self.size, usage=usage,
                                      sharingMode=vk.VK_SHARING_MODE_EXCLUSIVE)
         self.handle = vk.vkCreateBuffer(ctx.device, info, None)
-        self._handles.append((vk.vkDestroyBuffer, self.handle))
+        self.own(vk.vkDestroyBuffer, self.handle)
         try:
             req = vk.vkGetBufferMemoryRequirements(ctx.device, self.handle)
             # By wanted flags, not by type index: on lavapipe every type is both host-visible and
             # device-local; a discrete GPU gives device buffers true video memory.
             self.memory = allocate(ctx, req, HOST if location == "host" else DEVICE)
-            # Freed after the buffer: _handles are destroyed newest first.
-            self._handles.insert(0, (vk.vkFreeMemory, self.memory))
+            # Freed after the buffer: owned handles are destroyed newest first.
+            self.own(vk.vkFreeMemory, self.memory, first=True)
             vk.vkBindBufferMemory(ctx.device, self.handle, self.memory, 0)
         except Exception:
             self._destroy_unregistered()
@@ -152,7 +152,7 @@ class Buffer(Resource):
         ctx.register(self)
 
     def _destroy_unregistered(self):
-        handles, self._handles = self._handles, []
+        handles = self.take_handles()
         for fn, h in reversed(handles):
             fn(self.ctx.device, h, None)
 

@@ -45,18 +45,18 @@ class Program(Resource):
         code = load_spirv(spv_name)
         minfo = vk.VkShaderModuleCreateInfo(codeSize=len(code), pCode=code)
         self.module = vk.vkCreateShaderModule(ctx.device, minfo, None)
-        self._handles.append((vk.vkDestroyShaderModule, self.module))
+        self.own(vk.vkDestroyShaderModule, self.module)
         bindings = [vk.VkDescriptorSetLayoutBinding(binding=b.binding, descriptorType=DESCRIPTOR_TYPE[b.kind],
                                                     descriptorCount=1,
                                                     stageFlags=vk.VK_SHADER_STAGE_COMPUTE_BIT)
                     for b in shader_layout.bindings]
         linfo = vk.VkDescriptorSetLayoutCreateInfo(bindingCount=len(bindings), pBindings=bindings)
         self.set_layout = vk.vkCreateDescriptorSetLayout(ctx.device, linfo, None)
-        self._handles.append((vk.vkDestroyDescriptorSetLayout, self.set_layout))
+        self.own(vk.vkDestroyDescriptorSetLayout, self.set_layout)
         set_layouts = [self.set_layout]
         plinfo = vk.VkPipelineLayoutCreateInfo(setLayoutCount=1, pSetLayouts=set_layouts)
         self.pipeline_layout = vk.vkCreatePipelineLayout(ctx.device, plinfo, None)
-        self._handles.append((vk.vkDestroyPipelineLayout, self.pipeline_layout))
+        self.own(vk.vkDestroyPipelineLayout, self.pipeline_layout)
         self._pipelines: dict[tuple, object] = {}
         ctx.register(self)
 
@@ -74,7 +74,7 @@ class Program(Resource):
             infos = [info]
             cache = self.cache.handle if self.cache is not None else vk.VK_NULL_HANDLE
             handle = vk.vkCreateComputePipelines(self.ctx.device, cache, 1, infos, None)[0]
-            self._handles.append((vk.vkDestroyPipeline, handle))
+            self.own(vk.vkDestroyPipeline, handle)
             self._pipelines[key] = handle
             self.ctx.count_children("pipeline", 1)
             del spec, stage, info, infos  # kept alive until here on purpose
@@ -86,7 +86,7 @@ class Program(Resource):
 
     def destroy(self) -> None:
         pipelines, self._pipelines = self._pipelines, {}
-        if self._handles:  # the pipelines' handles are among them and go with super().destroy()
+        if self.alive:  # the pipelines' handles are among them and go with super().destroy()
             self.ctx.count_children("pipeline", -len(pipelines))
         super().destroy()
 
@@ -121,7 +121,7 @@ class PipelineCache(Resource):
         except vk.VkError:  # a corrupt file: start empty
             info = vk.VkPipelineCacheCreateInfo()
             self.handle = vk.vkCreatePipelineCache(ctx.device, info, None)
-        self._handles.append((vk.vkDestroyPipelineCache, self.handle))
+        self.own(vk.vkDestroyPipelineCache, self.handle)
         ctx.register(self)
 
     def data(self) -> bytes:
@@ -140,7 +140,7 @@ class PipelineCache(Resource):
     def save(self) -> bool:
         """Write the cache to its file when it holds something new (atomically: write a
         temporary file, then rename). Returns whether a file was written."""
-        if self.path is None or not self._handles:
+        if self.path is None or not self.alive:
             return False
         data = self.data()
         if data == self._saved:
@@ -170,7 +170,7 @@ class DescriptorSet(Resource):
         sizes = [vk.VkDescriptorPoolSize(type=t, descriptorCount=n) for t, n in counts.items()]
         pinfo = vk.VkDescriptorPoolCreateInfo(maxSets=1, poolSizeCount=len(sizes), pPoolSizes=sizes)
         self.pool = vk.vkCreateDescriptorPool(ctx.device, pinfo, None)
-        self._handles.append((vk.vkDestroyDescriptorPool, self.pool))
+        self.own(vk.vkDestroyDescriptorPool, self.pool)
         set_layouts = [program.set_layout]
         ainfo = vk.VkDescriptorSetAllocateInfo(descriptorPool=self.pool, descriptorSetCount=1,
                                                pSetLayouts=set_layouts)

@@ -25,7 +25,7 @@ import numpy as np
 from ..contract import layout, modes
 from ..classify.classification import Classification
 from ..errors import VkvolError
-from ..frame.pack import _fill_camera, _fill_lighting, fill_volume, integer_power, row_stride
+from ..frame.pack import fill_camera, fill_lighting, fill_volume, integer_power, row_stride
 from ..scene.objects import Camera, Shading
 from ..scene.settings import RenderSettings
 from ..classify.skipping import event_intervals, screen_rect
@@ -230,8 +230,8 @@ def pack_scene(scene: Scene, settings: RenderSettings, facts: list, camera: Came
     check_settings(s)
     p = layout.MULTIVOLUME_PARAMS.zeros()
     w, h = s.size
-    _fill_camera(p["camera"], camera, w / h)
-    point_mask = _fill_lighting(p["lighting"], s, camera)
+    fill_camera(p["camera"], camera, w / h)
+    point_mask = fill_lighting(p["lighting"], s, camera)
     # One world step for every volume: the smallest voxel side of them all times the step factor.
     p["step"] = s.step * min(float(v.voxel_lengths.min()) for v in scene.volumes)
     p["ert"] = s.ert

@@ -608,7 +608,7 @@ class Renderer:
         if key == self._bricks_key:
             return {"bricks": self.bricks}
         if gv.channel_brick_ranges is None:
-            volume = gv.facts._volume()
+            volume = gv.facts.volume()
             if volume is None:
                 raise VkvolError("the volume was released while it was being rendered")
             t0 = time.perf_counter()

@@ -134,6 +134,10 @@ class Multiscale:
             self._volumes[n] = Volume(lv.data, spacing=lv.spacing, origin=lv.origin, name=f"{self.name} level {n}")
         return self._volumes[n]
 
+    def loaded(self) -> list[Volume]:
+        """The level volumes :meth:`volume` has made so far (the ones a renderer may hold)."""
+        return list(self._volumes.values())
+
     def level_of(self, volume) -> int | None:
         """The level index of a Volume that :meth:`volume` made, else None."""
         return next((n for n, v in self._volumes.items() if v is volume), None)

@@ -299,7 +299,7 @@ class Viewer:
         """Whether input is in progress (a button held, or a wheel step within ``idle`` seconds)."""
         return self._drag is not None or time.perf_counter() < self._wheel_until
 
-    def _frame_settings(self, quality: str):
+    def frame_settings(self, quality: str):
         settings = self.state.settings
         if quality == "full":
             return settings
@@ -323,7 +323,7 @@ class Viewer:
         if (quality == "full" and accum is not None and accum.finished
                 and accum.matches(self._camera, self.state.settings)):
             return accum.result  # the path tracer's finished accumulation: render()'s image
-        return self.renderer.render(self.state.volume, self._camera, self._frame_settings(quality))
+        return self.renderer.render(self.state.volume, self._camera, self.frame_settings(quality))
 
     def _draw_frame(self) -> None:
         try:
