@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from vkvol import Plane, Renderer, phantom  # noqa: E402
 from vkvol.util.atomic import write_text  # noqa: E402
 from vkvol.bench.harness import interleaved_ratios  # noqa: E402
-from vkvol.render.renderer import default_camera  # noqa: E402
+from vkvol.scene.framing import default_camera  # noqa: E402
 
 
 def variants(volume):

@@ -39,7 +39,7 @@ from vkvol import LabelTable, Renderer, TransferFunction, phantom  # noqa: E402
 from vkvol.util.atomic import write_text  # noqa: E402
 from vkvol.bench.harness import interleaved_ratios  # noqa: E402
 from vkvol.sources.phantoms import head_segmentation, label_phantom, label_phantom_table  # noqa: E402
-from vkvol.render.renderer import default_camera  # noqa: E402
+from vkvol.scene.framing import default_camera  # noqa: E402
 
 # Clear below data value 0.5, opaque white above, over the window 0..20.
 SOLID = TransferFunction.from_points([(0, 1, 1, 1), (1, 1, 1, 1)], [(0, 0), (0.02, 0), (0.03, 1), (1, 1)])

@@ -169,7 +169,7 @@ def brick_ratio(size: int = 192, pairs: int = 5, bricks=(96, 64), image: int = 2
     process (the ratio survives a loaded machine); medians, and the largest |difference|."""
     import vkvol
     from vkvol import Iso
-    from vkvol.render.renderer import default_camera
+    from vkvol.scene.framing import default_camera
     vol = vkvol.phantom("marschner-lobb", size)
     cam = default_camera(vol)
     cases = {"dvr": {}, "mip": {"mode": "mip"}, "iso": {"mode": "iso", "iso": (Iso(0.5, opacity=0.6),)}}

@@ -11,37 +11,21 @@ Importing vkvol does not load libvulkan; the GPU code loads when a :class:`Rende
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from .version import __version__
 
 from .errors import DeviceError, VkvolError
 from .sources.phantoms import phantom
 from .classify.channels import Channel
 from .classify.classification import Classification
 from .classify.labels import Label, LabelTable
-from .render.renderer import Renderer, RenderResult, default_camera
+from .render.renderer import Renderer
+from .render.result import RenderResult, save
 from .scene.objects import Camera, Iso, Light, Plane, Shading
 from .render.multivolume import Scene, SceneVolume
+from .scene.framing import default_camera
 from .scene.settings import Environment, RenderSettings
 from .classify.transfer import TransferFunction
 from .sources.volume import Volume
-
-
-def save(path, result: RenderResult, *, background=None, aov=None, metadata=None) -> None:
-    """Write a :class:`RenderResult` to ``path`` (.png, .exr, .tif), atomically.
-
-    PNG and TIFF are sRGB-encoded and composited over ``background`` (default: the render's);
-    EXR is linear, premultiplied float with the result's AOVs as extra channels.
-    """
-    from .util.imageio import write_image
-    bg = result.background if background is None else background
-    meta = dict(result.metadata)
-    meta.update(metadata or {})
-    meta.setdefault("vkvol:version", __version__)
-    if aov is None:
-        # AOVs go into EXR only; "A" is the image's own alpha channel there already.
-        is_exr = str(path).lower().endswith(".exr")
-        aov = {k: v for k, v in result.aov.items() if k != "A"} if is_exr else None
-    write_image(path, result.rgba, background=bg, aov=aov or None, metadata=meta)
 
 
 def load(path, **kwargs) -> Volume:

@@ -11,7 +11,7 @@ import vkvol
 from vkvol.cli import main as cli
 from vkvol.errors import VkvolError
 from vkvol.util.imageio import read_image, srgb_decode
-from vkvol.render.renderer import default_camera
+from vkvol.scene.framing import default_camera
 from vkvol.scene.objects import Camera
 from vkvol.classify.classification import TransferFunction2D
 from vkvol.config.parsers import parse_box

@@ -21,7 +21,7 @@ import pytest
 
 import vkvol
 from vkvol.errors import DeviceError, VkvolError
-from vkvol.render.renderer import default_camera
+from vkvol.scene.framing import default_camera
 from vkvol.scene.settings import Environment
 
 SIZE = (8, 8)

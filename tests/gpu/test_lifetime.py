@@ -8,7 +8,7 @@ import resource
 import numpy as np
 
 import vkvol
-from vkvol.render.renderer import default_camera
+from vkvol.scene.framing import default_camera
 
 
 def _rss_mib() -> float:

@@ -21,7 +21,7 @@ import vkvol
 from vkvol.render import bricked, compositing
 from vkvol.contract import modes
 from vkvol.errors import VkvolError
-from vkvol.render.renderer import default_camera
+from vkvol.scene.framing import default_camera
 from vkvol.scene.objects import Camera, Iso, Plane
 from vkvol.scene.settings import RenderSettings
 from vkvol.classify.transfer import TransferFunction

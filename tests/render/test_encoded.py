@@ -72,7 +72,7 @@ def test_trilinear_shades_like_central_on_a_sphere(renderer, gradient_of):
     gradient of the opacity the DVR image stays within 0.08 of central's (measured 0.04; unshaded
     differs from central by 0.31)."""
     from vkvol import Iso, TransferFunction
-    from vkvol.render.renderer import default_camera
+    from vkvol.scene.framing import default_camera
     vol = vkvol.phantom("sphere", 48)
     cam = default_camera(vol, zoom=3.0)
     if gradient_of == "value":
@@ -215,7 +215,7 @@ def test_encoded_sphere_normals_and_memory(renderer):
     (measured 1.85 / 3.7; precomputed RGBA8, filtered, 0.26 / 0.6); the stored directions take less memory than `precomputed`'s RGBA8
     (2 bytes a voxel; lavapipe pads this 48^3 R16 image to 48x48x64)."""
     from vkvol import Iso, TransferFunction
-    from vkvol.render.renderer import default_camera
+    from vkvol.scene.framing import default_camera
     vol = vkvol.phantom("sphere", 48)
     cam = default_camera(vol, zoom=3.0)
     res = renderer.render(vol, cam, TransferFunction.preset("iso-like"), size=(48, 48), mode="iso", iso=[Iso(0.5)],

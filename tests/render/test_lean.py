@@ -56,13 +56,13 @@ def _volume(name: str) -> vkvol.Volume:
 
 def _programs(renderer):
     """(pipelines of raycast.spv, pipelines of each lean module) created so far."""
-    lean = {name: renderer._programs[name].pipeline_count() if name in renderer._programs else 0
+    lean = {name: renderer.programs.programs[name].pipeline_count() if name in renderer.programs.programs else 0
             for name in layout.LEAN_MODULES}
     return renderer.program.pipeline_count(), lean
 
 
 def _constants(renderer, volume, kw) -> dict:
-    settings = renderer._settings(None, SIZE, dict(kw))
+    settings = renderer.settings(None, SIZE, dict(kw))
     return pack_frame(settings, renderer.upload(volume).facts, vkvol.default_camera(volume, azimuth=30, elevation=20),
                       workgroup=renderer.workgroup, cpu_device=renderer.ctx.device_type == "cpu").constants
 

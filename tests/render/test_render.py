@@ -8,7 +8,7 @@ import pytest
 
 import vkvol
 from vkvol.render import reference
-from vkvol.render.renderer import default_camera
+from vkvol.scene.framing import default_camera
 from vkvol.scene.objects import Camera
 from vkvol.classify.transfer import TransferFunction
 

@@ -9,7 +9,7 @@ import pytest
 import vkvol
 from vkvol.render import reference
 from vkvol.contract.modes import GRADIENTS as GRADIENT_MODES
-from vkvol.render.renderer import default_camera
+from vkvol.scene.framing import default_camera
 from vkvol.classify.transfer import TransferFunction
 from vkvol.scene.objects import Camera, Iso, Light, Shading
 

@@ -14,7 +14,7 @@ import pytest
 import vkvol
 from vkvol.contract import modes
 from vkvol.errors import VkvolError
-from vkvol.render.renderer import default_camera
+from vkvol.scene.framing import default_camera
 from vkvol.scene.settings import Environment, RenderSettings
 
 RENDERS = 10_000

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import vkvol
-from vkvol.render.renderer import default_camera
+from vkvol.scene.framing import default_camera
 
 RENDERS = 50  # per thread
 SIZE = (16, 16)
@@ -141,7 +141,7 @@ def test_volume_collected_while_another_thread_renders_is_freed_later():
         inside, leave = threading.Event(), threading.Event()
 
         def hold():
-            with r._lock:  # stands for a long render in another thread
+            with r.lock:  # stands for a long render in another thread
                 inside.set()
                 leave.wait(30)
 
@@ -151,7 +151,7 @@ def test_volume_collected_while_another_thread_renders_is_freed_later():
             assert inside.wait(30)
             del vol
             gc.collect()
-            assert len(r._pending) == 1 and r.ctx.live_counts()["image"] == images
+            assert len(r.resident.pending) == 1 and r.ctx.live_counts()["image"] == images
         finally:
             leave.set()
             t.join(30)

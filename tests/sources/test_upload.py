@@ -298,7 +298,7 @@ def test_bricks_of_a_memmap_are_uploaded_in_lockstep(renderer, tmp_path, monkeyp
     lockstep: at each step every brick of a row reads the same source slices, and the mapping's
     pages are let go once per step (not once per brick and slab); the render is bit for bit the
     one the same bricks give when each is uploaded on its own."""
-    from vkvol.render import renderer as rmod
+    from vkvol.render import resident as rmod
     z, y, x = np.meshgrid(*(np.linspace(-1, 1, n) for n in (24, 12, 40)), indexing="ij")
     data = (np.clip(1 - (x * x + y * y + z * z), 0, 1) * 250).astype(np.uint8)
     path = tmp_path / "b.npy"
@@ -313,10 +313,10 @@ def test_bricks_of_a_memmap_are_uploaded_in_lockstep(renderer, tmp_path, monkeyp
         renderer.release(vol)
         return out
 
-    together = rmod.Renderer._upload_bricks
-    monkeypatch.setattr(rmod.Renderer, "_upload_bricks", lambda self, parts: None)
+    together = rmod.Resident.upload_bricks
+    monkeypatch.setattr(rmod.Resident, "upload_bricks", lambda self, parts: None)
     per_brick = render()
-    monkeypatch.setattr(rmod.Renderer, "_upload_bricks", together)
+    monkeypatch.setattr(rmod.Resident, "upload_bricks", together)
     fills, releases = [], []
     orig_filler = Upload.slab_filler
 

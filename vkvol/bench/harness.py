@@ -25,7 +25,7 @@ from ..errors import VkvolError
 from ..contract.modes import GRADIENTS
 from ..contract.modes import gradient as gradient_info
 from ..sources.phantoms import ANALYTIC, MAX_PHANTOM_SIZE
-from ..render.renderer import PROBE_FORMATS
+from ..render.probes import PROBE_FORMATS
 from ..scene.settings import parse_size as _image_size
 from ..sources.upload import Upload
 from ..scene.objects import Iso, Light, Shading
@@ -195,7 +195,7 @@ def interleaved_ratios(render, variants: dict, frames: int, base: str) -> dict:
 
 def _scene_setup(spec: SceneSpec, volume_size: int):
     from ..sources.phantoms import phantom
-    from ..render.renderer import default_camera
+    from ..scene.framing import default_camera
     from ..classify.transfer import TransferFunction
     if spec.volume == "head":
         volume = phantom("head")

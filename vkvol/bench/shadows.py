@@ -28,7 +28,7 @@ RESOLUTIONS = tuple(modes.SHADOW_RESOLUTIONS)
 def _frames(r, volume, camera, repeat: int, orbit: bool = False, **kw) -> tuple[float, object]:
     """Median wall time of ``repeat`` frames after a warm-up; ``orbit`` turns the camera 5 degrees
     a frame (a headlight's light volume is then swept every frame)."""
-    from ..render.renderer import default_camera
+    from ..scene.framing import default_camera
     result = r.render(volume, camera, **kw)  # warm-up: pipelines, bricks, light volumes
     times = []
     for k in range(repeat):
@@ -55,7 +55,8 @@ def error_stats(t, reference) -> dict:
 
 def run_shadow_bench(size=(512, 512), repeat: int = 5, validation=None, volume=None, progress: bool = True) -> dict:
     from ..sources.phantoms import phantom
-    from ..render.renderer import Renderer, default_camera
+    from ..render.renderer import Renderer
+    from ..scene.framing import default_camera
     volume = volume if volume is not None else phantom("head")
     camera = default_camera(volume)
     light = [BENCH_LIGHT]
@@ -116,7 +117,7 @@ def pathtrace_bench(r, size, reference_spp: int = 4096, max_spp: int = 1024, eve
     ``reference_spp`` run (another seed) with the seconds so far, and the first time each of
     RMSE_TARGETS is reached."""
     from ..sources.phantoms import phantom
-    from ..render.renderer import default_camera
+    from ..scene.framing import default_camera
     from ..classify.transfer import TransferFunction
     v = phantom("marschner-lobb", 64)
     cam = default_camera(v)
@@ -150,7 +151,7 @@ def env_sampling_bench(r, size, data=None, spp: int = 64, reference_spp: int = 2
     samples and at equal time (RMSE^2 x seconds)."""
     from ..lighting.envmap import load_environment
     from ..sources.phantoms import phantom
-    from ..render.renderer import default_camera
+    from ..scene.framing import default_camera
     from ..scene.settings import Environment
     from ..classify.transfer import TransferFunction
     from pathlib import Path
@@ -208,7 +209,7 @@ def majorant_bench(r, size, volume=None, spp: int = 16) -> dict:
     one (only the densest tenth of the values), the two interleaved, the fastest of 4 each after
     a warm-up (the fastest: on a shared machine the slow runs are other load)."""
     from ..sources.phantoms import phantom
-    from ..render.renderer import default_camera
+    from ..scene.framing import default_camera
     from ..classify.transfer import TransferFunction
     head = volume if volume is not None else phantom("head")
     cam = default_camera(head)

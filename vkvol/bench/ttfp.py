@@ -1,14 +1,14 @@
 """``vkvol bench --ttfp``: the time to first pixel of ``vkvol render``, and where it goes.
 
-Each run is a fresh process running the real command (``vkvol.cli.main(["render", ...])``), with
-timers wrapped around the steps it takes: interpreter start, imports (vkvol, then the Vulkan
-binding), the scene (arguments, volume, settings), instance and device, shader modules and
-pipelines, the volume's upload, the brick pass, the frame, the PNG, the renderer's close (which
-saves the pipeline cache) and the interpreter's exit. The first pixel is the written PNG. A
-first, untimed run warms Mesa's shader disk cache (``~/.cache/mesa_shader_cache`` unless
-``MESA_SHADER_CACHE_DIR`` says otherwise), which is what a user's second command finds; lavapipe
-keeps nothing in a ``VkPipelineCache`` (docs/performance.md), so the disk cache is the only one
-that counts on it.
+Each run is a fresh process running the real command (``vkvol.cli.main(["render", ...])``, in
+:mod:`vkvol.cli.timed`), with timers wrapped around the steps it takes: interpreter start, imports
+(vkvol, then the Vulkan binding), the scene (arguments, volume, settings), instance and device,
+shader modules and pipelines, the volume's upload, the brick pass, the frame, the PNG, the
+renderer's close (which saves the pipeline cache) and the interpreter's exit. The first pixel is
+the written PNG. A first, untimed run warms Mesa's shader disk cache
+(``~/.cache/mesa_shader_cache`` unless ``MESA_SHADER_CACHE_DIR`` says otherwise), which is what a
+user's second command finds; lavapipe keeps nothing in a ``VkPipelineCache``
+(docs/performance.md), so the disk cache is the only one that counts on it.
 """
 
 from __future__ import annotations
@@ -32,85 +32,16 @@ STAGES = ("python_start", "import_vkvol", "import_vulkan", "scene", "instance_de
 #: The JSON keys of :func:`run_ttfp`'s report.
 REPORT_KEYS = ("target_s", "met", "runs", "argv", "mesa_shader_cache", "first_pixel_s", "process_s", "stages_s",
                "stages_cpu_s", "device", "raycast_module")
-_LAUNCH = "VKVOL_TTFP_LAUNCH"
-
-
-def _timed(owner, name: str, totals: dict, key: str, depth: list) -> None:
-    """Wrap ``owner.name`` so that its outermost calls add their wall and CPU time to
-    ``totals[key]`` ([wall, cpu]) and count as nested time of any enclosing timed call (which then
-    reports only its own)."""
-    original = getattr(owner, name)
-
-    def wrapper(*args, **kwargs):
-        t0, c0 = time.perf_counter(), time.process_time()
-        depth.append([0.0, 0.0])
-        try:
-            return original(*args, **kwargs)
-        finally:
-            inner = depth.pop()
-            dt, dc = time.perf_counter() - t0, time.process_time() - c0
-            total = totals.setdefault(key, [0.0, 0.0])
-            total[0] += dt - inner[0]
-            total[1] += dc - inner[1]
-            if depth:
-                depth[-1][0] += dt
-                depth[-1][1] += dc
-
-    setattr(owner, name, wrapper)
-
-
-def child_main(start_wall: float, start_cpu: float) -> int:
-    """The timed process: ``python -c '...; child_main(wall, cpu)' OUT.json render ARGS...``
-    (run by :func:`run_ttfp`); ``start_wall``/``start_cpu`` are taken before vkvol is imported."""
-    out, argv = sys.argv[1], sys.argv[2:]
-    # Interpreter start: wall from the parent's launch, CPU of this process until then.
-    stages = {"python_start": [start_wall - float(os.environ.get(_LAUNCH, start_wall)), start_cpu]}
-    from ..cli import main as cli, commands, video
-    from ..render import renderer  # noqa: F401  (commands: what `render` imports)
-    stages["import_vkvol"] = [time.time() - start_wall, time.process_time() - start_cpu]
-    t, c = time.perf_counter(), time.process_time()
-    from .. import gpu
-    stages["import_vulkan"] = [time.perf_counter() - t, time.process_time() - c]
-    depth: list = []
-    for owner, name, key in ((gpu.Context, "__init__", "instance_device"), (gpu.Program, "__init__", "pipelines"),
-                             (gpu.Program, "pipeline", "pipelines"), (renderer.Renderer, "upload", "upload"),
-                             (renderer.Renderer, "_run_brick_ranges", "brick_pass"),
-                             (renderer.Renderer, "render", "frame"), (video.ImageFrames, "add", "png"),
-                             (video.ImageFrames, "close", "png"), (renderer.Renderer, "close", "close"),
-                             (cli, "main", "scene")):
-        _timed(owner, name, stages, key, depth)
-    written = {}
-    add = video.ImageFrames.add
-
-    def add_and_mark(self, *args, **kwargs):
-        add(self, *args, **kwargs)
-        written.setdefault("first_pixel", time.time())
-
-    video.ImageFrames.add = add_and_mark
-    choose = renderer.Renderer._raycast_program
-
-    def choose_and_note(self, constants):
-        # which ray caster the first frame used: raycast.spv or a lean module (layout.LEAN_MODULES)
-        program = choose(self, constants)
-        written.setdefault("raycast_module", next((k for k, v in self._programs.items() if v is program),
-                                                  "raycast.spv"))
-        return program
-
-    renderer.Renderer._raycast_program = choose_and_note
-    code = cli.main(argv)
-    end = time.time()
-    record = {"code": code, "stages": stages, "end": end,
-              "first_pixel": written.get("first_pixel"), "raycast_module": written.get("raycast_module")}
-    Path(out).write_text(json.dumps(record))
-    return code
+#: The environment variable that carries the launch time to the timed child (vkvol.cli.timed).
+LAUNCH = "VKVOL_TTFP_LAUNCH"
 
 
 def _run_once(argv: list, out_json: str) -> tuple[dict, float]:
     env = dict(os.environ)
-    env[_LAUNCH] = repr(time.time())
-    launch = float(env[_LAUNCH])
+    env[LAUNCH] = repr(time.time())
+    launch = float(env[LAUNCH])
     stub = ("import time; w, c = time.time(), time.process_time(); import sys; "
-            "from vkvol.bench.ttfp import child_main; sys.exit(child_main(w, c))")
+            "from vkvol.cli.timed import child_main; sys.exit(child_main(w, c))")
     proc = subprocess.run([sys.executable, "-c", stub, out_json, *argv],
                           env=env, capture_output=True, text=True)
     done = time.time()

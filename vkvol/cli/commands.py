@@ -17,7 +17,8 @@ from ..config.parsers import parse_pairs
 from ..errors import VkvolError
 from ..sources.phantoms import NAMES as PHANTOM_NAMES
 from ..sources.phantoms import phantom
-from ..render.renderer import Renderer, default_camera
+from ..render.renderer import Renderer
+from ..scene.framing import default_camera
 from ..scene.objects import Camera, Iso, Light, Plane, Shading, parse_crop
 from ..scene.settings import Environment, RenderSettings
 from ..sources.volume import Volume

@@ -92,7 +92,7 @@ def render_chunked(client, data, scene=None, *, camera=None, retries: int = 2, r
 
     from ..render import bricked, compositing
     from ..cli.commands import make_camera, render_settings
-    from ..render.renderer import RenderResult
+    from ..render.result import RenderResult
     if not isinstance(data, da.Array) or data.ndim != 3:
         raise VkvolError("render_chunked needs a 3D dask array indexed [z, y, x]")
     many = isinstance(scene, (list, tuple))

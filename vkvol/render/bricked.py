@@ -21,7 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..contract import modes
 from ..errors import VkvolError
+from ..frame.pack import VolumeFacts
+from ..scene.objects import Camera, Iso
+from ..scene.settings import RenderSettings
+from ..sources.upload import gradient_scale as scale_of
 from ..sources.volume import Volume
 
 #: Interior voxels per axis of the bricks of a volume that does not fit one 3D image (when no
@@ -71,8 +76,6 @@ def ghost_voxels(settings) -> int:
 def default_ghost() -> int:
     """The ghost voxels bricks are made with unless settings need more: enough for the default
     settings with iso values too, so switching between DVR and iso keeps the bricks resident."""
-    from ..scene.objects import Iso
-    from ..scene.settings import RenderSettings
     return ghost_voxels(RenderSettings(mode="iso", iso=(Iso(0.5),)))
 
 
@@ -167,7 +170,6 @@ class WholeVolume:
     @classmethod
     def of(cls, volume: Volume, gradient_scale: bool = False) -> "WholeVolume":
         """The facts of ``volume`` (its gradient scale too when asked: one pass over samples)."""
-        from ..sources.upload import gradient_scale as scale_of
         return cls(volume.dims, volume.spacing, volume.origin, volume.value_range, np.dtype(volume.data.dtype),
                    scale_of(volume) if gradient_scale else None)
 
@@ -278,8 +280,6 @@ def segment_params(seg, placement: Placement, whole: WholeVolume, *, use_prefix:
 def whole_facts(whole: WholeVolume, upload, settings):
     """The :class:`vkvol.frame.pack.VolumeFacts` of the whole volume for packing a brick's frame; refuses
     in words what needs a gradient scale ``whole`` lacks."""
-    from ..contract import modes
-    from ..frame.pack import VolumeFacts
     lo, hi = (float(v) for v in whole.value_range)
     t_lo, t_hi = upload.texel_of(lo), upload.texel_of(hi)
     s_scale = 1.0 / (t_hi - t_lo) if t_hi > t_lo else 1.0
@@ -294,8 +294,7 @@ def whole_facts(whole: WholeVolume, upload, settings):
 
 
 def whole_camera(whole: WholeVolume):
-    """The default orbit camera of the whole volume (as :func:`vkvol.render.renderer.default_camera`)."""
-    from ..scene.objects import Camera
+    """The default orbit camera of the whole volume (as :func:`vkvol.scene.framing.default_camera`)."""
     lo = np.asarray(whole.origin, np.float64)
     hi = lo + np.asarray(whole.spacing, np.float64) * (np.asarray(whole.dims, np.float64) - 1)
     return Camera.orbit(0.5 * (lo + hi), max(0.5 * float(np.linalg.norm(hi - lo)), 1e-6))

@@ -25,12 +25,13 @@ import numpy as np
 from ..contract import layout, modes
 from ..classify.classification import Classification
 from ..errors import VkvolError
-from ..frame.pack import fill_camera, fill_lighting, fill_volume, integer_power, row_stride
+from ..frame.pack import Pass, fill_camera, fill_lighting, fill_volume, integer_power, row_stride
 from ..scene.objects import Camera, Shading
 from ..scene.settings import RenderSettings
-from ..classify.skipping import event_intervals, screen_rect
+from ..classify.skipping import brick_values, event_intervals, screen_rect
 from ..classify.transfer import TransferFunction
 from ..sources.volume import Volume
+from .result import RenderResult
 
 MAX_VOLUMES = layout.MV_MAX_VOLUMES
 #: Render modes a multi-volume scene takes; the others refuse it in one line.
@@ -303,9 +304,9 @@ class MultiVolumeFrames:
     is created on the renderer's context, which destroys them with everything else it owns."""
 
     def __init__(self, renderer):
-        gpu, ctx = renderer._gpu, renderer.ctx
+        gpu, ctx = renderer.gpu, renderer.ctx
         self.renderer = renderer
-        self.program = renderer._helper_program("multivolume", layout.MULTIVOLUME, "multivolume.spv")
+        self.program = renderer.programs.helper_program("multivolume", layout.MULTIVOLUME, "multivolume.spv")
         self.dset = gpu.DescriptorSet(self.program)
         self.params = gpu.Buffer(ctx, layout.MULTIVOLUME_PARAMS.dtype.itemsize, gpu.buffer_usage("storage"),
                                  location="device")
@@ -318,19 +319,17 @@ class MultiVolumeFrames:
 
     def _upload_bricks(self, frame: SceneFrame, gvs) -> None:
         """The MV_BRICKS buffer of this frame's volumes, TFs and windows (rewritten when they change)."""
-        from ..frame.pack import Pass
-        from ..classify.skipping import brick_values
         r = self.renderer
         parts = []
         for b, gv in zip(frame.bricks, gvs):
-            ranges = r._run_brick_ranges(Pass("brick_ranges"), gv)["brick_ranges"]  # once per volume
+            ranges = r.executors.run_brick_ranges(Pass("brick_ranges"), gv)["brick_ranges"]  # once per volume
             parts.append(brick_values(ranges, b["u_scale"], b["u_offset"], 0.0, b["alpha"]).reshape(-1, 2))
         raw = np.concatenate(parts).tobytes()
         if raw == self._bricks_bytes:
             return
         self._bricks_bytes = b""  # unknown until the upload succeeds
         if self.bricks.size < len(raw):  # the new buffer first: self.bricks is never a destroyed one
-            gpu = r._gpu
+            gpu = r.gpu
             bigger = gpu.Buffer(r.ctx, len(raw), gpu.buffer_usage("storage"), location="device")
             self.bricks.destroy()
             self.bricks = bigger
@@ -339,9 +338,8 @@ class MultiVolumeFrames:
 
     def render(self, scene, camera: Camera | None, settings: RenderSettings):
         """One frame (the caller holds the renderer's lock): a RenderResult."""
-        from .renderer import RenderResult
         wall0 = time.perf_counter()
-        r, gpu = self.renderer, self.renderer._gpu
+        r, gpu = self.renderer, self.renderer.gpu
         scene = as_scene(scene)
         check_settings(settings)
         gvs = [r.upload(sv.volume) for sv in scene.volumes]
@@ -357,12 +355,12 @@ class MultiVolumeFrames:
         if frame.bricks is not None:
             self._upload_bricks(frame, gvs)
         w, h = settings.size
-        out = r._output("rgba", (w, h))
+        out = r.outputs.output("rgba", (w, h))
         resources = {"MV_PARAMS": (self.params,), "MV_OUTPUT": (out[0],), "MV_BRICKS": (self.bricks,)}
         for i in range(MAX_VOLUMES):  # unused slots get the dummies: every binding needs something
-            image = gvs[i].image if i < len(gvs) else r.dummy3d
+            image = gvs[i].image if i < len(gvs) else r.outputs.dummy3d
             resources[f"MV_VOLUME{i}"] = (image, r.sampler)
-            resources[f"MV_TF{i}"] = (self.tfs[i] if i < len(gvs) else r.dummy2d, r.sampler)
+            resources[f"MV_TF{i}"] = (self.tfs[i] if i < len(gvs) else r.outputs.dummy2d, r.sampler)
         pipeline = self.program.pipeline(frame.constants)
         self.dset.update(resources)
         whole = frame.rect == (0, 0, w, h)

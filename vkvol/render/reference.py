@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..contract.layout import BRICK_SIZE
 from ..scene.objects import Camera, Light, Shading
 from ..sources.volume import Volume
 
@@ -64,7 +65,6 @@ def trilinear(data: np.ndarray, p: np.ndarray) -> np.ndarray:
 def brick_ranges(data: np.ndarray, brick: int | None = None) -> np.ndarray:
     """brick_minmax.comp's contract: per brick b, the min and max of voxels b*B - 1 .. b*B + B + 1
     on each axis (clamped to the volume), shape (grid z, grid y, grid x, 2)."""
-    from ..contract.layout import BRICK_SIZE
     b = BRICK_SIZE if brick is None else brick
     grid = [-(-n // b) for n in data.shape]
     out = np.zeros((*grid, 2), np.float32)

@@ -1,5 +1,6 @@
 """Multiresolution volumes: the levels of a pyramid (an OME-Zarr image), which one to render for a
-camera and a device-memory budget, and progressive refinement (coarse first, then the chosen).
+camera and a device-memory budget (progressive refinement, coarse first and then the chosen
+level, is :func:`vkvol.render.progressive.render_progressive`).
 
 Level choice (``level="auto"``): the level whose voxel footprint best matches the pixel
 footprint, i.e. the smallest ``|log2(voxel / pixel)|`` (ties to the finer level), where
@@ -26,7 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..contract.modes import GRADIENTS
 from ..errors import VkvolError
+from .upload import Upload
 from .volume import Volume
 
 _UNITS = {"": 1, "b": 1, "k": 10**3, "kb": 10**3, "m": 10**6, "mb": 10**6, "g": 10**9, "gb": 10**9,
@@ -145,8 +148,6 @@ class Multiscale:
     def device_bytes(self, n: int, gradient: str = "central", precision: str = "auto") -> int:
         """Device memory the level's images take: the value image (texels of its storage format),
         and the precomputed gradient image when ``gradient`` stores one."""
-        from ..contract.modes import GRADIENTS
-        from .upload import Upload
         lv = self.level(n)
         texel = Upload.choose(lv.data, precision, (0.0, 0.0) if lv.data.dtype.kind in "iu" else None).texel_dtype
         size = lv.voxels * texel.itemsize
@@ -200,35 +201,3 @@ class Multiscale:
                          f"{' x '.join(f'{s:g}' for s in lv.spacing):<26}{format_bytes(lv.nbytes):<12}"
                          f"{np.dtype(lv.data.dtype)}")
         return "\n".join(lines)
-
-
-def render_progressive(renderer, multiscale: Multiscale, camera=None, settings=None, *, level="auto",
-                       memory_budget=None, size=None, **options):
-    """Render the coarsest level first, then the chosen one (:meth:`Multiscale.choose`), yielding
-    each :class:`vkvol.RenderResult` with ``metadata["vkvol:level"]``; one result when the
-    chosen level is the coarsest. The coarse level's images are released before the chosen one
-    is uploaded, so the two are never resident together (the budget holds for each).
-
-    Parameters
-    ----------
-    renderer : vkvol.Renderer
-    multiscale : Multiscale
-    camera : Camera, optional
-        Default: the orbit camera framing level 0.
-    settings, size, **options
-        As :meth:`vkvol.Renderer.render` takes them.
-    level, memory_budget
-        As :meth:`Multiscale.choose` takes them.
-    """
-    from ..render.renderer import default_camera
-    settings = renderer._settings(settings, size, options)
-    coarse = len(multiscale) - 1
-    camera = camera or default_camera(multiscale.volume(coarse))
-    chosen = multiscale.choose(camera, settings.size, level, memory_budget, settings.gradient, renderer.precision)
-    for n in ([coarse, chosen] if chosen != coarse else [chosen]):
-        volume = multiscale.volume(n)
-        result = renderer.render(volume, camera, settings)
-        result.metadata["vkvol:level"] = str(n)
-        if n != chosen:
-            renderer.release(volume)
-        yield result

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..classify.channels import MAX_CHANNELS
 from ..errors import VkvolError
 from ..util.slabs import data_range, is_lazy, iter_slabs
 
@@ -132,7 +133,6 @@ class Volume:
 
     def _channels_last(self, data):
         """``data`` with its channel axis last, checked (channel_axis becomes 3)."""
-        from ..classify.channels import MAX_CHANNELS
         if is_lazy(data):
             raise VkvolError(f"volume '{self.name}': multi-channel volumes must be in memory (numpy), "
                              "not lazy arrays")
@@ -191,6 +191,16 @@ class Volume:
         if self._range is None:
             self._range = data_range(self.data)
         return self._range
+
+    @property
+    def range_known(self) -> bool:
+        """Whether :attr:`value_range` is cached already (no scan of the data left to make)."""
+        return self._range is not None
+
+    def record_range(self, lo: float, hi: float) -> None:
+        """Cache ``(lo, hi)`` as :attr:`value_range`: the upload's one-pass range, taken from each
+        slab as the upload converts it (so the data is read once, not once more for its range)."""
+        self._range = (lo, hi)
 
     @property
     def channel_ranges(self) -> tuple[tuple[float, float], ...]:
