@@ -12,6 +12,7 @@ import vkvol
 from vkvol import Camera, Iso, TransferFunction
 from vkvol.contract import layout
 from vkvol.frame import pack as passes
+from vkvol.render.programs import pipeline_cache_dir
 from vkvol.scene.framing import default_camera
 from vkvol.classify.skipping import empty_radius, event_intervals, screen_rect
 
@@ -220,7 +221,7 @@ def test_pipeline_cache_persists_in_the_named_folder(tmp_path, monkeypatch):
         assert r.pipeline_cache.path is None
     monkeypatch.delenv("VKVOL_PIPELINE_CACHE")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert vkvol.render.programs.pipeline_cache_dir() == tmp_path / "xdg" / "vkvol"
+    assert pipeline_cache_dir() == tmp_path / "xdg" / "vkvol"
 
 
 def test_pipeline_cache_ignores_a_corrupt_file(tmp_path, monkeypatch):

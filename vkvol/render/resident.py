@@ -15,7 +15,8 @@ from ..frame.pack import VolumeFacts
 from ..scene.settings import RenderSettings
 from ..sources.upload import Upload
 from ..sources.volume import Volume
-from ..util.slabs import SLAB_BYTES, is_lazy, release_pages, shared_mapping, slab_depth
+from ..util import slabs  # read at call time: SLAB_BYTES and the page helpers may be set (tests do)
+from ..util.slabs import is_lazy
 from . import bricked
 
 # The share of the device-local heap one volume may take; the rest is for outputs and the driver.
@@ -181,12 +182,12 @@ class Resident:
                 # one depth for the row (step k: the same slices for every brick), its source
                 # slices together within SLAB_BYTES
                 depth = min([made[i].deferred[1] for i in members]
-                            + [slab_depth((todo[members[0]][0].shape[2], 1, whole_slice),
-                                          source.dtype.itemsize, SLAB_BYTES)])
-                mapped = shared_mapping(source)
+                            + [slabs.slab_depth((todo[members[0]][0].shape[2], 1, whole_slice),
+                                                source.dtype.itemsize, slabs.SLAB_BYTES)])
+                mapped = slabs.shared_mapping(source)
                 self.device.gpu.upload_slabs_together(
                     self.device.submitter, [(made[i].image, made[i].deferred[0], depth) for i in members],
-                    after_step=None if mapped is None else (lambda k, m=mapped: release_pages(m)))
+                    after_step=None if mapped is None else (lambda k, m=mapped: slabs.release_pages(m)))
         except Exception:
             for gv in made:
                 gv.destroy()
