@@ -16,7 +16,7 @@ import pytest
 import vkvol
 from vkvol.contract import layout
 from vkvol.errors import VkvolError
-from vkvol.classify.colortable import parse, read, write_slicer
+from vkvol.classify.colortable import parse, write_slicer
 from vkvol.classify.labels import CYCLE, Label, LabelTable, label_counts, parse_label_list
 from vkvol.sources.phantoms import label_phantom, label_phantom_table
 from vkvol.scene.objects import Camera
@@ -300,19 +300,19 @@ def test_slicer_and_itksnap_files_parse(tmp_path):
     """A 3D Slicer table (A optional) and an ITK-SNAP description (A 0..1, VIS) give the labels,
     names, sRGB colours, opacities and visibility they list; a Slicer file vkvol writes reads back."""
     (tmp_path / "s.txt").write_text(SLICER)
-    t = read(tmp_path / "s.txt")
+    t = LabelTable.read(tmp_path / "s.txt")
     assert [x.value for x in t.labels] == [0, 1, 2, 20]
     assert t.entry(2).name == "bone" and t.entry(2).opacity == 1.0
     np.testing.assert_allclose(t.entry(20).color, (216 / 255, 101 / 255, 79 / 255))
     assert t.entry(20).opacity == pytest.approx(128 / 255)
     assert not t.is_visible(0) and t.is_visible(1)
     (tmp_path / "i.txt").write_text(ITKSNAP)
-    k = read(tmp_path / "i.txt")
+    k = LabelTable.read(tmp_path / "i.txt")
     assert k.entry(1).name == "Left lung" and k.entry(5).name == "Heart muscle"
     assert k.entry(5).opacity == 0.5 and not k.is_visible(5) and k.is_visible(1)
     assert k.rgba(6)[5, 3] == 0 and k.rgba(6)[1, 3] == 1
     write_slicer(tmp_path / "w.txt", t, [0, 1, 2, 20])
-    back = read(tmp_path / "w.txt")
+    back = LabelTable.read(tmp_path / "w.txt")
     for v in (0, 1, 2, 20):
         assert back.entry(v).color == pytest.approx(t.entry(v).color)
         assert back.entry(v).opacity == pytest.approx(t.entry(v).opacity, abs=1 / 510)

@@ -13,7 +13,8 @@ from vkvol import Camera, Iso, TransferFunction
 from vkvol.contract import layout
 from vkvol.frame import pack as passes
 from vkvol.render.renderer import default_camera
-from vkvol.classify.skipping import empty_radius, event_intervals, screen_rect
+from vkvol.classify.skipping import empty_radius, event_intervals
+from vkvol.scene.screen import screen_rect
 
 ISO_LIKE = TransferFunction.preset("iso-like")
 

@@ -24,7 +24,8 @@ import numpy as np
 
 from ..contract import layout
 from ..errors import VkvolError
-from .transfer import TransferFunction
+from .skipping import brick_values, empty_radius, event_intervals
+from .transfer import TransferFunction, parse_opacity
 
 MAX_CHANNELS = layout.MAX_CHANNELS
 
@@ -53,7 +54,6 @@ def color_tf(name: str, opacity=COLOR_RAMP) -> TransferFunction:
     if key not in CHANNEL_COLORS:
         raise VkvolError(f"unknown channel colour {name!r}; choose one of {', '.join(CHANNEL_COLORS)}")
     rgb = CHANNEL_COLORS[key]
-    from .transfer import parse_opacity
     points = parse_opacity(opacity) if isinstance(opacity, str) else opacity
     return TransferFunction([[0.0, *rgb], [1.0, *rgb]], points, None, "rgb", key)
 
@@ -170,7 +170,6 @@ def check_combination(s, n_channels: int | None) -> None:
 
 def _hull(alpha) -> tuple[float, float]:
     """One u interval outside which the opacity row is below ALPHA_EPS (skipping.event_intervals)."""
-    from .skipping import event_intervals
     lo, hi = event_intervals(np.asarray(alpha, np.float32), 4)
     used = lo <= hi
     if not used.any():
@@ -262,7 +261,6 @@ def skip_bricks(ranges: np.ndarray, inputs) -> np.ndarray:
     """The BRICKS buffer of a multi-channel frame: a brick is occupied when any opacity input
     (``opacity_inputs``) may be visible over the range its channel combination takes there (a
     superset for a combination of several channels: the sum of their ranges)."""
-    from .skipping import brick_values, empty_radius
     occupied = np.zeros(ranges.shape[:3], bool)
     r = ranges.astype(np.float64)
     for w, scale, offset, alpha in inputs:

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import VkvolError
 from .transfer import TransferFunction
+from ..util.imageio import read_image
 from ..util.slabs import is_lazy, iter_slabs, shared_mapping
 
 
@@ -223,7 +224,6 @@ class TransferFunction2D:
             renderer.
         """
         if isinstance(image, (str, os.PathLike)):
-            from ..util.imageio import read_image
             label = str(image)
             pixels = read_image(image)
         else:

@@ -10,6 +10,10 @@ the label is shown, MSH (its mesh) ignored, the name in double quotes.
 The kind is told from the content (ITK-SNAP lines quote their name). Colours are sRGB, as both
 programs write them. A malformed file raises :class:`~vkvol.errors.VkvolError` naming the file
 and the line.
+
+The readers give rows, plain data: ``(value, name, (r, g, b), opacity, visible)`` per listed
+label, colour in [0, 1], in file order. :meth:`vkvol.classify.labels.LabelTable.read` builds the
+table from them (this module stays below the labels module, so it does not import it).
 """
 
 from __future__ import annotations
@@ -17,15 +21,16 @@ from __future__ import annotations
 import os
 import shlex
 
+from ..contract.layout import MAX_LABEL
 from ..errors import VkvolError
-from .labels import Label, LabelTable
+from ..util.atomic import write_atomic
 
 #: Larger files are not colour tables (65536 labels of ~40 bytes fit well within it).
 MAX_BYTES = 16 << 20
 
 
-def read(path) -> LabelTable:
-    """The LabelTable of a Slicer or ITK-SNAP colour file."""
+def read(path) -> tuple[tuple, ...]:
+    """The rows of a Slicer or ITK-SNAP colour file (named in messages by its base name)."""
     path = os.fspath(path)
     name = os.path.basename(path)
     try:
@@ -49,22 +54,22 @@ def read(path) -> LabelTable:
     return parse(text, name)
 
 
-def parse(text: str, name: str = "colour table") -> LabelTable:
-    """The LabelTable of a colour file's text (``name`` for messages)."""
+def parse(text: str, name: str = "colour table") -> tuple[tuple, ...]:
+    """The rows of a colour file's text (``name`` for messages)."""
     lines = [(n, line.strip()) for n, line in enumerate(text.splitlines(), 1)]
     data = [(n, line) for n, line in lines if line and not line.startswith("#")]
     if not data:
         raise VkvolError(f"colour table {name}: no labels (a line 'label name R G B A' or, ITK-SNAP, "
                          "'IDX R G B A VIS MSH \"LABEL\"')")
     itksnap = '"' in data[0][1]
-    labels = [(_itksnap_line if itksnap else _slicer_line)(line, n, name) for n, line in data]
+    rows = [(_itksnap_line if itksnap else _slicer_line)(line, n, name) for n, line in data]
     seen = {}
-    for n, lab in zip((n for n, _ in data), labels):
-        if lab.value in seen:
-            raise VkvolError(f"colour table {name}, line {n}: label {lab.value} is listed again "
-                             f"(first on line {seen[lab.value]})")
-        seen[lab.value] = n
-    return LabelTable(tuple(labels), name=name)
+    for n, row in zip((n for n, _ in data), rows):
+        if row[0] in seen:
+            raise VkvolError(f"colour table {name}, line {n}: label {row[0]} is listed again "
+                             f"(first on line {seen[row[0]]})")
+        seen[row[0]] = n
+    return tuple(rows)
 
 
 def _int(token: str, what: str, lo: int, hi: int, where: str) -> int:
@@ -77,19 +82,18 @@ def _int(token: str, what: str, lo: int, hi: int, where: str) -> int:
     return v
 
 
-def _slicer_line(line: str, n: int, name: str) -> Label:
+def _slicer_line(line: str, n: int, name: str) -> tuple:
     where = f"colour table {name}, line {n}"
     parts = line.split()
     if len(parts) not in (5, 6):
         raise VkvolError(f"{where}: expected 'label name R G B A' (a 3D Slicer colour table), got {line[:60]!r}")
-    from ..contract.layout import MAX_LABEL
     value = _int(parts[0], "the label", 0, MAX_LABEL, where)
     rgba = [_int(p, c, 0, 255, where) for p, c in zip(parts[2:], ("R", "G", "B", "A"))]
     alpha = rgba[3] if len(rgba) == 4 else 255
-    return Label(value, parts[1], tuple(c / 255.0 for c in rgba[:3]), alpha / 255.0, True)
+    return value, parts[1], tuple(c / 255.0 for c in rgba[:3]), alpha / 255.0, True
 
 
-def _itksnap_line(line: str, n: int, name: str) -> Label:
+def _itksnap_line(line: str, n: int, name: str) -> tuple:
     where = f"colour table {name}, line {n}"
     try:
         parts = shlex.split(line)
@@ -98,7 +102,6 @@ def _itksnap_line(line: str, n: int, name: str) -> Label:
     if len(parts) != 8:
         raise VkvolError(f"{where}: expected 'IDX R G B A VIS MSH \"LABEL\"' (an ITK-SNAP label description), "
                          f"got {line[:60]!r}")
-    from ..contract.layout import MAX_LABEL
     value = _int(parts[0], "the label", 0, MAX_LABEL, where)
     rgb = [_int(p, c, 0, 255, where) for p, c in zip(parts[1:4], ("R", "G", "B"))]
     try:
@@ -109,12 +112,12 @@ def _itksnap_line(line: str, n: int, name: str) -> Label:
         raise VkvolError(f"{where}: the opacity A must be a number from 0 to 1, got {parts[4]!r}")
     visible = _int(parts[5], "VIS", 0, 1, where)
     _int(parts[6], "MSH", 0, 1, where)
-    return Label(value, parts[7], tuple(c / 255.0 for c in rgb), alpha, bool(visible))
+    return value, parts[7], tuple(c / 255.0 for c in rgb), alpha, bool(visible)
 
 
-def write_slicer(path, table: LabelTable, values) -> None:
-    """Write ``values``' entries of ``table`` as a 3D Slicer colour table (names' spaces become _)."""
-    from ..util.atomic import write_atomic
+def write_slicer(path, table, values) -> None:
+    """Write ``values``' entries of ``table`` (a :class:`~vkvol.classify.labels.LabelTable`) as a
+    3D Slicer colour table (names' spaces become _)."""
     values = list(values)
     lines = ["# 3D Slicer colour table written by vkvol", f"# {len(values)} values"]
     for v in values:

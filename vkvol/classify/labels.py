@@ -10,12 +10,17 @@ new pipeline). Plain numpy; docs/labels.md gives the rules.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import VkvolError
-from ..contract.layout import LABEL_TABLE_WIDTH, MAX_LABEL
+from ..contract.layout import (ALPHA_EPS, BRICK_OCCUPIED, BRICK_OCCUPIED_VALUE, LABEL_TABLE_WIDTH,
+                               MAX_LABEL)
+from ..util.slabs import iter_slabs
+from . import colortable
+from .skipping import empty_radius
 
 #: The built-in colour cycle (sRGB 0..255): Tableau's 20 categorical colours (matplotlib's tab20,
 #: Vega's category20), dark and light of each hue in turn, so neighbouring labels differ.
@@ -151,8 +156,8 @@ class LabelTable:
     @classmethod
     def read(cls, path) -> "LabelTable":
         """A 3D Slicer colour table or an ITK-SNAP label description file (by its content)."""
-        from .colortable import read
-        return read(path)
+        rows = colortable.read(path)
+        return cls(tuple(Label(*row) for row in rows), name=os.path.basename(os.fspath(path)))
 
     @classmethod
     def resolve(cls, spec) -> "LabelTable":
@@ -275,7 +280,6 @@ def _flat(values) -> list:
 
 def label_counts(data) -> dict[int, int]:
     """Voxels per label of an integer (or integer-valued) label volume, slab by slab."""
-    from ..util.slabs import iter_slabs
     total = np.zeros(0, np.int64)
     for _, slab in iter_slabs(data):
         s = np.asarray(slab)
@@ -301,7 +305,6 @@ def label_events(alpha: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     runs of visible labels the closest are merged (a superset: the shader classifies again).
     Unused slots are empty (lo > hi). Labels are categories: unlike a TF's rows, a visible label
     makes no neighbouring label visible."""
-    from ..contract.layout import ALPHA_EPS
     vis = np.asarray(alpha) >= ALPHA_EPS
     edges = np.flatnonzero(np.diff(np.concatenate([[0], vis.astype(np.int8), [0]])))
     runs = [[int(a), int(b) - 1] for a, b in zip(edges[0::2], edges[1::2])]  # labels a..b
@@ -321,8 +324,6 @@ def label_brick_values(ranges: np.ndarray, t_scale: float, t_offset: float, alph
     ALPHA_EPS) lies within its label range (the texel range ``ranges`` (..., 2), which includes a
     one-voxel apron, mapped by ``label = t * t_scale + t_offset``); the empty-cube radius as
     :func:`vkvol.classify.skipping.empty_radius`."""
-    from ..contract.layout import ALPHA_EPS, BRICK_OCCUPIED_VALUE
-    from .skipping import empty_radius
     vis = np.asarray(alpha) >= ALPHA_EPS
     cum = np.concatenate([[0], np.cumsum(vis)])
     with np.errstate(invalid="ignore", over="ignore"):
@@ -343,8 +344,6 @@ def overlay_brick_values(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """The BRICKS buffer of an intensity volume under an overlay: a brick is occupied where the
     intensity's (``values``, from :func:`vkvol.classify.skipping.brick_values`) or the overlay's
     (``labels``, from :func:`label_brick_values`) is; empty-cube radii of the union."""
-    from ..contract.layout import BRICK_OCCUPIED, BRICK_OCCUPIED_VALUE
-    from .skipping import empty_radius
     occupied = (values[..., 0] >= BRICK_OCCUPIED) | (labels[..., 0] >= BRICK_OCCUPIED)
     out = values.copy()
     out[..., 0] = np.where(occupied, BRICK_OCCUPIED_VALUE, values[..., 0])

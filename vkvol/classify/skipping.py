@@ -1,6 +1,7 @@
 """What the ray caster may skip, computed on the host (plain numpy): the TF's visible value
-intervals, the empty-brick table with its distance field, and the screen rectangle a volume can
-cover. See docs/performance.md for how the shader uses them."""
+intervals and the empty-brick table with its distance field (the screen rectangle a volume can
+cover is :func:`vkvol.scene.screen.screen_rect`). See docs/performance.md for how the shader
+uses them."""
 
 from __future__ import annotations
 
@@ -8,7 +9,6 @@ import numpy as np
 
 from ..contract import layout
 from ..contract.layout import GradientMode
-from ..scene.objects import Camera
 
 # Rounding allowance (relative) between the host's u of a texel and the shader's u of a filtered
 # sample; and, in TF rows, between the shader's clamp(u) * (TF_WIDTH - 1) and the host's.
@@ -130,23 +130,3 @@ def empty_radius(empty: np.ndarray) -> np.ndarray:
             radius[cur] = r
             break
     return radius
-
-
-def screen_rect(camera: Camera, box_min, box_max, size: tuple[int, int]) -> tuple[int, int, int, int]:
-    """Pixels ``(x0, y0, x1, y1)`` (half-open) that hold every ray which can meet the box: the
-    bounding rectangle of its projected corners, one pixel wider for rounding; the whole image
-    when a corner lies behind a perspective camera."""
-    w, h = size
-    eye, right, up, forward = camera.rays_basis(w / h)
-    corners = np.array([[(box_min, box_max)[i >> k & 1][k] for k in range(3)] for i in range(8)], float)
-    d = corners - eye
-    depth = d @ forward if not camera.orthographic else np.ones(8)
-    if np.any(depth <= 1e-6 * max(1.0, float(np.linalg.norm(d, axis=1).max()))):
-        return 0, 0, w, h
-    x = (d @ right) / (right @ right) / depth
-    y = (d @ up) / (up @ up) / depth
-    px = (x + 1.0) * 0.5 * w - 0.5  # pixel whose centre the ray through x passes
-    py = (1.0 - y) * 0.5 * h - 0.5
-    x0, x1 = int(np.clip(np.floor(px.min()) - 1, 0, w)), int(np.clip(np.ceil(px.max()) + 2, 0, w))
-    y0, y1 = int(np.clip(np.floor(py.min()) - 1, 0, h)), int(np.clip(np.ceil(py.max()) + 2, 0, h))
-    return x0, y0, max(x1, x0), max(y1, y0)

@@ -184,7 +184,7 @@ class TransferFunction:
             Opacity points: a :func:`parse_opacity` string or rows (x, a[, midpoint, sharpness]).
         """
         try:
-            import matplotlib
+            import matplotlib  # matplotlib: the "plot" extra
         except ImportError:
             raise VkvolError(f"colour map '{name}' needs matplotlib: pip install matplotlib"
                              ) from None

@@ -24,7 +24,8 @@ from ..contract.layout import SpecularModel
 from ..scene.objects import Camera
 from ..classify.channels import fill_channels, opacity_inputs
 from ..scene.settings import RenderSettings
-from ..classify.skipping import event_intervals, screen_rect
+from ..classify.skipping import event_intervals
+from ..scene.screen import screen_rect
 from ..classify.labels import label_events
 from ..sources.upload import Upload, gradient_scale
 from ..sources.volume import Volume

@@ -28,7 +28,8 @@ from ..errors import VkvolError
 from ..frame.pack import fill_camera, fill_lighting, fill_volume, integer_power, row_stride
 from ..scene.objects import Camera, Shading
 from ..scene.settings import RenderSettings
-from ..classify.skipping import event_intervals, screen_rect
+from ..classify.skipping import event_intervals
+from ..scene.screen import screen_rect
 from ..classify.transfer import TransferFunction
 from ..sources.volume import Volume
 

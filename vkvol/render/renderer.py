@@ -1033,7 +1033,7 @@ class Renderer:
         from .bricked import brick_box, segment_params
         from .compositing import Segment
         from ..frame.pack import row_stride
-        from ..classify.skipping import screen_rect
+        from ..scene.screen import screen_rect
         gpu = self._gpu
         *prepare, raycast = frame.passes
         w, h = settings.size

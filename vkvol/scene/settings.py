@@ -18,7 +18,9 @@ import numpy as np
 from ..contract import layout, modes
 from ..classify.channels import check_channels
 from ..classify.classification import Classification
+from ..classify.labels import LabelTable
 from ..errors import VkvolError
+from ..sources.volume import Volume
 from .objects import Iso, Light, Plane, Shading
 
 MAX_IMAGE_SIDE = 16384
@@ -351,7 +353,6 @@ class RenderSettings:
     def label_table(self):
         """The LabelTable that colours the labels: ``labels``, or ``auto`` for an overlay without one."""
         if self.labels is None and self.overlay is not None:
-            from ..classify.labels import LabelTable
             return LabelTable.auto()
         return self.labels
 
@@ -363,8 +364,6 @@ class RenderSettings:
         return "volume" if self.labels is not None else "none"
 
     def _check_labels(self, set_) -> None:
-        from ..classify.labels import LabelTable
-        from ..sources.volume import Volume
         if self.overlay is not None and not isinstance(self.overlay, Volume):
             raise VkvolError(f"overlay must be a vkvol Volume (a label volume), got {type(self.overlay).__name__}")
         labels = self.labels

@@ -14,6 +14,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..classify.labels import Label, LabelTable
 from ..errors import VkvolError
 from .volume import Volume
 
@@ -230,7 +231,6 @@ def label_phantom(size: int = 64) -> Volume:
 def label_phantom_table():
     """The label phantom's colour table (a :class:`vkvol.classify.labels.LabelTable`): names, colours, a
     faint body."""
-    from ..classify.labels import Label, LabelTable
     seen = {}
     for label, name, color, opacity, _ in LABEL_PHANTOM:
         seen.setdefault(label, Label(label, name, color, opacity))

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...classify.channels import describe as describe_channels
 from ...errors import VkvolError
 from ...util.slabs import is_lazy
 from ..volume import Volume
@@ -193,7 +194,6 @@ def describe(volume, **load_options) -> str:
 
 
 def _channels(volume) -> str:
-    from ...classify.channels import describe as describe_channels
     return describe_channels(volume)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...classify.channels import MAX_CHANNELS
 from ._common import Loaded, check_size, fail, patient_frame, require, rescale
 
 
@@ -50,7 +51,6 @@ def read(path, frame: int) -> Loaded:
 
 def _read_vectors(path, img, shape, channels: int, frame: int) -> Loaded:
     """A vector or colour NIfTI image as a multi-channel volume, channels last."""
-    from ...classify.channels import MAX_CHANNELS
     if frame != 0:
         raise fail(path, "holds a vector image at one time point; frame must be 0")
     if not 1 <= channels <= MAX_CHANNELS:

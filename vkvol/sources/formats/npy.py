@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...classify.channels import MAX_CHANNELS
 from ._common import Loaded, check_size, fail
 
 _NPZ_KEYS = ("volume", "data")
@@ -29,7 +30,6 @@ def read(path) -> Loaded:
 
 def _channels(data) -> Loaded:
     """A 4D ``[c, z, y, x]`` array of at most MAX_CHANNELS channels as a multi-channel volume."""
-    from ...classify.channels import MAX_CHANNELS
     if data.ndim == 4 and data.shape[0] <= MAX_CHANNELS:
         return Loaded(np.moveaxis(data, 0, -1), channel_axis=3)
     return Loaded(data)

@@ -18,6 +18,7 @@ import zlib
 
 import numpy as np
 
+from ...classify.channels import MAX_CHANNELS
 from ._common import Loaded, axis_aligned, check_size, fail, patient_frame, require
 
 # NRRD type names (spec section "type") to numpy kinds; byte order comes from the "endian" field.
@@ -78,7 +79,6 @@ _SPATIAL_KINDS = ("domain", "space", "time")
 
 def _channels_last(path, header, data):
     """A 4D NRRD's data with its one non-spatial axis last, and the header of the other three."""
-    from ...classify.channels import MAX_CHANNELS
     kinds = header.get("kinds")
     directions = header.get("space directions")
     if kinds is not None and len(kinds) == 4:

@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 
 from ...errors import VkvolError
+from ..multiscale import Level, Multiscale
 from ._common import Loaded, fail, require
 
 
@@ -47,6 +48,7 @@ def _levels(path: Path):
     """[(dataset path, lazy [z, y, x] array, spacing xyz, origin xyz)] finest first, and the name."""
     require("zarr", "zarr", "OME-Zarr images", "scale")
     require("ome_zarr", "ome-zarr", "OME-Zarr images", "scale")
+    # ome_zarr: the "scale" extra (checked by require above)
     from ome_zarr.io import parse_url
     from ome_zarr.reader import Multiscales, Reader
     location = parse_url(str(path), mode="r")
@@ -90,7 +92,6 @@ def read_multiscale(path, spacing=None, origin=None):
     ``spacing`` / ``origin`` (x, y, z) override level 0's; the other levels keep their ratio
     to level 0 (so a user's spacing scales the whole pyramid).
     """
-    from ..multiscale import Level, Multiscale
     path = Path(path).expanduser()
     try:
         levels, name = _levels(path)
