@@ -1,11 +1,12 @@
 """Label maps: a categorical transfer function (colour, opacity and visibility per integer label).
 
 A :class:`LabelTable` says how each label of a label volume looks. Tables come from a 3D Slicer
-colour table or an ITK-SNAP label description file (:func:`vkvol.classify.colortable.read`), or
-:meth:`LabelTable.auto`, a built-in colour cycle with label 0 transparent. Tables are immutable:
-:meth:`~LabelTable.hide`, :meth:`~LabelTable.show` and :meth:`~LabelTable.with_opacity` return new
-ones, and rendering with another table re-uploads only the small table image (no volume upload, no
-new pipeline). Plain numpy; docs/labels.md gives the rules.
+colour table or an ITK-SNAP label description file (:meth:`LabelTable.read`, from the rows of
+:mod:`vkvol.classify.colortable`), or :meth:`LabelTable.auto`, a built-in colour cycle with label
+0 transparent. Tables are immutable: :meth:`~LabelTable.hide`, :meth:`~LabelTable.show` and
+:meth:`~LabelTable.with_opacity` return new ones, and rendering with another table re-uploads only
+the small table image (no volume upload, no new pipeline). Plain numpy; docs/labels.md gives the
+rules.
 """
 
 from __future__ import annotations
