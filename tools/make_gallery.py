@@ -54,7 +54,7 @@ def _pet_over_head(head):
     4 mm, turned 15 degrees about z, centred in the head's box (docs/multivolume.md)."""
     import numpy as np
     from vkvol.util.math3d import rotation_about
-    from vkvol.render.multivolume import placement
+    from vkvol.scene.volumes import placement
     m = placement(spacing=(4.0, 4.0, 4.0), direction=rotation_about((0, 0, 1), 15.0))
     m[:3, 3] = head.center - m[:3, :3] @ np.full(3, 11.5)
     skin = vkvol.TransferFunction.from_points([(0, 0.9, 0.8, 0.7), (1, 0.9, 0.8, 0.7)],

@@ -20,7 +20,7 @@ from .classify.classification import Classification
 from .classify.labels import Label, LabelTable
 from .render.renderer import Renderer, RenderResult, default_camera
 from .scene.objects import Camera, Iso, Light, Plane, Shading
-from .render.multivolume import Scene, SceneVolume
+from .scene.volumes import Scene, SceneVolume
 from .scene.settings import Environment, RenderSettings
 from .classify.transfer import TransferFunction
 from .sources.volume import Volume

@@ -18,7 +18,8 @@ from vkvol import Camera, Scene, SceneVolume, Volume
 from vkvol.contract import layout
 from vkvol.errors import VkvolError
 from vkvol.util.math3d import rotation_about
-from vkvol.render.multivolume import pack_scene, placement
+from vkvol.frame.scene import pack_scene
+from vkvol.scene.volumes import placement
 from vkvol.frame.pack import VolumeFacts
 from vkvol.scene.settings import RenderSettings
 from vkvol.classify.transfer import TransferFunction
@@ -215,7 +216,7 @@ def test_scene_file_round_trip(tmp_path):
     tables that render the same image again, and so does the image's own scene metadata; the
     API render of the same Scene gives that image too; --add-volume makes a two-volume scene."""
     from vkvol.util.imageio import read_image
-    from vkvol.render.multivolume import check_entries, scene_volume_of
+    from vkvol.config.entries import check_entries, scene_volume_of
     a, b = _slabs((12, 10, 14))
     np.save(tmp_path / "slab.npy", a + b)
     (tmp_path / "two.json").write_text(json.dumps(TWO))

@@ -288,7 +288,7 @@ def effective_scene(args, fields: dict) -> dict:
     if entries is not None:  # several volumes: the list replaces the one volume's keys
         for key in ("volume", "spacing", "origin"):
             scene.pop(key, None)
-        from ..render.multivolume import entry_is_path
+        from ..config.entries import entry_is_path
         scene["volumes"] = [{k: os.path.abspath(v) if k in ("file", "tf") and entry_is_path(k, v) else v
                              for k, v in e.items()} for e in entries]
     return scene
@@ -305,13 +305,14 @@ def scene_entries(args) -> list[dict] | None:
         first = {"file": args.volume or "phantom:head"}
         first.update({k: list(getattr(args, k)) for k in ("spacing", "origin") if getattr(args, k)})
         entries = [first]
-    from ..render.multivolume import check_entries
+    from ..config.entries import check_entries
     return check_entries(entries + [{"file": f} for f in added], "--add-volume")
 
 
 def load_scene(args):
     """The vkvol.Scene of a multi-volume render (see :func:`scene_entries`)."""
-    from ..render.multivolume import Scene, scene_volume_of
+    from ..config.entries import scene_volume_of
+    from ..scene.volumes import Scene
     return Scene([scene_volume_of(e, default_range=args.range, auto=args.auto) for e in scene_entries(args)])
 
 
@@ -383,7 +384,7 @@ def render_command(args, fields: dict, given: set) -> int:
         def draw(r, camera):
             return r.render(volume, camera, settings)
     else:  # several volumes (vkvol.render.multivolume): the camera frames the union of their boxes
-        from ..render.multivolume import check_settings
+        from ..frame.scene import check_settings
         volume = load_scene(args)
         settings = render_settings(args, volume.volumes[0].volume, aov=bool(aov_keys))
         check_settings(settings)
@@ -508,7 +509,7 @@ def describe_labels(spec: str, volume_file: str | None) -> list[str]:
 def describe_scene(path) -> str:
     """What ``vkvol info SCENE`` prints of a scene file: each of its volumes (one for a scene
     with a single ``volume``)."""
-    from ..render.multivolume import check_entries, describe_entries
+    from ..config.entries import check_entries, describe_entries
     from ..config.scenefile import load
     from ..config.schema import scene_fields
     scene = load(path, scene_fields(), is_path=is_path)

@@ -29,6 +29,7 @@ from typing import Callable
 
 from ..util import atomic
 from ..errors import VkvolError
+from .entries import check_entries
 from .schema import Field, FieldError
 
 SCENE_EXTENSIONS = (".toml", ".json")
@@ -124,8 +125,7 @@ def load(path, fields: dict[str, Field], is_path: Callable[[str, str], bool] | N
     where = f"scene file {path}"
     scene = {}
     for key, value in table.items():
-        if key == "volumes":  # several volumes, a list of tables (vkvol.render.multivolume checks them)
-            from ..render.multivolume import check_entries
+        if key == "volumes":  # several volumes, a list of tables (vkvol.config.entries checks them)
             scene["volumes"] = check_entries(value, where, path.parent)
             continue
         field = fields.get(key)
