@@ -317,7 +317,8 @@ def test_nifti_vector_and_rgb_round_trip(tmp_path):
 def test_frames_refuse_what_channels_cannot_do(options, words):
     """pack_frame (no device) refuses a multi-channel frame it cannot draw, in the library's words;
     a scalar volume refuses channel settings and rgba."""
-    from vkvol.frame.pack import VolumeFacts, pack_frame
+    from vkvol.frame.facts import VolumeFacts
+    from vkvol.frame.pack import pack_frame
     from vkvol.sources.upload import Upload
     vol = vkvol.Volume(_balls(8), channel_axis=0)
     facts = VolumeFacts.of(vol, Upload.choose(vol.data))
@@ -334,7 +335,8 @@ def test_frame_packs_each_channel():
     """pack_frame's ChannelParams: each channel's window as u = t * scale + offset (uint16 in R16
     UNORM: t = v / 65535), its weight, its TF row, CHANNELS = 2, the channels' own bricks; a
     never-visible channel (weight 0) has an empty event interval."""
-    from vkvol.frame.pack import VolumeFacts, pack_frame
+    from vkvol.frame.facts import VolumeFacts
+    from vkvol.frame.pack import pack_frame
     from vkvol.sources.upload import Upload
     vol = vkvol.phantom("cells", 16)
     facts = VolumeFacts.of(vol, Upload.choose(vol.data))

@@ -457,7 +457,8 @@ def test_label_events_and_bricks_are_categorical():
     +- 0.5 (beyond four runs the closest merge, a superset), and a brick is occupied only when a
     visible label lies in its label range; hiding labels changes no specialization constant."""
     from vkvol.classify.labels import label_brick_values, label_events
-    from vkvol.frame.pack import VolumeFacts, pack_frame
+    from vkvol.frame.facts import VolumeFacts
+    from vkvol.frame.pack import pack_frame
     from vkvol.sources.upload import Upload
     alpha = np.array([0, 1, 0, 0, 1, 1, 0, 0.5, 0, 1, 0, 1], np.float32)
     lo, hi = label_events(alpha, 4)

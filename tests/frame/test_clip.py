@@ -15,7 +15,8 @@ import pytest
 import vkvol
 from vkvol.contract import layout
 from vkvol.errors import VkvolError
-from vkvol.frame.pack import VolumeFacts, pack_frame
+from vkvol.frame.facts import VolumeFacts
+from vkvol.frame.pack import pack_frame
 from vkvol.scene.objects import Camera, Iso, Plane, parse_crop
 from vkvol.scene.settings import RenderSettings
 from vkvol.classify.transfer import TransferFunction

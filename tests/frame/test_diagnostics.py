@@ -13,7 +13,7 @@ from vkvol.cli import main as cli
 from vkvol.classify.classification import TransferFunction2D
 from vkvol.frame.diagnostics import blank_reasons, check_extent
 from vkvol.errors import VkvolError
-from vkvol.frame.pack import VolumeFacts
+from vkvol.frame.facts import VolumeFacts
 from vkvol.classify.transfer import TransferFunction
 from vkvol.sources.upload import Upload
 

@@ -14,7 +14,8 @@ from vkvol.contract import layout
 from vkvol.classify.classification import TransferFunction2D
 from vkvol.lighting.envmap import CubeMap
 from vkvol.errors import VkvolError
-from vkvol.frame.pack import VolumeFacts, opacity_roots, pack_frame, row_stride
+from vkvol.frame.facts import VolumeFacts
+from vkvol.frame.pack import opacity_roots, pack_frame, row_stride
 from vkvol.scene.settings import Environment, RenderSettings
 from vkvol.sources.upload import Upload
 
@@ -226,7 +227,7 @@ def test_pack_frame_needs_no_vulkan():
     import subprocess
     import sys
     code = ("import sys; sys.modules['vulkan'] = None\n"
-            "import vkvol\nfrom vkvol.frame.pack import pack_frame, VolumeFacts\nfrom vkvol.sources.upload import Upload\n"
+            "import vkvol\nfrom vkvol.frame.pack import pack_frame\nfrom vkvol.frame.facts import VolumeFacts\nfrom vkvol.sources.upload import Upload\n"
             "v = vkvol.phantom('sphere', 8)\n"
             "f = pack_frame(vkvol.RenderSettings(gradient='precomputed16', aov=True), "
             "VolumeFacts.of(v, Upload.choose(v.data)), vkvol.default_camera(v))\n"

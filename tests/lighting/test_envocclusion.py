@@ -25,7 +25,8 @@ import pytest
 
 from vkvol import Camera, Iso, RenderSettings, Shading, TransferFunction, Volume
 from vkvol.lighting.envmap import load_environment
-from vkvol.frame.pack import VolumeFacts, pack_frame
+from vkvol.frame.facts import VolumeFacts
+from vkvol.frame.pack import pack_frame
 from vkvol.scene.settings import Environment
 from vkvol.sources.upload import Upload
 from vkvol.contract import layout
@@ -129,7 +130,7 @@ def test_environment_volume_directions_weigh_the_light():
     integral of the luminance over the sphere (4 pi for the white environment), and under a sky
     that is black below the horizon the directions well below it weigh nothing."""
     from vkvol.lighting.envmap import CubeMap, face_directions
-    from vkvol.frame.pack import env_volume_directions
+    from vkvol.frame.lights import env_volume_directions
     d = env_volume_directions(WHITE)
     assert d.shape == (layout.MAX_ENV_VOLUMES, 4)
     np.testing.assert_allclose(np.linalg.norm(d[:, :3], axis=1), 1.0, atol=1e-12)

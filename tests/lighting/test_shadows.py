@@ -21,7 +21,8 @@ import pytest
 import vkvol
 from vkvol import Camera, Iso, Light, RenderSettings, Shading, TransferFunction, Volume
 from vkvol.errors import VkvolError
-from vkvol.frame.pack import VolumeFacts, pack_frame
+from vkvol.frame.facts import VolumeFacts
+from vkvol.frame.pack import pack_frame
 from vkvol.sources.upload import Upload
 from vkvol.contract import layout
 

@@ -20,7 +20,7 @@ from vkvol.errors import VkvolError
 from vkvol.util.math3d import rotation_about
 from vkvol.frame.scene import pack_scene
 from vkvol.scene.volumes import placement
-from vkvol.frame.pack import VolumeFacts
+from vkvol.frame.facts import VolumeFacts
 from vkvol.scene.settings import RenderSettings
 from vkvol.classify.transfer import TransferFunction
 from vkvol.sources.upload import Upload

@@ -329,7 +329,7 @@ def warn_if_blank(args, settings: RenderSettings, volume: Volume) -> None:
     from .main import one_line
     from ..classify.channels import check_combination
     from ..frame.diagnostics import blank_reasons, check_extent
-    from ..frame.pack import VolumeFacts
+    from ..frame.facts import VolumeFacts
     from ..sources.upload import Upload
     check_extent(volume)
     check_combination(settings, volume.channels)  # before any device work: one line, exit 2

@@ -34,6 +34,7 @@ import numpy as np
 
 from ..contract import layout, modes
 from ..errors import VkvolError
+from .pack import classify_tables  # the opacity bound over u that the frame's events use
 
 _AXES = "xyz"
 
@@ -127,7 +128,6 @@ def _classification_reason(s, facts, rmode, lo: float, hi: float, vmin: float, v
                            constant: bool) -> str | None:
     """The sentence (without its ending) for a classification that makes every sample
     transparent, or None when some sample may be visible."""
-    from .pack import classify_tables  # the opacity bound over u that the frame's events use
     a = 1.0 / (hi - lo)
     _, _, table2d, alpha, _, _ = classify_tables(s, facts, a)
     c = s.classification
@@ -158,7 +158,7 @@ def blank_reasons(settings, facts) -> list[str]:
     Parameters
     ----------
     settings : RenderSettings
-    facts : vkvol.frame.pack.VolumeFacts
+    facts : vkvol.frame.facts.VolumeFacts
         The volume's dims, value range and upload (``VolumeFacts.of(volume, upload)``).
 
     Returns

@@ -1,10 +1,11 @@
 """A frame as data: settings + volume facts + camera -> parameters, constants and passes.
 
-:func:`pack_frame` is pure numpy (tested without a device). It returns a :class:`Frame`: the
-``RenderParams`` record for raycast.comp, its specialization constants, and an ordered list of
-:class:`Pass` entries, each naming what it reads and writes. The renderer runs the passes in
-order, one executor per pass name; a new pass (a light volume, an accumulation, a compositing
-step) is a new entry here and a new executor there, not a branch inside ``render()``.
+:func:`pack_frame` is pure numpy (tested without a device). It returns a :class:`~vkvol.frame.facts.Frame`:
+the ``RenderParams`` record for raycast.comp, its specialization constants, and an ordered list of
+:class:`~vkvol.frame.facts.Pass` entries, each naming what it reads and writes. The renderer runs the
+passes in order, one executor per pass name; a new pass (a light volume, an accumulation, a compositing
+step) is a new entry here and a new executor there, not a branch inside ``render()``. Shadows, the
+environment, the path tracer and scattering are packed by :mod:`vkvol.frame.lights`.
 
 Resources named in ``reads``/``writes``: ``volume`` (the value image), ``gradient_rgba8`` /
 ``gradient_rgba16f`` (precomputed gradients), ``brick_ranges`` (per-brick texel range, kept on
@@ -14,86 +15,20 @@ the host), ``bricks`` (the BRICKS buffer), ``tf`` / ``tf2d`` (the classification
 
 from __future__ import annotations
 
-import weakref
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from ..contract import layout, modes
 from ..contract.layout import SpecularModel
+from ..errors import VkvolError
 from ..scene.objects import Camera
 from ..classify.channels import fill_channels, opacity_inputs
 from ..scene.settings import RenderSettings
 from ..classify.skipping import event_intervals, screen_rect
-from ..classify.labels import label_events
-from ..sources.upload import Upload, gradient_scale
-from ..sources.volume import Volume
-
-
-@dataclass
-class VolumeFacts:
-    """The numbers of a resident volume that packing a frame needs (no GPU objects).
-
-    ``s_scale``/``s_offset`` map a value texel t to the stored alpha s = t * s_scale + s_offset of
-    the precomputed-gradient images, spanning [0, 1] over the data range.
-    """
-
-    dims: tuple
-    spacing: tuple
-    origin: tuple
-    value_range: tuple
-    upload: Upload
-    s_scale: float
-    s_offset: float
-    _volume: object = None           # weak reference: the gradient scale is computed on demand
-    _gradient_scale: float | None = None
-    channels: int | None = None      # a multi-channel volume's channel count (vkvol.classify.channels)
-    channel_ranges: tuple = ()       # (min, max) of each channel
-
-    @classmethod
-    def of(cls, volume: Volume, upload: Upload) -> "VolumeFacts":
-        lo, hi = volume.value_range
-        t_lo, t_hi = upload.texel_of(lo), upload.texel_of(hi)
-        s_scale = 1.0 / (t_hi - t_lo) if t_hi > t_lo else 1.0
-        return cls(volume.dims, volume.spacing, volume.origin, volume.value_range, upload, s_scale,
-                   -t_lo * s_scale, weakref.ref(volume), channels=volume.channels,
-                   channel_ranges=volume.channel_ranges if volume.channels is not None else ())
-
-    def volume(self):
-        """The volume these facts were taken of, or None once it has been released (a weak reference)."""
-        return self._volume() if self._volume is not None else None
-
-    def gradient_scale(self) -> float:
-        """The 99th-percentile |grad v| (see :func:`vkvol.sources.upload.gradient_scale`), computed once."""
-        if self._gradient_scale is None:
-            vol = self._volume() if self._volume is not None else None
-            self._gradient_scale = gradient_scale(vol) if vol is not None else 1.0
-        return self._gradient_scale
-
-    @property
-    def brick_grid(self) -> tuple[int, int, int]:
-        return tuple(-(-int(d) // layout.BRICK_SIZE) for d in self.dims)
-
-
-@dataclass(frozen=True)
-class Pass:
-    """One step of a frame: an executor name, the resources it reads and writes, its inputs."""
-
-    name: str
-    reads: tuple = ()
-    writes: tuple = ()
-    args: dict = field(default_factory=dict)
-
-
-@dataclass
-class Frame:
-    """Everything the renderer needs to run one frame, made without a device."""
-
-    params: np.ndarray           # a layout.RENDER_PARAMS record
-    constants: dict              # specialization-constant id -> value
-    passes: list                 # Pass, in order
-    window: tuple                # (lo, hi) in data units
-    metadata: dict
+from ..classify.labels import check_label_range, label_events
+from ..sources.upload import Upload
+from .facts import Frame, Pass, VolumeFacts
+from .lights import (MAX_PT_OPACITY, env_light_volumes, fill_env, fill_env_occlusion, fill_path, fill_scatter,
+                     fill_shadows)
 
 
 def opacity_roots(step: float) -> int:
@@ -177,231 +112,6 @@ def _fill_iso(iso_rec, s: RenderSettings, table: np.ndarray, lo: float, a: float
     return iso_u[:len(s.iso)]
 
 
-def _fill_env(e, env) -> None:
-    from ..lighting.envmap import reflection_mip_count
-    from ..util.math3d import world_to_env
-    n_mips = reflection_mip_count(env.cube)
-    m = np.eye(4)
-    m[:3, :3] = world_to_env(env.up, env.rotate)
-    e["world_to_env"] = m.T  # GLSL mat4 is column-major
-    e["intensity"] = env.intensity
-    e["mip_level"] = float(np.clip(env.blur, 0, 1)) * (n_mips - 1)
-    e["mip_count"] = n_mips
-    e["emission"] = 1 if env.emission else 0
-    e["background"] = 1 if env.background else 0
-
-
-#: Slices a light-volume voxel reads back over (LightSweepParams.lookback): the sweep's sideways
-#: blur falls with it (docs/shadows.md), its fetches grow with it.
-LIGHT_LOOKBACK = 4
-
-#: Voxels toward the light before material attenuates it (ShadowParams.bias).
-SHADOW_BIAS = 1.0
-
-
-def light_grid(dims, voxel: int) -> tuple[int, int, int]:
-    """Light-volume voxel counts: light voxel j sits at volume index j * voxel, the last at or
-    beyond the volume's far face."""
-    return tuple(-(-(int(d) - 1) // voxel) + 1 for d in dims)
-
-
-def _point_sweep_axis(position_index, dims) -> int | None:
-    """The grid axis along which a point light (index-space position) lies outside the volume's
-    box by the largest share of the box's extent, or None when it is inside the slab of every
-    axis (no slice order then runs away from it)."""
-    p = np.asarray(position_index, np.float64)
-    hi = np.asarray(dims, np.float64) - 1
-    outside = np.maximum(-p, p - hi) / np.maximum(hi, 1.0)  # > 0 beyond a face, as a share of the extent
-    axis = int(np.argmax(outside))
-    return axis if outside[axis] > 0 else None
-
-
-def _light_sweep(s: RenderSettings, facts: VolumeFacts, vol_rec, iso_rec, vec_world, is_point: bool, voxel: int,
-                 grid, tf_rows, layer_offset: int = 0) -> dict | None:
-    """The light_volume.comp parameters and constants of one light's sweep: a directional light
-    (``vec_world`` toward it), or a point light (``vec_world`` its position) outside the box along
-    some axis, swept away from it with each voxel's own direction toward it. None: a point light
-    with no such axis (shadow rays then)."""
-    spacing = np.asarray(facts.spacing, np.float64)
-    rec = layout.LIGHT_SWEEP_PARAMS.zeros()
-    if is_point:
-        position = (np.asarray(vec_world, np.float64) - np.asarray(facts.origin, np.float64)) / spacing
-        axis = _point_sweep_axis(position, facts.dims)
-        if axis is None:
-            return None
-        rec["toward"][:3] = position  # the shader takes each voxel's direction toward it
-        from_top = position[axis] > 0
-        seg = float(voxel)  # the longest sampling interval is set per voxel from its direction
-    else:
-        toward = np.asarray(vec_world, np.float64) / spacing
-        toward /= np.linalg.norm(toward)
-        axis = int(np.argmax(np.abs(toward)))
-        rec["toward"][:3] = toward
-        from_top = toward[axis] > 0
-        seg = voxel / abs(toward[axis])  # voxels between consecutive slices along the light
-    rec["volume"] = vol_rec
-    rec["iso"] = iso_rec
-    rec["grid"][:3], rec["grid"][3] = grid, axis
-    rec["toward"][3] = voxel
-    # x: the segment between slices (directional); y: the longest sampling interval; z: the sweep
-    # starts at the last slice; w: 1 for a point light (its segments are per voxel).
-    rec["segment"] = (seg, s.shadow_step, 1.0 if from_top else 0.0, 1.0 if is_point else 0.0)
-    rec["lookback"] = LIGHT_LOOKBACK
-    rec["layer_offset"] = layer_offset
-    constants = {layout.spec_id("ISO_COUNT"): len(s.iso),
-                 layout.spec_id("TF_OPACITY"): 1 if s.mode == "dvr" else 0}
-    plane = [g for k, g in enumerate(grid) if k != axis]
-    groups = (-(-plane[0] // 8), -(-plane[1] // 8), 1)
-    params = rec.tobytes()
-    key = (params, tuple(sorted(constants.items())), tf_rows[0].tobytes() if s.mode == "dvr" else b"")
-    return {"params": params, "constants": constants, "grid": tuple(grid), "groups": groups,
-            "slices": int(grid[axis]), "key": key}
-
-
-def _fill_shadows(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, tf_rows) -> tuple[int, int, list]:
-    """ShadowParams; the SHADOW_RAYS and SHADOW_VOLUMES masks and the light-volume passes.
-    ``volume`` gives each of the first MAX_SHADOW_VOLUMES lights a light volume: directional
-    lights, and point lights outside the volume's box along some axis (swept away from them);
-    point lights inside every axis's slab and later lights get shadow rays."""
-    sh = p["shadow"]
-    sh["bias"] = SHADOW_BIAS  # ambient occlusion's rays start there too
-    if s.shadows == "none":
-        return 0, 0, []
-    dims = np.asarray(facts.dims, np.float64)
-    sh["reach"] = s.shadow_reach * float(np.linalg.norm(dims - 1))
-    sh["step"] = s.shadow_step
-    voxel = modes.SHADOW_RESOLUTIONS[s.shadow_resolution]
-    grid = light_grid(facts.dims, voxel)
-    sh["tex_scale"] = 1.0 / (voxel * np.asarray(grid, np.float64))
-    sh["tex_offset"] = 0.5 / np.asarray(grid, np.float64)
-    # Material within SHADOW_BIAS voxels of a shaded sample does not shadow it: in DVR the sample
-    # that makes a surface lies a fraction of a voxel inside the TF's ramp, and without a bias
-    # the rest of that ramp would put every opaque surface in its own shadow. Light volumes are
-    # read as far toward the light, and an iso hit a light voxel further: the eight light voxels
-    # a lookup blends then lie on the lit side of the surface (except at grazing light), where
-    # for DVR that extra voxel doubled the error against shadow rays (docs/shadows.md).
-    sh["lookup_offset"] = SHADOW_BIAS
-    sh["surface_offset"] = SHADOW_BIAS + voxel
-    rays = volumes = 0
-    passes = []
-    for i, light in enumerate(s.lights):
-        vec, is_point = light.world_vector(camera)
-        args = None
-        if s.shadows == "volume" and i < layout.MAX_SHADOW_VOLUMES:
-            args = _light_sweep(s, facts, p["volume"], p["iso"], vec, is_point, voxel, grid, tf_rows)
-        if args is not None:
-            volumes |= 1 << i
-            passes.append(Pass("light_volume", reads=("volume", "tf"), writes=(f"light_volume{i}",),
-                               args={"slot": i, **args}))
-        else:
-            rays |= 1 << i
-    return rays, volumes, passes
-
-
-#: The path tracer caps TF opacity here (extinction -ln(1 - a) stays finite: 6.9 per voxel).
-MAX_PT_OPACITY = 0.999
-
-
-def _fill_path(pt, s: RenderSettings, alpha) -> None:
-    """PathParams: the medium's albedo and majorant, the phase function and the bounces."""
-    pt["tf_albedo"] = 1 if s.albedo is None else 0
-    pt["albedo"] = s.albedo if s.albedo is not None else (0.0, 0.0, 0.0)
-    pt["g"] = s.phase if s.phase is not None else 0.0
-    pt["max_opacity"] = MAX_PT_OPACITY
-    # classify() interpolates linearly between table entries, so no u exceeds the largest one.
-    a_max = min(float(np.max(alpha)), MAX_PT_OPACITY)
-    pt["majorant"] = max(-np.log1p(-a_max), 1e-6)
-    pt["bounces"] = s.bounces
-
-
-#: Environment occlusion's shadow-ray directions per shaded sample (ENV_OCCLUSION): the
-#: cosine-weighted mean of exp(-tau / cos) over 16 spiral directions is within 0.3 % of its
-#: integral 2 E3(tau) for tau 0.25-1 (docs/shadows.md).
-ENV_OCCLUSION_DIRECTIONS = 16
-
-
-def env_volume_directions(env, k: int = layout.MAX_ENV_VOLUMES) -> np.ndarray:
-    """Environment occlusion's light-volume directions: ``(k, 4)``, xyz unit world directions on a
-    Fibonacci sphere about the environment's up (z_j = 1 - (2 j + 1) / k: equal areas, a pole
-    on up so a floor under the sky gets directions symmetric about its normal), w the
-    environment's light from each direction's cell (the directions of a 16x16-per-face copy of
-    the cube nearest it: the sum of luminance x solid angle)."""
-    from ..lighting.envmap import face_directions, reflection_mips, texel_solid_angles
-    from ..lighting.envsample import LUMINANCE
-    from ..util.math3d import world_to_env
-    up = np.asarray(env.up, np.float64)
-    up /= np.linalg.norm(up)
-    a = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    t1 = np.cross(up, a)
-    t1 /= np.linalg.norm(t1)
-    t2 = np.cross(up, t1)
-    j = np.arange(k)
-    z = 1.0 - (2.0 * j + 1.0) / k
-    r = np.sqrt(np.maximum(1.0 - z * z, 0.0))
-    phi = j * 2.39996322972865
-    dirs = z[:, None] * up + r[:, None] * (np.cos(phi)[:, None] * t1 + np.sin(phi)[:, None] * t2)
-    mips = reflection_mips(env.cube)
-    small = next((m for m in mips if m.size <= 16), mips[-1])
-    texel_dirs = face_directions(small.size).reshape(-1, 3)
-    light = (np.maximum(small.faces.astype(np.float64) @ LUMINANCE, 0.0) * texel_solid_angles(small.size)).ravel()
-    to_env = world_to_env(env.up, env.rotate)
-    nearest = np.argmax(texel_dirs @ (dirs @ to_env.T).T, axis=1)
-    out = np.zeros((k, 4))
-    out[:, :3] = dirs
-    out[:, 3] = np.bincount(nearest, weights=light, minlength=k) * env.intensity
-    return out
-
-
-def _env_light_volumes(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, tf_rows) -> tuple[int, list]:
-    """--shadows volume with an environment: the ENV_OCCLUSION_VOLUMES constant, the stacked grid
-    in EnvSampleParams, and the pass that sweeps one light volume per direction."""
-    if s.env is None or s.shadows != "volume":
-        return 0, []
-    es = p["env_sample"]
-    voxel = modes.SHADOW_RESOLUTIONS[s.shadow_resolution]
-    grid = light_grid(facts.dims, voxel)
-    dirs = env_volume_directions(s.env)
-    k = len(dirs)
-    es["volume_voxel"] = voxel
-    es["volume_grid"] = (*grid, k)
-    es["volume_dirs"][:k] = dirs
-    sweeps = [_light_sweep(s, facts, p["volume"], p["iso"], d[:3], False, voxel, grid, tf_rows, layer_offset=j * grid[2])
-              for j, d in enumerate(dirs)]
-    args = {"sweeps": sweeps, "grid": (grid[0], grid[1], grid[2] * k), "key": tuple(w["key"] for w in sweeps)}
-    return k, [Pass("env_light_volumes", reads=("volume", "tf"), writes=("env_light_volumes",), args=args)]
-
-
-def _fill_env_occlusion(es, s: RenderSettings) -> int:
-    """The ENV_OCCLUSION constant (shadow rays), and the mip level of the reflection cube whose
-    radiance weighs each direction: a texel of about the 2 pi / K steradians a direction stands for."""
-    if s.env is None or s.shadows != "rays":
-        return 0
-    from ..lighting.envmap import reflection_mip_count
-    k = ENV_OCCLUSION_DIRECTIONS
-    texels = np.sqrt(k / 3.0)  # 6 n^2 texels of 2 pi / k steradians cover 4 pi
-    es["occlusion_lod"] = float(np.clip(np.log2(s.env.cube.size / texels), 0, reflection_mip_count(s.env.cube) - 1))
-    return k
-
-
-#: Samples per ambient-occlusion direction (ScatterParams.ao_step = ao_radius / AO_STEPS).
-AO_STEPS = 4
-
-
-def _fill_scatter(sc, s: RenderSettings) -> dict:
-    """ScatterParams and the SCATTERING / AO_SAMPLES constants."""
-    if s.scattering_blend is not None:
-        model = layout.Scattering.BLEND
-    elif s.phase is not None:
-        model = layout.Scattering.PHASE
-    else:
-        model = layout.Scattering.SURFACE
-    sc["phase_g"] = s.phase if s.phase is not None else 0.0
-    sc["blend"] = s.scattering_blend if s.scattering_blend is not None else 0.0
-    sc["ao_radius"] = s.ao_radius
-    sc["ao_step"] = s.ao_radius / AO_STEPS
-    return {layout.spec_id("SCATTERING"): int(model), layout.spec_id("AO_SAMPLES"): s.ao_samples if s.ao else 0}
-
-
 def classify_tables(s: RenderSettings, facts: VolumeFacts, a: float):
     """The TF texture rows, the 2D TF table (or None), the opacity bound over u that decides
     events and empty bricks, the gradient-opacity row's end and the 2D TF's top magnitude."""
@@ -471,8 +181,6 @@ def fill_labels(lp, s: RenderSettings, facts: VolumeFacts):
     a label texel t back to round(t * texel_scale + texel_offset), exact for the R16 texels of
     8- and 16-bit data (upload.Upload).
     """
-    from ..errors import VkvolError
-    from ..classify.labels import check_label_range
     source = s.label_source
     if source == "none":
         return None, None
@@ -512,6 +220,59 @@ def _dispatch(p, s: RenderSettings, facts: VolumeFacts, camera: Camera, workgrou
     return rect, groups
 
 
+def _brick_passes(p, s: RenderSettings, facts: VolumeFacts, g, rmode, table, alpha, iso_u, channel_rows,
+                  label_alpha) -> list:
+    """Empty-space skipping's passes: every channel's bricks on the host, or the brick ranges and
+    the bricks of this classification."""
+    march = p["march"]
+    march["bricks"] = facts.brick_grid
+    if facts.channels is not None:
+        # Multi-channel bricks: every channel's range (vkvol.classify.channels.skip_bricks), on the host.
+        return [Pass("channel_bricks", reads=("volume",), writes=("bricks",), args={
+            "inputs": opacity_inputs(s, facts, p["channels"], table[:, 3], channel_rows)})]
+    vol = p["volume"]
+    # precomputed modes sample the stored value, quantized: widen each brick's u range by it
+    return [Pass("brick_ranges", reads=("volume",), writes=("brick_ranges",)),
+            Pass("bricks", reads=("brick_ranges", "tf"), writes=("bricks",), args={
+                "u_scale": float(vol["value_scale"]), "u_offset": float(vol["value_offset"]),
+                "margin": g.stored_quantum * abs(float(vol["stored_scale"])),
+                "alpha": alpha if rmode.name == "dvr" else None, "iso_u": iso_u,
+                # a label volume: bricks from its labels' visibility (u is the label there); an
+                # overlay: bricks where the intensity or the overlay's visible labels are
+                "labels": label_alpha if s.label_source == "volume" else None,
+                "overlay": s.overlay, "overlay_alpha": label_alpha if s.label_source == "overlay" else None,
+                "overlay_map": (float(p["labels"]["texel_scale"]), float(p["labels"]["texel_offset"]))})]
+
+
+def _label_passes(p, s: RenderSettings, facts: VolumeFacts, label_image, label_alpha) -> list:
+    """The label table, a label volume's shading mask and an overlay's volume (docs/labels.md)."""
+    passes = []
+    if label_image is not None:
+        passes.append(Pass("labels", writes=("label_table",), args={"image": label_image}))
+    if s.label_source == "volume" and (s.lights or s.env is not None) and s.gradient != "none":
+        # the visibility mask the shading normals come from, remade when the visible set changes
+        mp = layout.LABEL_MASK_PARAMS.zeros()
+        mp["labels"] = p["labels"]
+        mp["dims"][:3] = facts.dims
+        passes.append(Pass("label_mask", reads=("volume", "label_table"), writes=("label_mask",), args={
+            "params": mp.tobytes(), "key": (label_alpha >= layout.ALPHA_EPS).tobytes()}))
+    if s.label_source == "overlay":
+        passes.append(Pass("overlay", writes=("overlay",), args={"volume": s.overlay}))
+    return passes
+
+
+def _majorant_passes(p, s: RenderSettings, facts: VolumeFacts, table) -> list:
+    """The path tracer's majorant per skipping brick: delta and ratio tracking take long steps
+    through thin bricks and none in empty ones (vkvol/lighting/majorants.py)."""
+    p["path"]["brick_majorants"] = 1
+    p["march"]["bricks"] = facts.brick_grid
+    vol = p["volume"]
+    return [Pass("brick_ranges", reads=("volume",), writes=("brick_ranges",)),
+            Pass("majorants", reads=("brick_ranges", "tf"), writes=("majorants",), args={
+                "u_scale": float(vol["value_scale"]), "u_offset": float(vol["value_offset"]),
+                "alpha": table[:, 3].astype(np.float32), "max_opacity": MAX_PT_OPACITY})]
+
+
 def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, workgroup=(8, 8),
                cpu_device: bool = True) -> Frame:
     """The parameters, specialization constants and passes of one frame (pure numpy)."""
@@ -542,12 +303,12 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     elif s.label_source == "overlay":
         p["labels"]["event_lo"], p["labels"]["event_hi"] = label_events(label_alpha, layout.MAX_EVENTS)
     if s.env is not None:
-        _fill_env(p["env"], s.env)
+        fill_env(p["env"], s.env)
     channel_constants, channel_rows = fill_channels(p["channels"], s, facts, table[:, 3])
     skip = bool(s.skip_empty) and rmode.skips
     tracing = rmode.name == "pathtrace"
     if tracing:
-        _fill_path(p["path"], s, table[:, 3])
+        fill_path(p["path"], s, table[:, 3])
     passes = [Pass("tf", writes=("tf",), args={"rows": tf_rows})]
     if table2d is not None:
         passes.append(Pass("tf2d", writes=("tf2d",), args={"table": table2d}))
@@ -556,76 +317,35 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
     if g.precomputed_format and not tracing:
         passes.append(Pass("gradients", reads=("volume",), writes=(f"gradient_{g.precomputed_format}",),
                            args={"format": g.precomputed_format}))
-    if skip and facts.channels is not None:
-        # Multi-channel bricks: every channel's range (vkvol.classify.channels.skip_bricks), on the host.
-        march["bricks"] = facts.brick_grid
-        passes.append(Pass("channel_bricks", reads=("volume",), writes=("bricks",), args={
-            "inputs": opacity_inputs(s, facts, p["channels"], table[:, 3], channel_rows)}))
-    elif skip:
-        march["bricks"] = facts.brick_grid
-        vol = p["volume"]
-        # precomputed modes sample the stored value, quantized: widen each brick's u range by it
-        passes.append(Pass("brick_ranges", reads=("volume",), writes=("brick_ranges",)))
-        passes.append(Pass("bricks", reads=("brick_ranges", "tf"), writes=("bricks",), args={
-            "u_scale": float(vol["value_scale"]), "u_offset": float(vol["value_offset"]),
-            "margin": g.stored_quantum * abs(float(vol["stored_scale"])),
-            "alpha": alpha if rmode.name == "dvr" else None, "iso_u": iso_u,
-            # a label volume: bricks from its labels' visibility (u is the label there); an
-            # overlay: bricks where the intensity or the overlay's visible labels are
-            "labels": label_alpha if s.label_source == "volume" else None,
-            "overlay": s.overlay, "overlay_alpha": label_alpha if s.label_source == "overlay" else None,
-            "overlay_map": (float(p["labels"]["texel_scale"]), float(p["labels"]["texel_offset"]))}))
-    if label_image is not None:
-        passes.append(Pass("labels", writes=("label_table",), args={"image": label_image}))
-    if s.label_source == "volume" and (s.lights or s.env is not None) and s.gradient != "none":
-        # the visibility mask the shading normals come from, remade when the visible set changes
-        mp = layout.LABEL_MASK_PARAMS.zeros()
-        mp["labels"] = p["labels"]
-        mp["dims"][:3] = facts.dims
-        passes.append(Pass("label_mask", reads=("volume", "label_table"), writes=("label_mask",), args={
-            "params": mp.tobytes(), "key": (label_alpha >= layout.ALPHA_EPS).tobytes()}))
-    if s.label_source == "overlay":
-        passes.append(Pass("overlay", writes=("overlay",), args={"volume": s.overlay}))
+    if skip:
+        passes.extend(_brick_passes(p, s, facts, g, rmode, table, alpha, iso_u, channel_rows, label_alpha))
+    passes.extend(_label_passes(p, s, facts, label_image, label_alpha))
     env_sampling = tracing and s.env is not None and s.env_sampling == "mis"
     if tracing and s.skip_empty:
-        # a majorant per skipping brick: delta and ratio tracking take long steps through thin
-        # bricks and none in empty ones (vkvol/lighting/majorants.py)
-        p["path"]["brick_majorants"] = 1
-        march["bricks"] = facts.brick_grid
-        vol = p["volume"]
-        passes.append(Pass("brick_ranges", reads=("volume",), writes=("brick_ranges",)))
-        passes.append(Pass("majorants", reads=("brick_ranges", "tf"), writes=("majorants",), args={
-            "u_scale": float(vol["value_scale"]), "u_offset": float(vol["value_offset"]),
-            "alpha": table[:, 3].astype(np.float32), "max_opacity": MAX_PT_OPACITY}))
+        passes.extend(_majorant_passes(p, s, facts, table))
     if s.env is not None:
         # the path tracer's environment sampling table (vkvol/lighting/envsample.py) comes with the cube maps
         passes.append(Pass("env", writes=("env", "env_cdf") if env_sampling else ("env",),
                            args={"env": s.env, "sampling": env_sampling}))
         if env_sampling:
             p["env_sample"]["size"] = s.env.cube.size
-    shadow_rays, shadow_volumes, light_passes = _fill_shadows(p, s, facts, camera, tf_rows)
+    shadow_rays, shadow_volumes, light_passes = fill_shadows(p, s, facts, camera, tf_rows)
     passes.extend(light_passes)
-    env_volumes, env_passes = _env_light_volumes(p, s, facts, camera, tf_rows) if not tracing else (0, [])
+    env_volumes, env_passes = env_light_volumes(p, s, facts, camera, tf_rows) if not tracing else (0, [])
     passes.extend(env_passes)
     rect, groups = _dispatch(p, s, facts, camera, workgroup, cpu_device)
     constants = _constants(s, rmode, g, workgroup, point_mask, skip, int(np.count_nonzero(march["event_lo"] <= march["event_hi"])),
                            opacity_roots(float(march["step"])))
-    constants[layout.spec_id("SHADOW_RAYS")] = shadow_rays
-    constants[layout.spec_id("SHADOW_VOLUMES")] = shadow_volumes
-    constants.update(_fill_scatter(p["scatter"], s))
-    constants.update(fill_clip(p["clip"], s, facts))
-    constants[layout.spec_id("ATTENUATED_MIP")] = 1 if s.attenuation is not None else 0
-    constants[layout.spec_id("LABELS")] = int(layout.LabelSource[s.label_source.upper()])
-    if s.label_source == "volume":  # every slot tested: hiding a label must not need a new pipeline
-        constants[layout.spec_id("EVENT_COUNT")] = layout.MAX_EVENTS
-    constants[layout.spec_id("NEAREST")] = 1 if s.sampling == "nearest" else 0
-    constants.update(channel_constants)
-    constants[layout.spec_id("ENV_SAMPLING")] = 1 if env_sampling else 0
-    constants[layout.spec_id("ENV_OCCLUSION")] = _fill_env_occlusion(p["env_sample"], s) if not tracing else 0
-    constants[layout.spec_id("ENV_OCCLUSION_VOLUMES")] = env_volumes
+    constants.update(_light_and_cut_constants(p, s, facts, shadow_rays, shadow_volumes, channel_constants,
+                                              env_sampling, env_volumes, tracing))
     outputs = ("rgba",) + (("aov",) if s.aov else ()) + (("counters",) if s.count else ())
     passes.append(Pass("pathtrace" if tracing else "raycast", reads=tuple(sorted({r for q in passes for r in q.writes})),
                        writes=outputs, args={"groups": groups, "rect": rect, "spp": s.spp}))
+    return Frame(p, constants, passes, (lo, hi), _metadata(s, rmode, g, lo, hi))
+
+
+def _metadata(s: RenderSettings, rmode, g, lo: float, hi: float) -> dict:
+    """The image metadata a frame's settings write (``vkvol:mode``, ``vkvol:window``, ...)."""
     metadata = {"vkvol:mode": rmode.name, "vkvol:gradient": g.name, "vkvol:step": repr(float(s.step)),
                 "vkvol:window": f"{lo!r},{hi!r}"}
     if s.shadows != "none":
@@ -634,7 +354,7 @@ def pack_frame(settings: RenderSettings, facts: VolumeFacts, camera: Camera, *, 
         metadata["vkvol:labels"] = f"{s.label_source}: {s.label_table.name}"
     if s.sampling != "linear":
         metadata["vkvol:interpolation"] = s.sampling
-    return Frame(p, constants, passes, (lo, hi), metadata)
+    return metadata
 
 
 def _constants(s: RenderSettings, rmode, g, workgroup, point_mask: int, skip: bool, events: int, roots: int) -> dict:
@@ -659,3 +379,22 @@ def _constants(s: RenderSettings, rmode, g, workgroup, point_mask: int, skip: bo
         "OPACITY_ROOTS": roots,
     }
     return {layout.spec_id(k): int(v) for k, v in names.items()}
+
+
+def _light_and_cut_constants(p, s: RenderSettings, facts: VolumeFacts, shadow_rays: int, shadow_volumes: int,
+                             channel_constants: dict, env_sampling: bool, env_volumes: int, tracing: bool) -> dict:
+    """The constants of shadows, scattering, clipping, labels, sampling, channels and environment
+    occlusion; fills ScatterParams, ClipParams and EnvSampleParams' occlusion level."""
+    constants = {layout.spec_id("SHADOW_RAYS"): shadow_rays, layout.spec_id("SHADOW_VOLUMES"): shadow_volumes}
+    constants.update(fill_scatter(p["scatter"], s))
+    constants.update(fill_clip(p["clip"], s, facts))
+    constants[layout.spec_id("ATTENUATED_MIP")] = 1 if s.attenuation is not None else 0
+    constants[layout.spec_id("LABELS")] = int(layout.LabelSource[s.label_source.upper()])
+    if s.label_source == "volume":  # every slot tested: hiding a label must not need a new pipeline
+        constants[layout.spec_id("EVENT_COUNT")] = layout.MAX_EVENTS
+    constants[layout.spec_id("NEAREST")] = 1 if s.sampling == "nearest" else 0
+    constants.update(channel_constants)
+    constants[layout.spec_id("ENV_SAMPLING")] = 1 if env_sampling else 0
+    constants[layout.spec_id("ENV_OCCLUSION")] = fill_env_occlusion(p["env_sample"], s) if not tracing else 0
+    constants[layout.spec_id("ENV_OCCLUSION_VOLUMES")] = env_volumes
+    return constants

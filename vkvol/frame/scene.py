@@ -54,7 +54,7 @@ class SceneFrame:
 def pack_scene(scene: Scene, settings: RenderSettings, facts: list, camera: Camera, *, workgroup=(8, 8),
                cpu_device: bool = True) -> SceneFrame:
     """The parameters and constants of one multi-volume frame (pure numpy); ``facts`` are the
-    volumes' :class:`~vkvol.frame.pack.VolumeFacts`, in the scene's order."""
+    volumes' :class:`~vkvol.frame.facts.VolumeFacts`, in the scene's order."""
     s = settings
     check_settings(s)
     p = layout.MULTIVOLUME_PARAMS.zeros()

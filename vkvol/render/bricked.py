@@ -276,10 +276,10 @@ def segment_params(seg, placement: Placement, whole: WholeVolume, *, use_prefix:
 
 
 def whole_facts(whole: WholeVolume, upload, settings):
-    """The :class:`vkvol.frame.pack.VolumeFacts` of the whole volume for packing a brick's frame; refuses
+    """The :class:`vkvol.frame.facts.VolumeFacts` of the whole volume for packing a brick's frame; refuses
     in words what needs a gradient scale ``whole`` lacks."""
     from ..contract import modes
-    from ..frame.pack import VolumeFacts
+    from ..frame.facts import VolumeFacts
     lo, hi = (float(v) for v in whole.value_range)
     t_lo, t_hi = upload.texel_of(lo), upload.texel_of(hi)
     s_scale = 1.0 / (t_hi - t_lo) if t_hi > t_lo else 1.0

@@ -40,7 +40,7 @@ class MultiVolumeFrames:
 
     def _upload_bricks(self, frame: SceneFrame, gvs) -> None:
         """The MV_BRICKS buffer of this frame's volumes, TFs and windows (rewritten when they change)."""
-        from ..frame.pack import Pass
+        from ..frame.facts import Pass
         from ..classify.skipping import brick_values
         r = self.renderer
         parts = []

@@ -22,7 +22,8 @@ import numpy as np
 from ..contract import layout, modes
 from ..frame.diagnostics import check_extent
 from ..errors import DeviceError, VkvolError
-from ..frame.pack import Pass, VolumeFacts, fill_volume, pack_frame
+from ..frame.facts import Pass, VolumeFacts
+from ..frame.pack import fill_volume, pack_frame
 from ..scene.objects import Camera
 from ..scene.settings import Environment, RenderSettings
 from ..classify.labels import label_brick_values, overlay_brick_values
