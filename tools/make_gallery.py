@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT))
 
 import vkvol  # noqa: E402
 from vkvol.classify.channels import color_tf  # noqa: E402
-from vkvol.lighting.envmap import load_environment  # noqa: E402
+from vkvol.lighting.envload import load_environment  # noqa: E402
 from vkvol.contract.modes import GRADIENTS  # noqa: E402
 from vkvol.render.renderer import default_camera  # noqa: E402
 from vkvol.scene.settings import Environment  # noqa: E402

@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 
 import vkvol  # noqa: E402
 try:
-    from vkvol.lighting.envmap import load_environment  # noqa: E402
+    from vkvol.lighting.envload import load_environment  # noqa: E402
 except ImportError:  # a tree from before the wings
     from vkvol.envmap import load_environment  # noqa: E402
 

@@ -30,7 +30,7 @@ SIZE = (8, 8)
 def _scene():
     """Settings that use every resource a frame can allocate: precomputed gradients, empty-space
     skipping (bricks), an environment (cube maps) and AOVs (three outputs)."""
-    from vkvol.lighting.envmap import load_environment
+    from vkvol.lighting.envload import load_environment
     env = Environment(load_environment("sky", size=8), intensity=0.5)
     return dict(size=SIZE, gradient="precomputed16", env=env, aov=True)
 

@@ -21,14 +21,9 @@ import pytest
 import vkvol
 from vkvol.cli import main as cli
 from vkvol.util.imageio import read_image
-from vkvol.lighting.envmap import (
-    IRRADIANCE_METHODS,
-    CubeMap,
-    face_directions,
-    irradiance_cube,
-    irradiance_exact,
-    load_environment,
-)
+from vkvol.lighting.envload import load_environment
+from vkvol.lighting.envmap import CubeMap, face_directions
+from vkvol.lighting.irradiance import IRRADIANCE_METHODS, irradiance_cube, irradiance_exact
 from vkvol.errors import VkvolError
 from vkvol.scene.objects import Camera, Iso, Shading
 from vkvol.scene.settings import Environment
@@ -197,7 +192,8 @@ def test_sh_projection_by_moments_equals_the_basis_sum(n):
     """sh9_project sums the radiance's moments (the basis is quadratic in w); the plain sum of
     L Y_k dw over every texel, written here with the basis and the exact solid angles, agrees to
     1e-12 relative on a random cube (1e-14 measured)."""
-    from vkvol.lighting.envmap import sh9_basis, sh9_project, texel_solid_angles
+    from vkvol.lighting.envmap import texel_solid_angles
+    from vkvol.lighting.irradiance import sh9_basis, sh9_project
     cube = CubeMap(np.random.default_rng(n).random((6, n, n, 3), dtype=np.float32))
     direct = np.einsum("fijk,fij,fijc->kc", sh9_basis(face_directions(n)), texel_solid_angles(n),
                        cube.faces.astype(np.float64))

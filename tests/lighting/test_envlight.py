@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import vkvol
-import vkvol.lighting.envmap
+import vkvol.lighting.envload
 from vkvol.lighting.envmap import CubeMap, face_directions, latlong_directions, latlong_to_cube
 from vkvol.scene.settings import Environment
 from vkvol.classify.transfer import TransferFunction
@@ -120,7 +120,7 @@ def test_env_and_lights_add_up(renderer):
     """Lights and the environment use the same material: the image with both equals the sum of
     the image with lights only (ambient excluded) and the image with the environment only."""
     vol = vkvol.phantom("sphere", 24)
-    env = Environment(vkvol.lighting.envmap.load_environment("sky", 32))
+    env = Environment(vkvol.lighting.envload.load_environment("sky", 32))
     kw = dict(size=(24, 24), mode="iso", iso=[Iso(0.5)], gradient="central", jitter=False,
               shading=Shading(ka=0.0))
     both = renderer.render(vol, None, TransferFunction.preset("iso-like"), env=env, **kw).rgba
@@ -132,7 +132,7 @@ def test_env_and_lights_add_up(renderer):
 @pytest.mark.parametrize("name", ["sky", "studio", "white"])
 def test_builtin_environments_render(renderer, name):
     """Each built-in environment lights the sphere's isosurface: finite, non-black image."""
-    env = Environment(vkvol.lighting.envmap.load_environment(name, 32))
+    env = Environment(vkvol.lighting.envload.load_environment(name, 32))
     res = renderer.render(vkvol.phantom("sphere", 24), None, TransferFunction.preset("iso-like"), size=(16, 16), mode="iso",
                           iso=[Iso(0.5)], env=env, lights=[])
     assert np.all(np.isfinite(res.rgba)) and res.rgba[..., :3].max() > 0.05
@@ -140,7 +140,7 @@ def test_builtin_environments_render(renderer, name):
 
 def test_real_hdr_environment_from_disk(renderer, shared_data):
     """courtyard.exr (lat-long HDR) loads as a cube and lights a render."""
-    env = Environment(vkvol.lighting.envmap.load_environment(str(shared_data / "courtyard.exr"), 64))
+    env = Environment(vkvol.lighting.envload.load_environment(str(shared_data / "courtyard.exr"), 64))
     res = renderer.render(vkvol.phantom("sphere", 24), None, TransferFunction.preset("iso-like"), size=(16, 16), mode="iso",
                           iso=[Iso(0.5)], env=env, lights=[])
     assert np.all(np.isfinite(res.rgba)) and res.rgba[..., :3].max() > 0.05

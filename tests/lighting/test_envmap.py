@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vkvol.lighting.envload import load_environment, load_faces
 from vkvol.lighting.envmap import (
     BUILTINS,
     CubeMap,
@@ -14,18 +15,13 @@ from vkvol.lighting.envmap import (
     cube_to_latlong,
     direction_to_face_st,
     face_directions,
-    irradiance_cube,
-    irradiance_from_sh,
     latlong_directions,
     latlong_to_cube,
-    load_environment,
-    load_faces,
     mip_level_for_roughness,
     reflection_mips,
-    sh9_basis,
-    sh9_project,
     texel_solid_angles,
 )
+from vkvol.lighting.irradiance import irradiance_cube, irradiance_from_sh, sh9_basis, sh9_project
 from vkvol.errors import VkvolError
 from vkvol.util.imageio import write_image
 

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from vkvol import Camera, Iso, RenderSettings, Shading, TransferFunction, Volume
-from vkvol.lighting.envmap import load_environment
+from vkvol.lighting.envload import load_environment
 from vkvol.frame.facts import VolumeFacts
 from vkvol.frame.pack import pack_frame
 from vkvol.scene.settings import Environment

@@ -18,7 +18,7 @@ import pytest
 
 import vkvol
 from vkvol import Camera, Light, RenderSettings, TransferFunction, Volume
-from vkvol.lighting.envmap import load_environment
+from vkvol.lighting.envload import load_environment
 from vkvol.errors import VkvolError
 from vkvol.scene.settings import Environment
 
@@ -227,7 +227,7 @@ def test_environment_sampling_table_is_a_density():
     draws fall on each face as often as the face's share of luminance x solid angle (5 standard
     errors)."""
     from vkvol.lighting import envsample
-    from vkvol.lighting.envmap import _FACE_AXES, direction_to_face_st
+    from vkvol.lighting.envmap import FACE_AXES, direction_to_face_st
     cube = load_environment("sky", 16)
     n, sub = cube.size, 4
     table = envsample.sampling_table(cube)
@@ -235,7 +235,7 @@ def test_environment_sampling_table_is_a_density():
     sc, tc = np.meshgrid(c, c)
     total = 0.0
     for face in range(6):
-        d = _FACE_AXES[face, 0] + sc[..., None] * _FACE_AXES[face, 1] + tc[..., None] * _FACE_AXES[face, 2]
+        d = FACE_AXES[face, 0] + sc[..., None] * FACE_AXES[face, 1] + tc[..., None] * FACE_AXES[face, 2]
         r = np.linalg.norm(d, axis=-1)
         total += np.sum(envsample.pdf(table, n, d / r[..., None]) * (2 / (n * sub)) ** 2 / r ** 3)
     assert abs(total - 1) < 1e-5, total

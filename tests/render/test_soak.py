@@ -67,7 +67,7 @@ def _takes_aov(mode: str) -> bool:
 
 @pytest.mark.slow
 def test_ten_thousand_renders_keep_memory_and_objects_flat():
-    from vkvol.lighting.envmap import load_environment
+    from vkvol.lighting.envload import load_environment
     env = Environment(load_environment("sky", size=8), intensity=0.5)
     configs = _configs(env)
     assert len(configs) * 3 < WARMUP  # the warm-up meets every configuration with every volume

@@ -332,7 +332,8 @@ def env_irradiance_times(sizes=ENV_SIZES, repeat: int = ENV_REPEAT) -> dict:
     """
     import time
 
-    from ..lighting.envmap import CubeMap, builtin_environment, irradiance_cube
+    from ..lighting.envmap import CubeMap, builtin_environment
+    from ..lighting.irradiance import irradiance_cube
     from ..scene.settings import Environment
     base = builtin_environment("sky", 128).faces
     methods = {m: {"precompute_ms": {}} for m in Environment.IRRADIANCE}

@@ -148,7 +148,7 @@ def env_sampling_bench(r, size, data=None, spp: int = 64, reference_spp: int = 2
     courtyard, the sunset), RMSE at ``spp`` samples per pixel against a ``reference_spp`` run with
     environment sampling (another seed), for each method, and the ratio phase / mis at equal
     samples and at equal time (RMSE^2 x seconds)."""
-    from ..lighting.envmap import load_environment
+    from ..lighting.envload import load_environment
     from ..sources.phantoms import phantom
     from ..render.renderer import default_camera
     from ..scene.settings import Environment

@@ -201,7 +201,7 @@ def render_settings(args, volume: Volume, aov: bool = False) -> RenderSettings:
     iso = [i for text in (args.iso or []) for i in Iso.parse_list(text)]
     env = None
     if args.env:
-        from ..lighting.envmap import load_environment
+        from ..lighting.envload import load_environment
         if not args.env_size > 0 or args.env_size & (args.env_size - 1):
             raise VkvolError(f"--env-size must be a power of two, got {args.env_size}")
         env = Environment(load_environment(args.env, size=args.env_size), intensity=args.env_intensity,

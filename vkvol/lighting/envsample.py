@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .envmap import CubeMap, _FACE_AXES, direction_to_face_st, texel_solid_angles
+from .envmap import FACE_AXES, CubeMap, direction_to_face_st, texel_solid_angles
 
 #: Rec. 709 luminance: the weight of a texel's linear RGB.
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
@@ -77,6 +77,6 @@ def sample(table: np.ndarray, n: int, u: np.ndarray) -> np.ndarray:
     face, i = r // n, r % n
     sc = -1.0 + 2.0 * (j + u[..., 2]) / n
     tc = -1.0 + 2.0 * (i + u[..., 3]) / n
-    axes = _FACE_AXES[face]
+    axes = FACE_AXES[face]
     d = axes[..., 0, :] + sc[..., None] * axes[..., 1, :] + tc[..., None] * axes[..., 2, :]
     return d / np.linalg.norm(d, axis=-1, keepdims=True)

@@ -756,7 +756,8 @@ class Renderer:
         cur = self._envs.get(key)
         if cur is not None and cur[0]() is env.cube:
             return cur[1:]
-        from ..lighting.envmap import irradiance_cube, reflection_mips
+        from ..lighting.envmap import reflection_mips
+        from ..lighting.irradiance import irradiance_cube
         gpu = self._gpu
         for old in self._envs.values():
             old[1].destroy()

@@ -80,7 +80,7 @@ class Environment:
     emission: bool = False
     irradiance: str = "exact"
 
-    #: The irradiance methods (vkvol.lighting.envmap.IRRADIANCE_METHODS; here so that the CLI schema need
+    #: The irradiance methods (vkvol.lighting.irradiance.IRRADIANCE_METHODS; here so that the CLI schema need
     #: not import the cube-map module and OpenImageIO with it).
     IRRADIANCE: ClassVar[tuple] = ("exact", "sh")
 
