@@ -33,11 +33,11 @@ SPV = ROOT / "spv"
 MANIFEST = SPV / "manifest.json"
 sys.path.insert(0, str(ROOT))
 
-from vkvol.contract import layout, modes  # noqa: E402  (needs ROOT on the path)
+from vkvol.contract import glsl, layout, modes  # noqa: E402  (needs ROOT on the path)
 
 # Headers generated from Python: the single sources of truth for the host/shader contract and
 # the mode tables.
-GENERATED = {"layout.glsl": layout.glsl_header, "modes.glsl": modes.glsl_header}
+GENERATED = {"layout.glsl": glsl.glsl_header, "modes.glsl": modes.glsl_header}
 
 # output name -> (source, defines). One source may build several variants whose difference
 # cannot be a specialization constant (a storage-image format qualifier).

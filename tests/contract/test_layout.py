@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vkvol.contract import layout
-from vkvol.contract.layout import Field, Kind, Struct
+from vkvol.contract import glsl, layout
+from vkvol.contract.descriptors import Kind
+from vkvol.contract.std140 import Field, Struct
 
 ROOT = Path(__file__).resolve().parents[2]
 SPV = ROOT / "spv"
@@ -124,7 +125,7 @@ def test_std140_vec3_followed_by_vec3_is_at_16():
 
 def test_generated_glsl_header_is_current():
     """glsl/include/layout.glsl is exactly what layout.py generates, and spv/ is not stale."""
-    assert (ROOT / "glsl" / "include" / "layout.glsl").read_text() == layout.glsl_header()
+    assert (ROOT / "glsl" / "include" / "layout.glsl").read_text() == glsl.glsl_header()
     proc = subprocess.run([sys.executable, str(ROOT / "tools" / "compile_shaders.py"), "--check"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr

@@ -1,7 +1,8 @@
 """The single source of truth for everything that crosses the host/shader boundary.
 
 Every std140 struct, descriptor binding, set index, specialization-constant id and shader enum is
-written here once. ``tools/compile_shaders.py`` emits ``glsl/include/layout.glsl`` from this module,
+written here once (by the rules of :mod:`~vkvol.contract.std140` and :mod:`~vkvol.contract.descriptors`).
+``tools/compile_shaders.py`` emits ``glsl/include/layout.glsl`` from this module (:mod:`vkvol.contract.glsl`),
 the host packs uniform buffers through the numpy dtypes computed here, and
 ``tests/contract/test_layout.py`` checks the compiled SPIR-V's ``Offset``, ``Binding``, ``DescriptorSet``
 and ``SpecId`` decorations against it. Nothing else in vkvol may spell a binding number.
@@ -9,92 +10,12 @@ and ``SpecId`` decorations against it. Nothing else in vkvol may spell a binding
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
 
-# --------------------------------------------------------------------------------------------
-# std140 structs
-# --------------------------------------------------------------------------------------------
-
-# (base alignment, size, numpy element format) of each GLSL type std140 places.
-_SCALARS = {
-    "float": (4, 4, ("<f4", ())),
-    "int": (4, 4, ("<i4", ())),
-    "uint": (4, 4, ("<u4", ())),
-    "vec2": (8, 8, ("<f4", (2,))),
-    "vec3": (16, 12, ("<f4", (3,))),
-    "vec4": (16, 16, ("<f4", (4,))),
-    "ivec2": (8, 8, ("<i4", (2,))),
-    "ivec3": (16, 12, ("<i4", (3,))),
-    "ivec4": (16, 16, ("<i4", (4,))),
-    "uvec4": (16, 16, ("<u4", (4,))),
-    # mat4 is four vec4 columns; numpy index [col, row], so pack ``m.T`` of a row-major matrix.
-    "mat4": (16, 64, ("<f4", (4, 4))),
-}
-
-
-def _round_up(x: int, a: int) -> int:
-    return (x + a - 1) // a * a
-
-
-@dataclass(frozen=True)
-class Field:
-    name: str
-    type: "str | Struct"
-    count: int = 0  # 0: not an array
-    doc: str = ""
-
-
-class Struct:
-    """A GLSL struct laid out by std140 rules, with its numpy dtype and GLSL text."""
-
-    def __init__(self, name: str, fields: list[Field], doc: str = ""):
-        self.name = name
-        self.fields = fields
-        self.doc = doc
-        names, formats, offsets = [], [], []
-        offset = 0
-        for f in fields:
-            if isinstance(f.type, Struct):
-                align, size, fmt = 16, f.type.dtype.itemsize, (f.type.dtype, ())
-            else:
-                align, size, fmt = _SCALARS[f.type]
-            if f.count:
-                # std140: array elements are aligned and strided to a multiple of 16 bytes.
-                align = max(align, 16)
-                stride = _round_up(size, 16)
-                if stride != size:
-                    raise ValueError(f"{name}.{f.name}: arrays of padded types are not supported; "
-                                     "use vec4 arrays")
-                size = stride * f.count
-                fmt = (fmt[0], (f.count,) + fmt[1])
-            offset = _round_up(offset, align)
-            names.append(f.name)
-            formats.append(fmt if fmt[1] else fmt[0])
-            offsets.append(offset)
-            offset += size
-        self.offsets = dict(zip(names, offsets))
-        # A struct's size is rounded up to its alignment (16) so arrays of it stride correctly.
-        self.dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                               "itemsize": _round_up(offset, 16)})
-
-    def zeros(self) -> np.ndarray:
-        """A zeroed one-element record, ready to fill and upload with ``.tobytes()``."""
-        return np.zeros(1, dtype=self.dtype)[0]
-
-    def glsl(self) -> str:
-        lines = [f"// {self.doc}"] if self.doc else []
-        lines.append(f"struct {self.name} {{")
-        for f in self.fields:
-            t = f.type.name if isinstance(f.type, Struct) else f.type
-            arr = f"[{f.count}]" if f.count else ""
-            comment = f"  // {f.doc}" if f.doc else ""
-            lines.append(f"    {t} {f.name}{arr};  // offset {self.offsets[f.name]}{comment}")
-        lines.append("};")
-        return "\n".join(lines)
-
+from .descriptors import Binding, Kind, ShaderLayout
+from .std140 import Field, Struct
 
 MAX_LIGHTS = 8
 MAX_ISO = 8
@@ -470,23 +391,6 @@ ENUMS = {"RENDER": RenderMode, "GRADIENT": GradientMode, "SPECULAR": SpecularMod
 # Descriptor bindings and specialization constants
 # --------------------------------------------------------------------------------------------
 
-
-class Kind(IntEnum):
-    """Descriptor kinds; gpu/pipeline.py maps them to VkDescriptorType."""
-    UNIFORM = 0
-    SAMPLED = 1        # combined image sampler
-    STORAGE_IMAGE = 2
-    STORAGE_BUFFER = 3
-
-
-@dataclass(frozen=True)
-class Binding:
-    name: str
-    binding: int
-    kind: Kind
-    set: int = 0
-
-
 SET_MAIN = 0
 
 # Per-frame parameters are std140 *readonly storage* buffers, not uniform buffers: Mesa 22.3's
@@ -494,19 +398,6 @@ SET_MAIN = 0
 # the shader at every dispatch, and never frees the copies (about 0.4 MB and a recompile per
 # frame of raycast.comp, measured). Storage buffers are never inlined. Kind.UNIFORM stays for
 # completeness.
-
-
-@dataclass(frozen=True)
-class ShaderLayout:
-    """The descriptor bindings one compute shader declares, all in set ``SET_MAIN``."""
-    name: str
-    bindings: tuple[Binding, ...]
-
-    def __getitem__(self, name: str) -> Binding:
-        for b in self.bindings:
-            if b.name == name:
-                return b
-        raise KeyError(name)
 
 
 RAYCAST = ShaderLayout("raycast", (
@@ -704,38 +595,3 @@ def spec_id(name: str) -> int:
 
 def render_params() -> np.ndarray:
     return RENDER_PARAMS.zeros()
-
-
-# --------------------------------------------------------------------------------------------
-# GLSL emission
-# --------------------------------------------------------------------------------------------
-
-
-def glsl_header() -> str:
-    """The text of glsl/include/layout.glsl."""
-    out = ["// GENERATED by tools/compile_shaders.py from vkvol/contract/layout.py. Do not edit.",
-           "#ifndef VKVOL_LAYOUT_GLSL", "#define VKVOL_LAYOUT_GLSL", "",
-           f"#define SET_MAIN {SET_MAIN}", f"#define MAX_LIGHTS {MAX_LIGHTS}",
-           f"#define MAX_ISO {MAX_ISO}", f"#define MAX_SHADOW_VOLUMES {MAX_SHADOW_VOLUMES}", f"#define MAX_ENV_VOLUMES {MAX_ENV_VOLUMES}", f"#define MAX_EVENTS {MAX_EVENTS}", f"#define MAX_CLIP_PLANES {MAX_CLIP_PLANES}", f"#define MAX_CHANNELS {MAX_CHANNELS}", f"#define LABEL_TABLE_WIDTH {LABEL_TABLE_WIDTH}", f"#define TF_WIDTH {TF_WIDTH}",
-           f"#define TF_ROWS {TF_ROWS}", f"#define TF2D_WIDTH {TF2D_WIDTH}",
-           f"#define TF2D_ROWS {TF2D_ROWS}", f"#define N_COUNTERS {N_COUNTERS}",
-           f"#define ALPHA_EPS {ALPHA_EPS!r}", f"#define BRICK_SIZE {BRICK_SIZE}",
-           f"#define BRICK_OCCUPIED {BRICK_OCCUPIED!r}", ""]
-    out.insert(-1, f"#define MV_MAX_VOLUMES {MV_MAX_VOLUMES}")  # multivolume.comp
-    for layout in SHADER_LAYOUTS:
-        out.append(f"// bindings of {layout.name}")
-        for b in layout.bindings:
-            out.append(f"#define BINDING_{b.name} {b.binding}")
-        out.append("")
-    for name, (sid, _) in SPEC.items():
-        out.append(f"#define SPEC_{name} {sid}")
-    out.append("")
-    for prefix, enum in ENUMS.items():
-        for member in enum:
-            out.append(f"#define {prefix}_{member.name} {int(member)}")
-        out.append("")
-    for s in STRUCTS:
-        out.append(s.glsl())
-        out.append("")
-    out.append("#endif")
-    return "\n".join(out) + "\n"

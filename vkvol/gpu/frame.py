@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import vulkan as vk
 
-from ..contract.layout import Kind
+from ..contract.descriptors import Kind
 from .commands import Submitter, Timestamps, buffer_barrier, memory_barrier
 from .context import Resource
 from .image import Image

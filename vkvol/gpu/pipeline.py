@@ -10,7 +10,7 @@ import vulkan as vk
 
 from ..util.atomic import write_bytes
 from ..errors import VkvolError
-from ..contract.layout import Kind, ShaderLayout
+from ..contract.descriptors import Kind, ShaderLayout
 from .context import Context, Resource
 from .shader import Specialization, load_spirv
 
