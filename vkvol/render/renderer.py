@@ -22,7 +22,8 @@ import numpy as np
 from ..contract import layout, modes
 from ..frame.diagnostics import check_extent
 from ..errors import DeviceError, VkvolError
-from ..frame.pack import Pass, VolumeFacts, fill_volume, pack_frame
+from ..frame.facts import Pass, VolumeFacts
+from ..frame.pack import fill_volume, pack_frame
 from ..scene.objects import Camera
 from ..scene.settings import Environment, RenderSettings
 from ..classify.labels import label_brick_values, overlay_brick_values
@@ -755,7 +756,8 @@ class Renderer:
         cur = self._envs.get(key)
         if cur is not None and cur[0]() is env.cube:
             return cur[1:]
-        from ..lighting.envmap import irradiance_cube, reflection_mips
+        from ..lighting.envmap import reflection_mips
+        from ..lighting.irradiance import irradiance_cube
         gpu = self._gpu
         for old in self._envs.values():
             old[1].destroy()
