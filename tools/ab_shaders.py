@@ -30,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from vkvol import Iso, Renderer, phantom  # noqa: E402
 from vkvol.bench import harness as bench  # noqa: E402
+from vkvol.config.bench_flags import DEFAULT_STEP  # noqa: E402
 
 
 def scene(name: str, volume_size: int):
@@ -79,7 +80,7 @@ def main(argv=None) -> int:
             volume, kw = scene(name, args.volume_size)
             for mode in args.modes.split(","):
                 for skip in skips:
-                    call = dict(kw, size=size, step=bench.DEFAULT_STEP, gradient=mode, skip_empty=skip)
+                    call = dict(kw, size=size, step=DEFAULT_STEP, gradient=mode, skip_empty=skip)
                     calls = {"a": call, "b": dict(call, gradient=args.b_gradient or mode)}
                     times = {k: [] for k in renderers}
                     for k, r in renderers.items():  # warm-up: pipelines, brick pass

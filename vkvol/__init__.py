@@ -11,8 +11,7 @@ Importing vkvol does not load libvulkan; the GPU code loads when a :class:`Rende
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
+from .version import __version__
 from .errors import DeviceError, VkvolError
 from .sources.phantoms import phantom
 from .classify.channels import Channel

@@ -11,3 +11,9 @@ class VkvolError(Exception):
 
 class DeviceError(VkvolError):
     """The Vulkan driver is missing, refused a request, or the validation layer reported an error."""
+
+
+def one_line(text: str) -> str:
+    """``text`` with line breaks and other unprintable characters escaped (``\\n``, ``\\x0b``):
+    messages quote what the user gave, and an error must stay one line on stderr."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))

@@ -15,7 +15,9 @@ import numpy as np
 import pytest
 
 import vkvol
-from vkvol.cli import main as cli, commands, video
+from vkvol.cli import main as cli, commands
+from vkvol.config import parser
+from vkvol.util import video
 from vkvol.config import scenefile
 from vkvol.classify.classification import auto_window
 from vkvol.util.imageio import read_image, read_metadata
@@ -455,11 +457,11 @@ def test_relative_paths_in_a_scene_file_are_relative_to_it(tmp_path):
 def test_every_render_flag_is_a_scene_key_except_the_output_ones():
     """The scene keys are the render flags' destinations (dashes as underscores) less output and
     run-time flags, with what to render before the image size."""
-    fields = cli.scene_fields()
+    fields = parser.scene_fields()
     for key in ("volume", "camera_pos", "two_sided", "no_jitter", "cmap", "opacity", "auto", "env_up",
                 "light", "iso", "size", "background", "precision", "gradient"):
         assert key in fields, key
-    assert not set(cli.NOT_SCENE) & set(fields)
+    assert not set(parser.NOT_SCENE) & set(fields)
     assert next(iter(fields)) == "volume"
     assert fields["size"].kind == "numbers" and fields["light"].kind == "strings"
 
@@ -469,7 +471,7 @@ def test_scene_values_convert_like_the_flags(tmp_path):
     and JSON null (not set) all load to what the parsed flags hold."""
     (tmp_path / "s.json").write_text(json.dumps({"size": "32x24", "spacing": [1, 1, 2], "iso": [0.5, "0.7"],
                                                  "light": "headlight", "zoom": None, "step": 1}))
-    got = scenefile.load(tmp_path / "s.json", cli.scene_fields())
+    got = scenefile.load(tmp_path / "s.json", parser.scene_fields())
     assert got == {"size": (32, 24), "spacing": (1.0, 1.0, 2.0), "iso": ["0.5", "0.7"], "light": ["headlight"],
                    "step": 1.0}
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from vkvol.cli import main as cli, commands
-from vkvol.config import schema, scenefile
+from vkvol.config import parser, schema, scenefile
 from vkvol.errors import VkvolError
 
 PKG = Path(__file__).resolve().parents[2] / "vkvol"
@@ -56,14 +56,14 @@ def test_render_destinations_and_defaults_are_the_schema():
     """``vkvol render`` parses into exactly the schema's fields (plus the command and --debug),
     each defaulting to the schema's default; the scene keys are the fields marked scene, the
     volume first and the image size and background last."""
-    args = vars(cli.build_parser().parse_args(["render"]))
+    args = vars(parser.build_parser().parse_args(["render"]))
     assert set(args) == {f.name for f in schema.RENDER_FIELDS} | {"command", "debug"}
     for field in schema.RENDER_FIELDS:
         assert args[field.name] == field.default, field.name
     keys = list(schema.scene_fields())
     assert keys[0] == "volume" and keys[-2:] == ["size", "background"]
     assert set(keys) == {f.name for f in schema.RENDER_FIELDS if f.scene}
-    assert set(cli.NOT_SCENE) == {f.name for f in schema.RENDER_FIELDS if not f.scene} | {"debug"}
+    assert set(parser.NOT_SCENE) == {f.name for f in schema.RENDER_FIELDS if not f.scene} | {"debug"}
 
 
 def test_no_private_argparse_api_in_vkvol():
@@ -88,7 +88,7 @@ def test_no_private_argparse_api_in_vkvol():
 
 def test_given_options_are_the_flags_on_the_command_line():
     """given_options: the destinations the command line sets, a default-valued flag included."""
-    given = cli.given_options(["render", "x.npy", "--fov", "30", "--one-sided", "--light", "headlight"])
+    given = parser.given_options(["render", "x.npy", "--fov", "30", "--one-sided", "--light", "headlight"])
     assert {"volume", "fov", "two_sided", "light"} <= given
     assert not {"azimuth", "step", "size", "tf"} & given
 
@@ -228,8 +228,8 @@ def test_an_error_quoting_a_line_break_stays_one_line(capsys, tmp_path, argv):
 
 def test_info_takes_an_optional_volume_file():
     """``vkvol info FILE`` parses FILE into ``volume_file``; plain ``vkvol info`` leaves it None."""
-    assert cli.build_parser().parse_args(["info", "scan.nrrd"]).volume_file == "scan.nrrd"
-    assert cli.build_parser().parse_args(["info"]).volume_file is None
+    assert parser.build_parser().parse_args(["info", "scan.nrrd"]).volume_file == "scan.nrrd"
+    assert parser.build_parser().parse_args(["info"]).volume_file is None
 
 
 # -- scene files by the same schema ---------------------------------------------------------------

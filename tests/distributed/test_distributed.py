@@ -210,7 +210,7 @@ def test_render_many_checks_scenes_before_rendering():
 def _single_machine(array, scene):
     """The peer: the whole array rendered as one Volume on one Renderer, same scene, ert=1."""
     import vkvol
-    from vkvol.cli.commands import make_camera, render_settings
+    from vkvol.config.arguments import make_camera, render_settings
     from vkvol.distributed.jobs import normalize, scene_args
     args = scene_args(normalize(dict(scene, ert=1.0)))
     volume = vkvol.Volume(array, spacing=args.spacing or (1.0, 1.0, 1.0), origin=args.origin or (0.0, 0.0, 0.0))

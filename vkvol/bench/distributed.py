@@ -26,6 +26,14 @@ import time
 
 import numpy as np
 
+from ..config.arguments import load_volume, make_camera, render_settings
+from ..distributed.chunked import render_chunked
+from ..distributed.cluster import local_client, register, render_many
+from ..distributed.jobs import Session, normalize, scene_args, turntable
+from ..render.renderer import Renderer
+from ..sources.volume import Volume
+from ..util.atomic import write_text
+
 
 def _scene(args) -> dict:
     scene = {"size": list(args.size)}
@@ -35,8 +43,6 @@ def _scene(args) -> dict:
 
 
 def main(argv=None) -> int:
-    from ..distributed.cluster import local_client, register, render_many
-    from ..distributed.jobs import Session, turntable
     ap = argparse.ArgumentParser(prog="python -m vkvol.bench.distributed", description=__doc__.split("\n\n")[0])
     ap.add_argument("--volume", default=None, help="volume (default: the MRI head)")
     ap.add_argument("--frames", type=int, default=24)
@@ -87,20 +93,14 @@ def main(argv=None) -> int:
         print(f"{k:<12} {out['fps_median'][k]:6.2f} frames/s  (rounds: {', '.join(f'{t:.2f}' for t in v)} s)")
     print(f"load average before {load0[0]:.1f}, after {out['loadavg_after'][0]:.1f}; {os.cpu_count()} CPUs")
     if args.json:
-        from ..util.atomic import write_text
         write_text(args.json, json.dumps(out, indent=2), "bench JSON")
     return 0
 
 
 def chunked(args) -> int:
     """Data-parallel: render_chunked on the largest --workers cluster vs one local Renderer."""
+    # dask.array: the "scale" extra (a cluster needs it with "cluster")
     import dask.array as da
-
-    from .. import Renderer, Volume
-    from ..cli.commands import load_volume, make_camera, render_settings
-    from ..distributed.chunked import render_chunked
-    from ..distributed.cluster import local_client, register
-    from ..distributed.jobs import normalize, scene_args, turntable
     vol = load_volume(scene_args(normalize({"volume": args.volume or "phantom:marschner-lobb:128"})))
     array = np.ascontiguousarray(np.asarray(vol.data))
     scenes = turntable({"size": list(args.size), "spacing": list(vol.spacing)}, args.frames)
@@ -149,7 +149,6 @@ def chunked(args) -> int:
     print(f"max |difference| {err:.2g}; segments back per frame {out['segment_bytes_to_client_per_frame'] / 2**20:.1f} MiB; "
           f"load average before {load0[0]:.1f}, after {out['loadavg_after'][0]:.1f}")
     if args.json:
-        from ..util.atomic import write_text
         write_text(args.json, json.dumps(out, indent=2), "bench JSON")
     return 0
 

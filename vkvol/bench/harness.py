@@ -13,29 +13,36 @@ from __future__ import annotations
 
 import datetime
 import sys
+import time
 from dataclasses import dataclass
 
 import numpy as np
+from tqdm import tqdm
 
-from .. import __version__
-from ..util.atomic import check_writable
-from .plot import PLOT_FORMATS, contact_sheet, display_rgb, require_matplotlib, write_plot
-from .report import format_table, git_commit, json_safe, write_json, write_markdown
-from ..errors import VkvolError
+from ..classify.transfer import TransferFunction
+from ..config.bench_flags import DEFAULT_SCENES, DEFAULT_STEP
 from ..contract.modes import GRADIENTS
 from ..contract.modes import gradient as gradient_info
-from ..sources.phantoms import ANALYTIC, MAX_PHANTOM_SIZE
-from ..render.renderer import PROBE_FORMATS
-from ..scene.settings import parse_size as _image_size
-from ..sources.upload import Upload
+from ..errors import VkvolError
+from ..lighting.envmap import CubeMap, builtin_environment, irradiance_cube
+from ..render.renderer import PROBE_FORMATS, Renderer, default_camera
 from ..scene.objects import Iso, Light, Shading
+from ..scene.settings import Environment
+from ..scene.settings import parse_size as _image_size
+from ..sources.phantoms import ANALYTIC, MAX_PHANTOM_SIZE, phantom
+from ..sources.upload import Upload
+from ..util.atomic import check_writable
+from ..util.imageio import check_output_path, write_image
+from ..version import __version__
+from .plot import PLOT_FORMATS, contact_sheet, display_rgb, require_matplotlib, write_plot
+from .report import format_table, git_commit, json_safe, write_json, write_markdown
+from .shadows import format_shadow_table, run_shadow_bench
+from .ttfp import format_ttfp, run_ttfp
 
 SCHEMA = "vkvol-bench/1"
-DEFAULT_SCENES = ("marschner-lobb", "sphere", "head")
 # march_repeat: timed frames of the plain march (empty-space skipping off) behind the march efficiency.
 DEFAULTS = {"size": (512, 512), "volume_size": 256, "repeat": 10, "march_repeat": 3}
 QUICK = {"size": (96, 96), "volume_size": 48, "repeat": 2, "march_repeat": 1}
-DEFAULT_STEP = 0.5
 WARMUP = 1
 REFERENCE_GRADIENT = "central4"
 REFERENCE_STEP_DIVISOR = 4
@@ -194,9 +201,6 @@ def interleaved_ratios(render, variants: dict, frames: int, base: str) -> dict:
 # --------------------------------------------------------------------------------------------
 
 def _scene_setup(spec: SceneSpec, volume_size: int):
-    from ..sources.phantoms import phantom
-    from ..render.renderer import default_camera
-    from ..classify.transfer import TransferFunction
     if spec.volume == "head":
         volume = phantom("head")
         camera = default_camera(volume, zoom=HEAD_ZOOM)
@@ -330,10 +334,6 @@ def env_irradiance_times(sizes=ENV_SIZES, repeat: int = ENV_REPEAT) -> dict:
         ``{"default": name, "irradiance_size": 32, "repeat": repeat, "methods": {name:
         {"precompute_ms": {str(size): ms}}}}``.
     """
-    import time
-
-    from ..lighting.envmap import CubeMap, builtin_environment, irradiance_cube
-    from ..scene.settings import Environment
     base = builtin_environment("sky", 128).faces
     methods = {m: {"precompute_ms": {}} for m in Environment.IRRADIANCE}
     for size in sizes:
@@ -400,9 +400,6 @@ def run_benchmark(modes, scenes, *, size=DEFAULTS["size"], volume_size=DEFAULTS[
         The report (schema in docs/benchmarks.md) and ``{scene: {"reference": rgba, mode: rgba}}``
         (empty unless ``keep_frames``).
     """
-    from tqdm import tqdm
-
-    from ..render.renderer import Renderer
     probe_params = dict(PROBE if probe_params is None else probe_params)
     frames: dict = {}
     results, scene_info = [], {}
@@ -479,36 +476,6 @@ def _report(device: dict, settings: dict, probes: dict, scene_info: dict, result
 # Command line
 # --------------------------------------------------------------------------------------------
 
-def add_arguments(p) -> None:
-    """Add the ``vkvol bench`` flags to an argparse parser."""
-    p.add_argument("--modes", metavar="LIST",
-                   help=f"comma-separated gradient modes (default: all: {', '.join(GRADIENTS)})")
-    p.add_argument("--scenes", metavar="LIST",
-                   help=f"comma-separated NAME[:iso|:dvr] from head, {', '.join(ANALYTIC)} "
-                        f"(default {','.join(DEFAULT_SCENES)})")
-    p.add_argument("--size", metavar="WxH", help="image WxH (default 512x512; --quick 96x96)")
-    p.add_argument("--volume-size", metavar="N",
-                   help="voxels per axis of the analytic phantoms (default 256; --quick 48)")
-    p.add_argument("--repeat", metavar="K", help="timed frames after one warm-up (default 10; --quick 2)")
-    p.add_argument("--step", metavar="S", default=str(DEFAULT_STEP),
-                   help=f"ray step in voxels (default {DEFAULT_STEP})")
-    p.add_argument("--quick", action="store_true", help="small sizes for a smoke test (96x96, 48^3, 2 frames)")
-    p.add_argument("--json", metavar="OUT.json", help="write all figures as JSON (schema in docs/benchmarks.md)")
-    p.add_argument("--markdown", metavar="OUT.md", help="write the tables as Markdown")
-    p.add_argument("--plot", metavar="OUT.png",
-                   help="chart of GPU time vs error per mode: .png, .pdf or .svg (needs vkvol[plot])")
-    p.add_argument("--sheet", metavar="OUT.png", help="contact sheet of all modes with error heat maps")
-    p.add_argument("--shadows", action="store_true",
-                   help="instead: time --shadows none/rays/volume on the head and measure light volumes "
-                        "against shadow rays (docs/shadows.md)")
-    p.add_argument("--ttfp", action="store_true",
-                   help="instead: time `vkvol render` (the default scene) from launch to the written PNG in "
-                        "--repeat fresh processes (default 5) on a warm Mesa shader cache, step by step "
-                        "(docs/performance.md)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    p.add_argument("--validate", action="store_true", help="run with the Vulkan validation layer")
-
-
 def _positive_int(text, flag: str, lo: int = 1, hi: int | None = None) -> int:
     try:
         v = int(text)
@@ -543,19 +510,16 @@ def bench_command(args) -> int:
     if args.plot:
         check_writable(args.plot, "--plot", extensions=PLOT_FORMATS, hint=", ".join(PLOT_FORMATS))
     if args.sheet:
-        from ..util.imageio import check_output_path
         check_output_path(args.sheet, "--sheet")
     if args.plot:
         require_matplotlib()
     if args.ttfp:
-        from .ttfp import format_ttfp, run_ttfp
         report = run_ttfp(runs=_positive_int(args.repeat, "--repeat") if args.repeat is not None else 5)
         sys.stdout.write(format_ttfp(report))
         if args.json:
             write_json(args.json, {"ttfp": report})
         return 0
     if args.shadows:
-        from .shadows import format_shadow_table, run_shadow_bench
         report = run_shadow_bench(size=size, repeat=repeat, validation=True if args.validate else None,
                                   progress=not args.no_progress)
         sys.stdout.write(format_shadow_table(report))
@@ -579,6 +543,5 @@ def bench_command(args) -> int:
     if args.plot:
         write_plot(args.plot, report)
     if args.sheet:
-        from ..util.imageio import write_image
         write_image(args.sheet, contact_sheet(report, frames))
     return 0

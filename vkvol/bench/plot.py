@@ -27,12 +27,12 @@ PLOT_FORMATS = (".png", ".pdf", ".svg")
 def require_matplotlib():
     """pyplot on the Agg backend (files only, no display); one line naming the extra to install
     when matplotlib is missing, so ``vkvol bench`` can fail before it measures."""
-    try:
+    try:  # matplotlib: the "plot" extra
         import matplotlib
     except ImportError:
         raise VkvolError("--plot needs matplotlib: pip install 'vkvol[plot]'") from None
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # the "plot" extra, as above
     return plt
 
 

@@ -13,11 +13,19 @@ from __future__ import annotations
 
 import statistics
 import sys
+import time
+from pathlib import Path
 
 import numpy as np
 
+from ..classify.transfer import TransferFunction
 from ..contract import modes
+from ..lighting.envmap import load_environment
+from ..render.renderer import Renderer, default_camera
 from ..scene.objects import Light, Shading
+from ..scene.settings import Environment
+from ..sources.phantoms import phantom
+from ..sources.volume import Volume
 
 #: A world-fixed light from above and to the side of the default view.
 BENCH_LIGHT = Light("directional", vector=(-0.5, -0.6, 0.62))
@@ -28,7 +36,6 @@ RESOLUTIONS = tuple(modes.SHADOW_RESOLUTIONS)
 def _frames(r, volume, camera, repeat: int, orbit: bool = False, **kw) -> tuple[float, object]:
     """Median wall time of ``repeat`` frames after a warm-up; ``orbit`` turns the camera 5 degrees
     a frame (a headlight's light volume is then swept every frame)."""
-    from ..render.renderer import default_camera
     result = r.render(volume, camera, **kw)  # warm-up: pipelines, bricks, light volumes
     times = []
     for k in range(repeat):
@@ -54,8 +61,6 @@ def error_stats(t, reference) -> dict:
 
 
 def run_shadow_bench(size=(512, 512), repeat: int = 5, validation=None, volume=None, progress: bool = True) -> dict:
-    from ..sources.phantoms import phantom
-    from ..render.renderer import Renderer, default_camera
     volume = volume if volume is not None else phantom("head")
     camera = default_camera(volume)
     light = [BENCH_LIGHT]
@@ -115,9 +120,6 @@ def pathtrace_bench(r, size, reference_spp: int = 4096, max_spp: int = 1024, eve
     ``max_spp`` samples per pixel read every ``every``, each read's RMSE against a
     ``reference_spp`` run (another seed) with the seconds so far, and the first time each of
     RMSE_TARGETS is reached."""
-    from ..sources.phantoms import phantom
-    from ..render.renderer import default_camera
-    from ..classify.transfer import TransferFunction
     v = phantom("marschner-lobb", 64)
     cam = default_camera(v)
     small = (max(size[0] // 4, 16), max(size[1] // 4, 16))
@@ -148,12 +150,6 @@ def env_sampling_bench(r, size, data=None, spp: int = 64, reference_spp: int = 2
     courtyard, the sunset), RMSE at ``spp`` samples per pixel against a ``reference_spp`` run with
     environment sampling (another seed), for each method, and the ratio phase / mis at equal
     samples and at equal time (RMSE^2 x seconds)."""
-    from ..lighting.envmap import load_environment
-    from ..sources.phantoms import phantom
-    from ..render.renderer import default_camera
-    from ..scene.settings import Environment
-    from ..classify.transfer import TransferFunction
-    from pathlib import Path
     folder = Path(data) if data is not None else Path(__file__).resolve().parents[3] / "shared" / "data"
     cloud = _cloud(48)
     cam = default_camera(cloud)
@@ -184,7 +180,6 @@ def env_sampling_bench(r, size, data=None, spp: int = 64, reference_spp: int = 2
 
 def _cloud(n: int):
     """A smooth-noise cloud, zero within 2 voxels of the faces (deterministic)."""
-    from ..sources.volume import Volume
     rng = np.random.default_rng(5)
     noise = rng.random((n // 4 + 2,) * 3)
     idx = np.linspace(0, n // 4 + 1 - 1e-6, n)
@@ -207,9 +202,6 @@ def majorant_bench(r, size, volume=None, spp: int = 16) -> dict:
     one majorant, for a dense TF (the default preset: most of the head classifies) and a sparse
     one (only the densest tenth of the values), the two interleaved, the fastest of 4 each after
     a warm-up (the fastest: on a shared machine the slow runs are other load)."""
-    from ..sources.phantoms import phantom
-    from ..render.renderer import default_camera
-    from ..classify.transfer import TransferFunction
     head = volume if volume is not None else phantom("head")
     cam = default_camera(head)
     small = (max(size[0] // 4, 16), max(size[1] // 4, 16))
@@ -231,7 +223,6 @@ def majorant_bench(r, size, volume=None, spp: int = 16) -> dict:
 
 
 def _clock() -> float:
-    import time
     return time.perf_counter()
 
 

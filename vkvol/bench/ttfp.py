@@ -65,7 +65,8 @@ def child_main(start_wall: float, start_cpu: float) -> int:
     out, argv = sys.argv[1], sys.argv[2:]
     # Interpreter start: wall from the parent's launch, CPU of this process until then.
     stages = {"python_start": [start_wall - float(os.environ.get(_LAUNCH, start_wall)), start_cpu]}
-    from ..cli import main as cli, commands, video
+    from ..cli import main as cli, commands
+    from ..util import video
     from ..render import renderer  # noqa: F401  (commands: what `render` imports)
     stages["import_vkvol"] = [time.time() - start_wall, time.process_time() - start_cpu]
     t, c = time.perf_counter(), time.process_time()

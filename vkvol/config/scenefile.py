@@ -24,10 +24,12 @@ import difflib
 import json
 import math
 import os
+import tomllib
 from pathlib import Path
 from typing import Callable
 
 from ..util import atomic
+from ..util.imageio import read_metadata
 from ..errors import VkvolError
 from .schema import Field, FieldError
 
@@ -48,7 +50,6 @@ def convert_value(field: Field, value, where: str):
 def _read_table(path: Path) -> dict:
     suffix = path.suffix.lower()
     if suffix in IMAGE_EXTENSIONS:
-        from ..util.imageio import read_metadata
         text = read_metadata(path).get(METADATA_KEY)
         if text is None:
             raise VkvolError(f"image {path} carries no vkvol scene (metadata key {METADATA_KEY}); "
@@ -65,7 +66,6 @@ def _read_table(path: Path) -> dict:
         raise VkvolError(f"scene file {path}: unknown extension {path.suffix!r}; use .toml or .json "
                          "(or an image vkvol rendered)")
     if suffix == ".toml":
-        tomllib = _tomllib(path)
         try:
             table = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
@@ -80,18 +80,6 @@ def _read_table(path: Path) -> dict:
         raise VkvolError(f"scene file {path}: expected a table of key = value settings, "
                          f"got a {type(table).__name__}")
     return table
-
-
-def _tomllib(path):
-    try:
-        import tomllib
-    except ImportError:  # Python 3.10
-        try:
-            import tomli as tomllib
-        except ImportError:
-            raise VkvolError(f"reading {path} needs Python 3.11 or tomli (pip install tomli); "
-                             "or use a .json scene") from None
-    return tomllib
 
 
 def load(path, fields: dict[str, Field], is_path: Callable[[str, str], bool] | None = None) -> dict:

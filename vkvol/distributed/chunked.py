@@ -17,8 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..config.arguments import make_camera, render_settings
 from ..errors import VkvolError
-from .cluster import require_distributed, worker_session
+from ..render import bricked, compositing
+from ..render.renderer import RenderResult
+from .cluster import register, require_distributed, worker_session
 from .jobs import normalize, scene_args
 
 #: Brick Volumes a worker keeps resident between frames (a turntable re-renders the same chunks).
@@ -26,7 +29,7 @@ KEEP_BRICKS = 64
 
 
 class _Geometry:
-    """What :func:`vkvol.cli.commands.make_camera` reads of a volume, without its data."""
+    """What :func:`vkvol.config.arguments.make_camera` reads of a volume, without its data."""
 
     def __init__(self, whole, name: str):
         self.name = name
@@ -37,14 +40,13 @@ class _Geometry:
 
 def _render_brick(block, key, placement, whole, camera, settings, precision):
     """A worker's task: one chunk's segment image (its brick Volume kept resident by ``key``)."""
+    # distributed: the "cluster" extra (a task runs on a Dask worker, so it is installed)
     from distributed import get_worker
-
-    from ..render.bricked import brick_volume
     session = worker_session()
     renderer = session.open(precision)  # a new renderer (lost device, other precision) drops the bricks
     volume = session.bricks.pop(key, None)
     if volume is None:
-        volume = brick_volume(block, placement, whole, key)
+        volume = bricked.brick_volume(block, placement, whole, key)
     session.bricks[key] = volume
     while len(session.bricks) > KEEP_BRICKS:
         renderer.release(session.bricks.popitem(last=False)[1])
@@ -87,12 +89,9 @@ def render_chunked(client, data, scene=None, *, camera=None, retries: int = 2, r
         attenuated MIP, ``auto``), or chunks narrower than the ghost width.
     """
     require_distributed()
+    # dask: the "scale" extra (dask.array), which a cluster's data comes in
     import dask
     import dask.array as da
-
-    from ..render import bricked, compositing
-    from ..cli.commands import make_camera, render_settings
-    from ..render.renderer import RenderResult
     if not isinstance(data, da.Array) or data.ndim != 3:
         raise VkvolError("render_chunked needs a 3D dask array indexed [z, y, x]")
     many = isinstance(scene, (list, tuple))
@@ -100,23 +99,9 @@ def render_chunked(client, data, scene=None, *, camera=None, retries: int = 2, r
     cameras = list(camera) if isinstance(camera, (list, tuple)) else [camera] * len(scenes)
     if len(cameras) != len(scenes):
         raise VkvolError(f"{len(scenes)} scenes but {len(cameras)} cameras")
-    jobs = [normalize(dict(s, ert=1.0), f"scene {k}") for k, s in enumerate(scenes)]
-    for job in jobs:
-        if "volume" in job:
-            raise VkvolError("render_chunked renders the dask array it is given: drop the scene's volume key")
-        if job.get("auto"):
-            raise VkvolError("render_chunked takes a value window (range), not auto: auto reads the whole volume")
-    nz, ny, nx = (int(n) for n in data.shape)
-    lo, hi = (float(v) for v in client.compute([data.min(), data.max()], sync=True))
-    frames = []
-    for job, cam in zip(jobs, cameras):
-        args = scene_args(job)
-        whole = bricked.WholeVolume((nx, ny, nz), args.spacing or (1.0, 1.0, 1.0),
-                                    args.origin or (0.0, 0.0, 0.0), (lo, hi), np.dtype(data.dtype))
-        geometry = _Geometry(whole, "chunked")
-        settings = render_settings(args, geometry)
-        bricked.check_settings(settings)
-        frames.append((whole, settings, cam or make_camera(args, geometry), args.precision))
+    jobs = _chunked_jobs(scenes)
+    lo_hi = tuple(float(v) for v in client.compute([data.min(), data.max()], sync=True))
+    frames = _frames(jobs, cameras, data, lo_hi)
     # One ghost width for every frame (the widest), so the ghosted blocks are shared.
     ghost = max(bricked.ghost_voxels(f[1]) for f in frames)
     small = [(axis, min(c)) for axis, c in zip("zyx", data.chunks) if len(c) > 1 and min(c) < ghost]
@@ -125,30 +110,66 @@ def render_chunked(client, data, scene=None, *, camera=None, retries: int = 2, r
                          "voxels a brick needs: rechunk the array")
     depth = {a: (ghost if len(data.chunks[a]) > 1 else 0) for a in range(3)}
     blocks = da.overlap.overlap(data, depth=depth, boundary="none").to_delayed()
-    cuts = [np.concatenate([[0], np.cumsum(c)]).astype(int) for c in data.chunks]  # z, y, x
-    placements, keys = [], []
-    for bz, by, bx in np.ndindex(*blocks.shape):
-        lo_xyz = (cuts[2][bx], cuts[1][by], cuts[0][bz])
-        hi_xyz = (cuts[2][bx + 1], cuts[1][by + 1], cuts[0][bz + 1])
-        placements.append(((bz, by, bx), bricked.Placement.around((nx, ny, nz), lo_xyz, hi_xyz, ghost)))
-        keys.append(f"{data.name}-{bz}-{by}-{bx}-g{ghost}")
+    placements, keys = _placements(data, blocks.shape, ghost)
     render = dask.delayed(_render_brick, pure=False)
     tasks = [render(blocks[index], key, placement, whole, cam, settings, precision)
              for whole, settings, cam, precision in frames for (index, placement), key in zip(placements, keys)]
     if register_plugin:
-        from .cluster import register
         register(client, device, validation)
     flat = client.gather(client.compute(tasks, retries=retries))
     n = len(placements)
-    out = []
-    for k, (whole, settings, cam, _) in enumerate(frames):
-        results = flat[k * n:(k + 1) * n]
-        w, h = settings.size
-        order = bricked.visibility_order([p for _, p in placements], cam, whole, aspect=w / h)
-        rgba = compositing.composite_segments([results[i][0] for i in order])
-        out.append(RenderResult(rgba=rgba.astype(np.float32), background=settings.background,
-                                gpu_ms=float(sum(results[i][0].gpu_ms for i in order)),
-                                metadata={"vkvol:mode": settings.mode, "vkvol:chunks": str(len(order)),
-                                          "vkvol:workers": ",".join(r[1] for r in results),
-                                          "vkvol:order": ",".join(map(str, order))}))
+    out = [_composite(flat[k * n:(k + 1) * n], placements, whole, settings, cam)
+           for k, (whole, settings, cam, _) in enumerate(frames)]
     return out if many else out[0]
+
+
+def _chunked_jobs(scenes: list) -> list[dict]:
+    """The scenes as jobs with ``ert=1``, refusing the keys a chunked render cannot take."""
+    jobs = [normalize(dict(s, ert=1.0), f"scene {k}") for k, s in enumerate(scenes)]
+    for job in jobs:
+        if "volume" in job:
+            raise VkvolError("render_chunked renders the dask array it is given: drop the scene's volume key")
+        if job.get("auto"):
+            raise VkvolError("render_chunked takes a value window (range), not auto: auto reads the whole volume")
+    return jobs
+
+
+def _frames(jobs: list, cameras: list, data, lo_hi: tuple) -> list[tuple]:
+    """Each frame's (whole volume, settings, camera, precision); ``lo_hi``: the array's value range."""
+    nz, ny, nx = (int(n) for n in data.shape)
+    frames = []
+    for job, cam in zip(jobs, cameras):
+        args = scene_args(job)
+        whole = bricked.WholeVolume((nx, ny, nz), args.spacing or (1.0, 1.0, 1.0),
+                                    args.origin or (0.0, 0.0, 0.0), lo_hi, np.dtype(data.dtype))
+        geometry = _Geometry(whole, "chunked")
+        settings = render_settings(args, geometry)
+        bricked.check_settings(settings)
+        frames.append((whole, settings, cam or make_camera(args, geometry), args.precision))
+    return frames
+
+
+def _placements(data, grid: tuple, ghost: int) -> tuple[list, list]:
+    """Each chunk's (block index, brick placement) and the key its brick Volume is kept by."""
+    nz, ny, nx = (int(n) for n in data.shape)
+    cuts = [np.concatenate([[0], np.cumsum(c)]).astype(int) for c in data.chunks]  # z, y, x
+    placements, keys = [], []
+    for bz, by, bx in np.ndindex(*grid):
+        lo_xyz = (cuts[2][bx], cuts[1][by], cuts[0][bz])
+        hi_xyz = (cuts[2][bx + 1], cuts[1][by + 1], cuts[0][bz + 1])
+        placements.append(((bz, by, bx), bricked.Placement.around((nx, ny, nz), lo_xyz, hi_xyz, ghost)))
+        keys.append(f"{data.name}-{bz}-{by}-{bx}-g{ghost}")
+    return placements, keys
+
+
+def _composite(results: list, placements: list, whole, settings, cam) -> RenderResult:
+    """One frame's image: its chunks' segments (with the workers that made them) composited front
+    to back."""
+    w, h = settings.size
+    order = bricked.visibility_order([p for _, p in placements], cam, whole, aspect=w / h)
+    rgba = compositing.composite_segments([results[i][0] for i in order])
+    return RenderResult(rgba=rgba.astype(np.float32), background=settings.background,
+                        gpu_ms=float(sum(results[i][0].gpu_ms for i in order)),
+                        metadata={"vkvol:mode": settings.mode, "vkvol:chunks": str(len(order)),
+                                  "vkvol:workers": ",".join(r[1] for r in results),
+                                  "vkvol:order": ",".join(map(str, order))})

@@ -7,14 +7,18 @@ import logging
 import sys
 import uuid
 
+from tqdm import tqdm
+
+from .. import save  # TEMPORARY face import, until vkvol/render/result.py holds save (issue 22)
 from ..errors import VkvolError
+from ..util.imageio import check_output_path
 from .jobs import Session, normalize
 
 PLUGIN = "vkvol-renderer"
 
 
 def require_distributed():
-    try:
+    try:  # distributed: the "cluster" extra
         import distributed
     except ImportError:
         raise VkvolError("rendering on a Dask cluster needs the distributed package: "
@@ -23,7 +27,7 @@ def require_distributed():
 
 
 def _worker_plugin_base():
-    try:
+    try:  # distributed: the "cluster" extra (without it the plugin is a plain class)
         from distributed import WorkerPlugin
     except ImportError:
         return object
@@ -60,6 +64,7 @@ class RendererPlugin(_worker_plugin_base()):
 
 def worker_session() -> Session:
     """The Session of the worker this task runs on."""
+    # distributed: the "cluster" extra (a task runs on a Dask worker, so it is installed)
     from distributed import get_worker
     plugin = get_worker().plugins.get(PLUGIN)
     if plugin is None or plugin.session is None:
@@ -118,7 +123,6 @@ def connect(address: str, timeout: float = 10.0):
 
 
 def _progress(total: int, setting):
-    from tqdm import tqdm
     return tqdm(total=total, desc="vkvol batch", unit="frame", file=sys.stderr,
                 disable=total <= 1 or setting is False or setting is None and not sys.stderr.isatty(),
                 delay=0.0 if setting else 1.0)
@@ -167,8 +171,6 @@ def render_many(client, scenes, outputs=None, *, retries: int = 2, progress=Fals
         A scene that does not check, an output that cannot be written, or a frame that failed
         after its retries (the first such error, the other tasks cancelled).
     """
-    from .. import save
-    from ..util.imageio import check_output_path
     jobs = [normalize(s, f"scene {i}") for i, s in enumerate(scenes)]
     if outputs is not None:
         outputs = [str(o) for o in outputs]
@@ -187,29 +189,41 @@ def render_many(client, scenes, outputs=None, *, retries: int = 2, progress=Fals
 
     with _progress(len(jobs), progress) as bar:
         if client is None:
-            own = session is None
-            session = Session(device, validation) if own else session
-            try:
-                for i, job in enumerate(jobs):
-                    done(i, session.render(job))
-                    bar.update()
-            finally:
-                if own:
-                    session.close()
-            return results
-        distributed = require_distributed()
-        if register_plugin:
-            register(client, device, validation)
-        batch = uuid.uuid4().hex[:8]
-        futures = [client.submit(_render_task, job, key=f"vkvol-frame-{batch}-{i}", retries=retries, pure=False)
-                   for i, job in enumerate(jobs)]
-        index = {f.key: i for i, f in enumerate(futures)}
-        try:
-            for future in distributed.as_completed(futures):
-                done(index[future.key], future.result())
-                bar.update()
-                future.release()
-        except BaseException:
-            client.cancel(futures)
-            raise
+            _render_here(jobs, done, bar, session, device, validation)
+        else:
+            _render_on(client, jobs, done, bar, retries, register_plugin, device, validation)
     return results
+
+
+def _render_here(jobs: list, done, bar, session: Session | None, device, validation) -> None:
+    """:func:`render_many` without a cluster: each job in turn, in ``session`` (kept open) or a
+    new Session (closed at the end); ``done(i, result)`` takes each frame."""
+    own = session is None
+    session = Session(device, validation) if own else session
+    try:
+        for i, job in enumerate(jobs):
+            done(i, session.render(job))
+            bar.update()
+    finally:
+        if own:
+            session.close()
+
+
+def _render_on(client, jobs: list, done, bar, retries: int, register_plugin: bool, device, validation) -> None:
+    """:func:`render_many` on ``client``'s cluster: one task per job, ``done(i, result)`` called
+    as each arrives; the first failure cancels the other tasks."""
+    distributed = require_distributed()
+    if register_plugin:
+        register(client, device, validation)
+    batch = uuid.uuid4().hex[:8]
+    futures = [client.submit(_render_task, job, key=f"vkvol-frame-{batch}-{i}", retries=retries, pure=False)
+               for i, job in enumerate(jobs)]
+    index = {f.key: i for i, f in enumerate(futures)}
+    try:
+        for future in distributed.as_completed(futures):
+            done(index[future.key], future.result())
+            bar.update()
+            future.release()
+    except BaseException:
+        client.cancel(futures)
+        raise

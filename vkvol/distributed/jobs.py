@@ -11,13 +11,26 @@ deterministic), so a cluster's frames equal a serial render's bit for bit.
 
 from __future__ import annotations
 
+import argparse
 import functools
 import itertools
+import json
 import os
 from collections import OrderedDict
 from pathlib import Path
 
+from ..config import scenefile
+from ..config.arguments import (
+    ALTERNATIVES, DEFAULT_AZIMUTH, effective_scene, is_path, load_volume, make_camera, multiscale_level,
+    render_settings,
+)
+from ..config.parser import build_parser, scene_fields
+from ..config.scenefile import convert_value, merge, to_json
+from ..config.schema import FieldError
 from ..errors import VkvolError
+from ..render.renderer import Renderer
+from ..sources.formats.omezarr import is_omezarr, read_multiscale
+from ..version import __version__
 
 #: The scene keys that say which volume to load: frames that agree on them share one Volume.
 VOLUME_KEYS = ("volume", "spacing", "origin", "shape", "dtype", "endian", "frame")
@@ -26,13 +39,11 @@ VOLUME_KEYS = ("volume", "spacing", "origin", "shape", "dtype", "endian", "frame
 @functools.lru_cache(maxsize=1)
 def _defaults() -> dict:
     """Every scene key's default, as ``vkvol render`` with no flags has it."""
-    from ..cli.main import build_parser, scene_fields
     args = build_parser().parse_args(["render"])
     return {k: getattr(args, k) for k in scene_fields()}
 
 
 def _fields() -> dict:
-    from ..config.schema import scene_fields
     return scene_fields()
 
 
@@ -46,8 +57,6 @@ def normalize(scene, where: str = "scene") -> dict:
     VkvolError
         An unknown key or a value the key does not take.
     """
-    from ..cli.commands import is_path
-    from ..config.scenefile import convert_value
     if not isinstance(scene, dict):
         raise VkvolError(f"{where} must be a dict of scene keys or a scene file, got {type(scene).__name__}")
     fields = _fields()
@@ -67,16 +76,13 @@ def normalize(scene, where: str = "scene") -> dict:
 
 def load_scene(path) -> dict:
     """A scene file (.toml, .json, or an image vkvol wrote) as a normalized job."""
-    from ..cli.commands import is_path
-    from ..config.scenefile import load
-    scene = load(path, _fields(), is_path=is_path)
+    scene = scenefile.load(path, _fields(), is_path=is_path)
     return {k: os.path.abspath(v) if isinstance(v, str) and is_path(k, v) else v for k, v in scene.items()}
 
 
 def turntable(scene: dict, frames: int) -> list[dict]:
     """``frames`` copies of ``scene`` whose azimuth turns 360/frames degrees from one to the next,
     from the scene's azimuth (default 60), as ``vkvol render --turntable`` turns it."""
-    from ..cli.commands import DEFAULT_AZIMUTH
     if isinstance(frames, bool) or not isinstance(frames, int) or frames < 1:
         raise VkvolError(f"turntable frames must be a positive integer, got {frames!r}")
     if frames > 1 and ("camera_pos" in scene or "camera_target" in scene):
@@ -97,7 +103,6 @@ def parse_sweep(text: str) -> tuple[str, list]:
     if not sep or field is None or not values.strip():
         raise VkvolError(f"--sweep {text!r}: expected KEY=V1;V2;... with KEY a scene key such as step, "
                          "azimuth or range")
-    from ..config.schema import FieldError
     out = []
     for v in values.split(";"):
         try:
@@ -118,7 +123,6 @@ def sweep(scene: dict, sweeps: list[tuple[str, list]]) -> list[dict]:
 
 def load_camera_path(path) -> list[dict]:
     """A camera path file: a JSON list of objects of scene keys (one per frame), checked."""
-    import json
     try:
         frames = json.loads(Path(path).expanduser().read_text())
     except OSError as exc:
@@ -133,8 +137,6 @@ def load_camera_path(path) -> list[dict]:
 def along(scene: dict, path: list[dict]) -> list[dict]:
     """``scene`` once per frame of a camera path, each frame's keys over it; a frame that sets
     camera_pos drops the scene's orbit keys (and the other way round), as a flag would."""
-    from ..cli.commands import ALTERNATIVES
-    from ..config.scenefile import merge
     out = []
     for frame in path:
         merged = merge({}, scene, frame, alternatives=ALTERNATIVES)
@@ -144,10 +146,7 @@ def along(scene: dict, path: list[dict]) -> list[dict]:
 
 def scene_args(scene: dict):
     """The argparse namespace ``vkvol render`` would have for ``scene`` (defaults below it)."""
-    import argparse
 
-    from ..cli.commands import ALTERNATIVES
-    from ..config.scenefile import merge
     values = merge(_defaults(), scene, alternatives=ALTERNATIVES)
     # The render command's other attributes (not scene keys) as their defaults.
     extra = dict(validate=False, device=None, aov=None, strict=False)
@@ -180,7 +179,6 @@ class Session:
 
     def open(self, precision: str = "auto"):
         """The Renderer of ``precision``, opened (again, after a lost device) when needed."""
-        from ..render.renderer import Renderer
         r = self.renderer
         if r is not None and (r.ctx.closed or r.precision != precision):
             self.lost += bool(r.ctx.lost)
@@ -196,8 +194,6 @@ class Session:
     def volume(self, args):
         """The Volume of a job's volume keys, loaded once while it stays among the last ``keep``;
         of an OME-Zarr image, the level that the job's camera and budget pick."""
-        from ..cli.commands import load_volume, multiscale_level
-        from ..sources.formats.omezarr import is_omezarr, read_multiscale
         multiscale = isinstance(args.volume, str) and not args.volume.startswith("phantom:") and is_omezarr(args.volume)
         key = tuple(repr(getattr(args, k)) for k in VOLUME_KEYS)
         source = self.volumes.pop(key, None)
@@ -219,9 +215,6 @@ class Session:
     def render(self, job: dict):
         """Render one job (a normalized scene) to a :class:`vkvol.RenderResult` carrying the
         scene and version metadata ``vkvol render`` writes."""
-        from .. import __version__
-        from ..cli.commands import effective_scene, make_camera, render_settings
-        from ..config.scenefile import to_json
         args = scene_args(job)
         renderer = self.open(args.precision)
         self.level = None

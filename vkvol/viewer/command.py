@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import sys
 
-from ..cli import commands
+from ..config import arguments as commands
 from ..errors import VkvolError
 from .interactive import KEYS_HELP, Viewer
 from .state import ViewState

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import copy
 
-from ..cli import commands
+from ..config import arguments as commands
 from ..config import schema
 from ..errors import VkvolError
 from ..contract.modes import GRADIENTS, RENDER_MODES
@@ -40,7 +40,7 @@ SHADED_KEYS = {"shadows": "none", "ao": False, "scattering_blend": None, "phase"
 
 def default_args():
     """The render flags' namespace with every default, as ``vkvol render`` parses no flags."""
-    from ..cli.main import build_parser, parse
+    from ..config.parser import build_parser, parse
     return parse(build_parser(), ["render"])
 
 

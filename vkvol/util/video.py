@@ -13,10 +13,11 @@ import re
 from pathlib import Path
 
 import numpy as np
+import OpenImageIO as oiio
 
-from ..util.atomic import PendingFile, check_writable
 from ..errors import VkvolError
-from ..util.imageio import check_output_path, display_pixels
+from .atomic import PendingFile, check_writable
+from .imageio import check_output_path, display_pixels
 
 VIDEO_EXTENSIONS = (".mp4", ".gif")
 # A frame-number pattern in an output file name: %d, %3d or %03d.
@@ -47,6 +48,7 @@ class ImageFrames:
         return self.output % k if self.numbered else self.output
 
     def add(self, result, metadata: dict) -> None:
+        # TEMPORARY face import (vkvol.save): util must not import it; see the issue-22 report
         from .. import save
         path = self.path(len(self.written))
         aov = {k: v for k, v in result.aov.items() if k in self.aov_keys and k != "A"} if self.aov_keys else None
@@ -103,6 +105,7 @@ class VideoFile:
         self.count += 1
 
     def _open_imageio(self):
+        # imageio (with imageio-ffmpeg for .mp4): the "video" extra
         import imageio.v2 as iio
         tmp = self.pending.tmp
         if self.path.suffix.lower() == ".mp4":
@@ -112,7 +115,6 @@ class VideoFile:
         return iio.get_writer(tmp, mode="I", duration=1000.0 / self.fps, loop=0)
 
     def _add_oiio(self, pixels: np.ndarray) -> None:
-        import OpenImageIO as oiio
         tmp = str(self.pending.tmp)
         h, w = pixels.shape[:2]
         spec = oiio.ImageSpec(w, h, 3, oiio.UINT8)
@@ -148,12 +150,11 @@ class VideoFile:
 
 def oiio_writes_gif() -> bool:
     """Whether this OpenImageIO build has a GIF writer."""
-    import OpenImageIO as oiio
     return oiio.ImageOutput.create("x.gif") is not None
 
 
 def _require_imageio(path, ffmpeg: bool) -> None:
-    try:
+    try:  # imageio and imageio-ffmpeg: the "video" extra
         import imageio.v2  # noqa: F401
         if ffmpeg:
             import imageio_ffmpeg  # noqa: F401
