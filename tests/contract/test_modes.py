@@ -11,7 +11,7 @@ import pytest
 
 from vkvol.bench import harness as bench
 from vkvol.contract import layout, modes
-from vkvol.cli.main import build_parser
+from vkvol.config.parser import build_parser
 
 ROOT = Path(__file__).resolve().parents[2]
 
