@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import sys
 
-from ..cli import commands
+from ..config import arguments
 from ..errors import VkvolError
 from .interactive import KEYS_HELP, Viewer
 from .state import ViewState
@@ -23,9 +23,9 @@ def view_command(args, fields: dict, given: set) -> int:
     ``given`` the flags on the command line (they win over --scene)."""
     _check_desktop()
     state = ViewState(args=args, given=given)
-    commands.warn_if_blank(args, state.settings, state.volume)
+    arguments.warn_if_blank(args, state.settings, state.volume)
     try:
-        import rendercanvas  # noqa: F401
+        import rendercanvas  # noqa: F401  (the view extra)
     except ImportError:
         raise VkvolError("vkvol view needs rendercanvas and glfw: pip install 'vkvol[view]'") from None
     viewer = Viewer(canvas=args.canvas, _state=state, title="vkvol view")

@@ -11,82 +11,32 @@ Refinement: while a button is held, or for ``idle`` seconds after a wheel step, 
 rendered at 1/``interaction_scale`` of the canvas size with the ray step multiplied by
 ``interaction_step`` (the canvas stretches the small bitmap); once the input is idle the
 next draw renders the scene at full quality, which is ``vkvol render`` of :attr:`Viewer.scene`.
-
-The path tracer (``mode="pathtrace"``) refines by accumulating: interaction frames take
-``interaction_spp`` samples per pixel at the reduced size; once idle, each draw adds one batch of
-samples (:meth:`vkvol.Renderer.render_progressive`, ``every`` samples a batch, chosen from the
-measured cost so that a batch takes about ``batch_s`` seconds), presents the mean so far and asks
-for the next draw, until the scene's ``spp``. The result is ``vkvol render`` of the scene, since
-samples are numbered and added in the same order whatever the batching. Input between two
-batches is dispatched before the next draw, which restarts the accumulation.
+The path tracer refines by accumulating samples while idle (:mod:`vkvol.viewer.refine`).
 """
 
 from __future__ import annotations
 
-import importlib
 import math
-import os
-import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from ..errors import VkvolError
-from ..contract.modes import RENDER_MODES, SHADOW_RESOLUTIONS
-from ..scene.settings import STEP_RANGE
+from ..render.renderer import Renderer
+from ..render.result import save
+from ..scene.objects import Camera
+from ..util.imageio import check_output_path, encode_png
+from ..version import __version__
+from .canvas import BUTTONS, LEFT, MIDDLE, RIGHT, bitmap, canvas_class, canvas_loop, check_display, is_widget
+from .notebook import viewer_widget
 from .orbit import WHEEL_UNITS_PER_STEP, Orbit
-from .state import ViewState
+from .refine import BATCH_S, Accumulation, batch_size, interaction_settings, progressive
+from .state import ViewState, apply_options, default_args
 
-#: rendercanvas's button numbers (jupyter_rfb's convention).
-LEFT, RIGHT, MIDDLE = 1, 2, 3
-BUTTONS = {"left": LEFT, "right": RIGHT, "middle": MIDDLE}
-CANVASES = ("auto", "offscreen", "glfw", "qt", "jupyter", "pyside6", "pyqt6", "pyqt5", "pyside2", "wx")
 KEYS_HELP = ("drag: orbit, right/middle drag: pan, wheel: zoom, r: reset, m: mode, g: gradient, "
              "t: TF preset, l: lights, e: environment, h: shadows, o: ambient occlusion, s: snapshot, "
              "q/Esc: close")
-#: A path-tracing batch's seconds when no ``batch_s`` is given (short enough to answer input,
-#: long enough that the per-batch readback is a small part of it).
-BATCH_S = 0.2
-
-
-def _canvas_class(name: str):
-    try:
-        importlib.import_module("rendercanvas")
-    except ImportError:
-        raise VkvolError("the viewer needs rendercanvas: pip install 'vkvol[view]'") from None
-    if name not in CANVASES:
-        raise VkvolError(f"unknown canvas {name!r}; use one of {', '.join(CANVASES)} or a rendercanvas canvas")
-    try:
-        return importlib.import_module(f"rendercanvas.{name}").RenderCanvas
-    except ImportError as exc:
-        raise VkvolError(f"canvas {name!r} is not available: {exc}") from None
-
-
-def _check_display(cls) -> None:
-    """A desktop window needs a display; without one glfw aborts the process (an assertion in
-    libglfw), so say so first."""
-    module = cls.__module__.rsplit(".", 1)[-1]
-    windowless = module in ("offscreen", "jupyter", "anywidget", "stub", "http", "pyodide", "terminal")
-    if (not windowless and sys.platform.startswith("linux")
-            and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))):
-        raise VkvolError(f"a {module} window needs a desktop: neither DISPLAY nor WAYLAND_DISPLAY is set "
-                         "(use canvas='offscreen' without one)")
-
-
-def _progressive(settings) -> bool:
-    """Whether the mode's image accumulates over batches of samples (the path tracer)."""
-    return RENDER_MODES[settings.mode].progressive
-
-
-def _sweeps_every_view(settings) -> bool:
-    """Whether a light volume is swept again whenever the camera moves: volume shadows and a
-    directional light in camera space (a headlight)."""
-    return settings.shadows == "volume" and any(
-        light.kind != "point" and light.space == "camera" for light in settings.lights)
-
-
-def _is_widget(canvas) -> bool:
-    return hasattr(canvas, "_repr_mimebundle_") and hasattr(canvas, "send_frame")
 
 
 class Viewer:
@@ -146,7 +96,7 @@ class Viewer:
         self.interaction_spp = interaction_spp
         self.batch_s = float(batch_s)
         self.every = every
-        self._accum = None  # the path tracer's accumulation while idle (see _Accumulation)
+        self._accum = None  # the path tracer's accumulation while idle (see refine.Accumulation)
         self._sample_cost: float | None = None  # seconds per sample per pixel, last measured
         self.samples_traced = 0  #: samples per pixel the idle path tracing has traced (all views)
         self._home = self.state.camera
@@ -163,7 +113,6 @@ class Viewer:
         self._title = title
         self._own_renderer = renderer is None
         if renderer is None:
-            from ..render.renderer import Renderer
             renderer = Renderer(precision=self.state.args.precision,
                                 validation=True if getattr(self.state.args, "validate", False) else None)
         self.renderer = renderer
@@ -179,13 +128,13 @@ class Viewer:
     def _make_canvas(self, canvas) -> None:
         w, h = self.state.settings.size
         if isinstance(canvas, str):
-            cls = _canvas_class(canvas)
-            _check_display(cls)
+            cls = canvas_class(canvas)
+            check_display(cls)
             try:
                 canvas = cls(size=(w, h), title=self._title, update_mode="ondemand")
             except Exception as exc:  # the toolkit could not open a window (no display, no driver)
                 raise VkvolError(f"cannot open a {canvas} canvas: {type(exc).__name__}: {exc}") from None
-        elif not _is_widget(canvas):  # a window the caller made: the view takes its size (a
+        elif not is_widget(canvas):  # a window the caller made: the view takes its size (a
             # notebook widget has none until the browser reports it, in a resize event)
             pw, ph = canvas.get_physical_size()
             if pw > 0 and ph > 0 and (pw, ph) != (w, h):
@@ -283,7 +232,6 @@ class Viewer:
     def snapshot_next(self):
         """Write a snapshot to the first free ``vkvol-view-NNN.png`` in the current folder
         (the ``s`` key, the notebook's button); returns its path."""
-        from pathlib import Path
         while True:
             self._snapshots += 1
             path = Path(f"vkvol-view-{self._snapshots:03d}.png")
@@ -303,16 +251,7 @@ class Viewer:
         settings = self.state.settings
         if quality == "full":
             return settings
-        w, h = settings.size
-        s = self.interaction_scale
-        step = min(settings.step * self.interaction_step, STEP_RANGE[1])
-        extra = {"spp": min(self.interaction_spp, settings.spp)} if _progressive(settings) else {}
-        if _sweeps_every_view(settings):
-            # a light that turns with the camera has its light volume swept again at every view:
-            # while interacting, sweep it at quarter resolution (about 1/4 of the frame, against
-            # 9/10 at full); a world-fixed light's volume is swept once and kept, so it stays full
-            extra["shadow_resolution"] = max(("quarter", settings.shadow_resolution), key=SHADOW_RESOLUTIONS.get)
-        return settings.replace(size=(max(1, -(-w // s)), max(1, -(-h // s))), step=step, **extra)
+        return interaction_settings(settings, self.interaction_scale, self.interaction_step, self.interaction_spp)
 
     def render(self, quality: str = "full"):
         """Render the current view (``"full"`` or ``"interaction"`` quality) and return the
@@ -329,18 +268,14 @@ class Viewer:
         try:
             quality = "interaction" if self.interacting else "full"
             t0 = time.perf_counter()
-            if quality == "full" and _progressive(self.state.settings):
+            if quality == "full" and progressive(self.state.settings):
                 result = self._accumulate()
             else:
                 self._restart()
                 result = self.render(quality)
-                if _progressive(self.state.settings):
+                if progressive(self.state.settings):
                     self._measured(result, float(result.metadata.get("vkvol:spp", 1)), time.perf_counter() - t0)
-            from ..util.imageio import display_pixels
-            rgb = display_pixels(result.rgba, background=result.background)
-            bitmap = np.empty(rgb.shape[:2] + (4,), np.uint8)
-            bitmap[..., :3], bitmap[..., 3] = rgb, 255
-            self._context.set_bitmap(bitmap)
+            self._context.set_bitmap(bitmap(result))
             self._last = (result, quality)
             self._count_frame(t0, result, quality)
             if quality == "interaction" and self._drag is None:
@@ -380,8 +315,7 @@ class Viewer:
 
     def _refine_later(self) -> None:
         """Ask for a draw once the wheel has been idle for ``idle`` seconds."""
-        group = getattr(self.canvas, "_rc_canvas_group", None)
-        loop = group.get_loop() if group is not None else None
+        loop = canvas_loop(self.canvas)
         delay = max(self._wheel_until - time.perf_counter(), 0.0) + 1e-3
         if loop is not None:
             loop.call_later(delay, self._refine_if_idle)
@@ -394,14 +328,7 @@ class Viewer:
             self._sample_cost = seconds / (samples * w * h)
 
     def _batch_size(self, settings) -> int | None:
-        """Samples per batch for ``settings``: ``every`` if given, else ``batch_s`` over the
-        measured cost of a sample (None: no cost measured yet)."""
-        if self.every is not None:
-            return min(self.every, settings.spp)
-        if self._sample_cost is None:
-            return None
-        w, h = settings.size
-        return int(min(max(round(self.batch_s / (self._sample_cost * w * h)), 1), settings.spp))
+        return batch_size(settings, self.every, self.batch_s, self._sample_cost)
 
     def _accumulate(self):
         """One idle draw in pathtrace mode: the next batch of the view's accumulation (started
@@ -414,8 +341,8 @@ class Viewer:
         if accum is None:
             every = self._batch_size(settings)
             # with no cost known yet, one sample measures it and the batch size is chosen after
-            accum = self._accum = _Accumulation(self.renderer, self.state.volume, camera, settings,
-                                                every or 1, calibrating=every is None)
+            accum = self._accum = Accumulation(self.renderer, self.state.volume, camera, settings,
+                                               every or 1, calibrating=every is None)
         if accum.finished:
             return accum.result
         t0 = time.perf_counter()
@@ -430,13 +357,12 @@ class Viewer:
             every = self._batch_size(settings)
             if every > 1:  # restart with batches of the right size (this image is still shown)
                 accum.close()
-                self._accum = _Accumulation(self.renderer, self.state.volume, camera, settings, every)
+                self._accum = Accumulation(self.renderer, self.state.volume, camera, settings, every)
         return result
 
     def _accumulate_later(self) -> None:
         """Ask for the next batch's draw once this frame is presented (events first)."""
-        group = getattr(self.canvas, "_rc_canvas_group", None)
-        loop = group.get_loop() if group is not None else None
+        loop = canvas_loop(self.canvas)
         if loop is not None:
             loop.call_later(0.0, self._accumulate_if_idle)
 
@@ -520,7 +446,6 @@ class Viewer:
 
     @camera.setter
     def camera(self, camera) -> None:
-        from ..scene.objects import Camera
         if not isinstance(camera, Camera):
             raise VkvolError(f"camera must be a vkvol Camera, got {type(camera).__name__}")
         self._camera, self._orbit = camera, None
@@ -535,7 +460,6 @@ class Viewer:
     def set(self, **options) -> None:
         """Change scene keys (``mode="mip"``, ``tf="ct-bone"``, ``range=(0.1, 0.9)``); nothing
         changes if the result is invalid (VkvolError)."""
-        from .state import apply_options, default_args
         scratch = default_args()
         apply_options(scratch, options)  # checks each value by the schema
         self.state.change(**{k: getattr(scratch, k) for k in options})
@@ -565,8 +489,6 @@ class Viewer:
     def snapshot(self, path) -> None:
         """Render the current view at full quality and write it through :func:`vkvol.save`,
         with the scene in the image's metadata (``vkvol render --scene IMAGE`` reads it)."""
-        from .. import __version__, save
-        from ..util.imageio import check_output_path
         check_output_path(path)
         result = self.render("full")
         save(path, result, metadata={"vkvol:scene": self.state.scene_json(self._camera, self.state.settings.size),
@@ -578,8 +500,7 @@ class Viewer:
     def widget(self):
         """In a notebook (a jupyter_rfb canvas): the canvas under ipywidgets controls for the TF
         preset, the window, mode, gradient and environment, and a status line; else None."""
-        if getattr(self, "_widget", None) is None and _is_widget(self.canvas):
-            from .notebook import viewer_widget
+        if getattr(self, "_widget", None) is None and is_widget(self.canvas):
             self._widget = viewer_widget(self)
         return getattr(self, "_widget", None)
 
@@ -587,13 +508,11 @@ class Viewer:
         widget = self.widget
         if widget is not None:
             return widget._repr_mimebundle_(**kwargs)
-        from ..util.imageio import encode_png
         return {"image/png": encode_png(self.render("full").rgba, background=self.state.settings.background)}
 
     def show(self) -> None:
         """Run the canvas's event loop until the window is closed (desktop canvases)."""
-        group = getattr(self.canvas, "_rc_canvas_group", None)
-        loop = group.get_loop() if group is not None else None
+        loop = canvas_loop(self.canvas)
         if loop is None:
             raise VkvolError("this canvas has no event loop to run")
         loop.run()
@@ -617,48 +536,3 @@ class Viewer:
     def __exit__(self, *exc):
         self.close()
 
-
-class _Accumulation:
-    """One view's path-traced samples, added batch by batch while the input is idle.
-
-    Wraps :meth:`vkvol.Renderer.render_progressive` for one camera and settings; :meth:`close`
-    gives its images back to the renderer.
-    """
-
-    def __init__(self, renderer, volume, camera, settings, every: int, calibrating: bool = False):
-        self.camera, self.settings, self.every = camera, settings, int(every)
-        self.spp = settings.spp
-        self.calibrating = calibrating  # a first batch of one sample, to measure its cost
-        self._steps = renderer.render_progressive(volume, camera, settings, every=self.every)
-        self.result = None
-        self.done = 0
-        self.last_batch = 0
-        self.seconds = 0.0  # wall time of the batches so far
-
-    def matches(self, camera, settings) -> bool:
-        # identity: every change of the view makes a new camera or settings object
-        return camera is self.camera and settings is self.settings
-
-    @property
-    def finished(self) -> bool:
-        return self.done >= self.spp
-
-    @property
-    def samples_per_s(self) -> float | None:
-        """Samples per pixel per second over the batches so far."""
-        return self.done / self.seconds if self.seconds > 0 else None
-
-    def step(self):
-        t0 = time.perf_counter()
-        result = next(self._steps)
-        self.seconds += time.perf_counter() - t0
-        done = int(result.metadata["vkvol:spp"])
-        self.last_batch, self.done, self.result = done - self.done, done, result
-        if self.finished:
-            self.close()
-        return result
-
-    def close(self) -> None:
-        steps, self._steps = self._steps, None
-        if steps is not None:
-            steps.close()

@@ -17,7 +17,7 @@ def viewer_widget(viewer):
     status line (frame size, quality, time and rate, samples, or why the last choice was not
     applied)."""
     try:
-        import ipywidgets as w
+        import ipywidgets as w  # the notebook extra
     except ImportError:
         raise VkvolError("the notebook controls need ipywidgets: pip install 'vkvol[notebook]'") from None
     state = viewer.state

@@ -2,17 +2,17 @@
 
 The viewer keeps the same namespace the CLI parses (every scene key of :mod:`vkvol.config.schema`),
 builds its :class:`~vkvol.scene.settings.RenderSettings` and camera with the CLI's own code
-(:mod:`vkvol.cli.commands`), and changes it key by key when the user switches a mode. So the scene
-text it writes is exactly what ``vkvol render --scene`` reads back, and a refined frame is the
-frame ``vkvol render`` makes of that scene.
+(:mod:`vkvol.config.arguments`), and changes it key by key when the user switches a mode. So the
+scene text it writes is exactly what ``vkvol render --scene`` reads back, and a refined frame is
+the frame ``vkvol render`` makes of that scene.
 """
 
 from __future__ import annotations
 
 import copy
 
-from ..cli import commands
-from ..config import schema
+from ..config import arguments, schema
+from ..config.parser import build_parser, parse
 from ..errors import VkvolError
 from ..contract.modes import GRADIENTS, RENDER_MODES
 from ..classify.presets import PRESETS
@@ -40,7 +40,6 @@ SHADED_KEYS = {"shadows": "none", "ao": False, "scattering_blend": None, "phase"
 
 def default_args():
     """The render flags' namespace with every default, as ``vkvol render`` parses no flags."""
-    from ..cli.main import build_parser, parse
     return parse(build_parser(), ["render"])
 
 
@@ -87,8 +86,8 @@ class ViewState:
                 args.scene = str(scene)
             given = set(options)
         fields = schema.scene_fields()
-        commands.apply_scene(args, fields, set(given or ()))
-        if commands.scene_entries(args) is not None:  # docs/multivolume.md
+        arguments.apply_scene(args, fields, set(given or ()))
+        if arguments.scene_entries(args) is not None:  # docs/multivolume.md
             raise VkvolError("the viewer shows one volume; render a scene of several with vkvol render")
         self.in_memory = isinstance(volume, Volume)
         if self.in_memory:
@@ -96,12 +95,12 @@ class ViewState:
         else:
             if volume is not None:
                 args.volume = str(volume)
-            self.volume = commands.load_volume(args)
+            self.volume = arguments.load_volume(args)
         self.args = args
         self.iso_given = args.iso  # kept while a mode that takes no iso values is shown
         self.shaded_given = {k: getattr(args, k) for k in SHADED_KEYS}  # kept likewise
         self.settings = self.build(args)
-        self.camera = commands.make_camera(args, self.volume)
+        self.camera = arguments.make_camera(args, self.volume)
 
     def _settings_args(self, args):
         if not self.in_memory:
@@ -114,7 +113,7 @@ class ViewState:
 
     def build(self, args):
         """The RenderSettings of ``args`` (VkvolError if the combination is invalid)."""
-        return commands.render_settings(self._settings_args(args), self.volume)
+        return arguments.render_settings(self._settings_args(args), self.volume)
 
     def change(self, **keys) -> None:
         """Set scene keys and rebuild the settings; nothing changes when they are invalid."""
@@ -218,7 +217,7 @@ class ViewState:
             args.fov = float(camera.fov)
         args.size = tuple(int(v) for v in size)
         args.scene = None
-        return commands.effective_scene(args, schema.scene_fields())
+        return arguments.effective_scene(args, schema.scene_fields())
 
     def scene_text(self, camera: Camera, size) -> str:
         comment = "A vkvol scene written by the viewer; render it with: vkvol render --scene FILE.toml -o OUT.png"

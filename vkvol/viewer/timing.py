@@ -17,11 +17,12 @@ import statistics
 import sys
 import time
 
+from ..render.renderer import Renderer
+from .interactive import Viewer
+
 
 def measure(frames: int = 20, refines: int = 3, size=(512, 512), volume=None, **options) -> dict:
     """Interaction and refined frame times; ``options`` are scene keys (``shadows="volume"``)."""
-    from .. import Renderer
-    from .interactive import Viewer
     with Renderer() as r, Viewer(volume, canvas="offscreen", renderer=r, size=size, **options) as v:
         v.draw()  # pipelines compiled, volume resident (and a world-fixed light's volume swept)
         w, h = size
@@ -58,8 +59,6 @@ def measure(frames: int = 20, refines: int = 3, size=(512, 512), volume=None, **
 def measure_pathtrace(frames: int = 20, size=(512, 512), spp: int = 16, volume=None, **options) -> dict:
     """The path tracer in the viewer: interaction frames while a drag turns the view, then the
     idle accumulation to ``spp`` (batch sizes chosen by the viewer), timed draw by draw."""
-    from .. import Renderer
-    from .interactive import Viewer
     with Renderer() as r, Viewer(volume, canvas="offscreen", renderer=r, size=size, mode="pathtrace",
                                  spp=spp, **options) as v:
         w, h = size

@@ -1,0 +1,3 @@
+"""vkvol's version (one place; pyproject.toml carries the same string)."""
+
+__version__ = "0.1.0"
