@@ -12,7 +12,6 @@ Importing vkvol does not load libvulkan; the GPU code loads when a :class:`Rende
 from __future__ import annotations
 
 from .version import __version__
-
 from .errors import DeviceError, VkvolError
 from .sources.phantoms import phantom
 from .classify.channels import Channel
@@ -21,7 +20,7 @@ from .classify.labels import Label, LabelTable
 from .render.renderer import Renderer
 from .render.result import RenderResult, save
 from .scene.objects import Camera, Iso, Light, Plane, Shading
-from .render.multivolume import Scene, SceneVolume
+from .scene.volumes import Scene, SceneVolume
 from .scene.framing import default_camera
 from .scene.settings import Environment, RenderSettings
 from .classify.transfer import TransferFunction

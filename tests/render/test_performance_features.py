@@ -14,7 +14,8 @@ from vkvol.contract import layout
 from vkvol.frame import pack as passes
 from vkvol.render.programs import pipeline_cache_dir
 from vkvol.scene.framing import default_camera
-from vkvol.classify.skipping import empty_radius, event_intervals, screen_rect
+from vkvol.classify.skipping import empty_radius, event_intervals
+from vkvol.scene.screen import screen_rect
 
 ISO_LIKE = TransferFunction.preset("iso-like")
 

@@ -5,7 +5,8 @@ functions. Importing vkvol does not import this package; the renderer loads it o
 """
 
 from .commands import Submitter, Timestamps, buffer_barrier
-from .context import Context, DeviceError, Faults, Resource, VulkanError, vulkan_error
+from .context import Context, Faults, Resource, VulkanError, vulkan_error
+from ..errors import DeviceError
 from .image import (SAMPLED, STORAGE, STORAGE_SAMPLED, Image, Sampler, check_extent_3d, format_supported,
                     upload_slabs_together)
 from .frame import buffer_usage, prepare_storage, run_accumulate, run_once, run_sweep, run_to_host, run_to_image

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..contract import modes
 from ..errors import VkvolError
-from ..frame.pack import VolumeFacts
+from ..frame.facts import VolumeFacts
 from ..scene.objects import Camera, Iso
 from ..scene.settings import RenderSettings
 from ..sources.upload import gradient_scale as scale_of
@@ -278,7 +278,7 @@ def segment_params(seg, placement: Placement, whole: WholeVolume, *, use_prefix:
 
 
 def whole_facts(whole: WholeVolume, upload, settings):
-    """The :class:`vkvol.frame.pack.VolumeFacts` of the whole volume for packing a brick's frame; refuses
+    """The :class:`vkvol.frame.facts.VolumeFacts` of the whole volume for packing a brick's frame; refuses
     in words what needs a gradient scale ``whole`` lacks."""
     lo, hi = (float(v) for v in whole.value_range)
     t_lo, t_hi = upload.texel_of(lo), upload.texel_of(hi)

@@ -13,7 +13,7 @@ from ..classify.labels import label_brick_values, overlay_brick_values
 from ..classify.skipping import brick_values, decode_ordered, ordered_init
 from ..contract import layout
 from ..errors import VkvolError
-from ..frame.pack import Pass
+from ..frame.facts import Pass
 
 
 class Passes:

@@ -9,9 +9,10 @@ import weakref
 import numpy as np
 
 from ..contract import layout
-from ..frame.pack import Pass
-from ..lighting.envmap import irradiance_cube, reflection_mips
+from ..frame.facts import Pass
+from ..lighting.envmap import reflection_mips
 from ..lighting.envsample import sampling_table
+from ..lighting.irradiance import irradiance_cube
 from ..lighting.majorants import brick_majorants
 from ..scene.settings import Environment
 

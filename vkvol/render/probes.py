@@ -8,7 +8,8 @@ import numpy as np
 from ..classify.classification import Classification
 from ..contract import layout, modes
 from ..errors import VkvolError
-from ..frame.pack import Pass, fill_volume
+from ..frame.facts import Pass
+from ..frame.pack import fill_volume
 from .resident import BrickSet
 
 # Formats the fetch probe measures: every format a volume or a precomputed gradient is stored in.

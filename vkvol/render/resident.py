@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import VkvolError
 from ..frame.diagnostics import check_extent
-from ..frame.pack import VolumeFacts
+from ..frame.facts import VolumeFacts
 from ..scene.settings import RenderSettings
 from ..sources.upload import Upload
 from ..sources.volume import Volume

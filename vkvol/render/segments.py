@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..classify.skipping import screen_rect
 from ..contract import layout
 from ..errors import VkvolError
 from ..frame.diagnostics import check_extent
-from ..frame.pack import VolumeFacts, fill_volume, pack_frame, row_stride
+from ..frame.facts import VolumeFacts
+from ..frame.pack import fill_volume, pack_frame, row_stride
 from ..scene.objects import Camera
+from ..scene.screen import screen_rect
 from ..scene.settings import RenderSettings
 from ..sources.upload import Upload
 from ..sources.volume import Volume
