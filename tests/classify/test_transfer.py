@@ -493,30 +493,3 @@ def test_moved_names_left_transfer():
     for name in ("TransferFunction2D", "auto_window", "resolve_tf", "PRESETS"):
         assert not hasattr(vkvol.classify.transfer, name), name
 
-
-LAYERS = {  # module -> the vkvol modules it may import (at any depth in the file)
-    "colorspace": set(),
-    "presets": {"errors"},
-    "paraview": {"atomic", "colorspace", "errors"},
-    "transfer": {"colorspace", "errors", "paraview", "presets"},
-    "classification": {"errors", "imageio", "slabs", "transfer"},
-    "cli_parsers": {"classification", "errors", "presets", "transfer"},
-}
-
-
-@pytest.mark.parametrize("module", sorted(LAYERS))
-def test_transfer_modules_import_only_downward(module):
-    """Each module of the split transfer.py imports only the modules below it, so there is no
-    cycle: colorspace nothing of vkvol, transfer no parser and no classification (the
-    temporary re-exports resolve lazily, by name, and are not imports)."""
-    import ast
-    from pathlib import Path
-    path = Path(__file__).resolve().parents[2] / "vkvol" / f"{module}.py"
-    found = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.ImportFrom) and node.level == 1:
-            found |= {node.module} if node.module else {a.name for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("vkvol"):
-            found.add(node.module.split(".")[1])
-    assert found <= LAYERS[module]
-

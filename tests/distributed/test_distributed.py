@@ -269,3 +269,48 @@ def test_render_chunked_refuses_in_one_line(client):
             vd.render_chunked(client, data.rechunk(chunks), scene, register_plugin=False)
     with pytest.raises(VkvolError, match="3D dask array"):
         vd.render_chunked(client, np.zeros((4, 4, 4)), {})
+
+
+def test_slabs_are_read_in_the_task_thread_on_a_worker(client):
+    """Inside a worker's task a dask slab is computed synchronously (a nested compute on the
+    cluster waits for a worker thread that every rendering task holds: issue 25's batch hang);
+    on the client the default scheduler stays."""
+    from vkvol.util.slabs import dask_scheduler, read_slab
+    da = pytest.importorskip("dask.array")
+    assert dask_scheduler() is None
+    assert client.submit(dask_scheduler, pure=False).result(timeout=60) == "synchronous"
+    data = da.arange(4 * 3 * 2, chunks=6).reshape(4, 3, 2)
+    got = client.submit(read_slab, data, 1, 3, pure=False).result(timeout=60)
+    np.testing.assert_array_equal(got, np.arange(24).reshape(4, 3, 2)[1:3])
+
+
+def _omezarr(path, levels: int = 2):
+    zarr = pytest.importorskip("zarr")
+    pytest.importorskip("ome_zarr")
+    from ome_zarr.io import parse_url
+    from ome_zarr.scale import Scaler
+    from ome_zarr.writer import write_image
+    z, y, x = np.mgrid[:48, :48, :48]
+    data = (255 * np.exp(-((x - 24) ** 2 + (y - 24) ** 2 + (z - 24) ** 2) / 200.0)).astype(np.uint8)
+    write_image(data, zarr.group(store=parse_url(str(path), mode="w").store), axes="zyx",
+                scaler=Scaler(max_layer=levels - 1))
+    return path
+
+
+@pytest.mark.slow
+def test_batch_of_an_omezarr_on_two_workers_finishes_and_equals_serial(tmp_path):
+    """issue 25: ``vkvol batch SCENE --turntable 4 --workers 2`` on a 2-level OME-Zarr hung as
+    soon as a worker rendered its second frame. Run as a child with a time limit, so a hang
+    fails the test instead of the suite; the frames equal a serial batch's bytes."""
+    import subprocess
+    import sys
+    _omezarr(tmp_path / "vol.zarr")
+    (tmp_path / "s.toml").write_text('volume = "vol.zarr"\nsize = [24, 24]\n')
+    run = [sys.executable, "-m", "vkvol", "batch", "s.toml", "--turntable", "4"]
+    serial = subprocess.run([*run, "-o", "ser_{frame}.png"], cwd=tmp_path, capture_output=True, text=True, timeout=240)
+    assert serial.returncode == 0, serial.stderr
+    par = subprocess.run([*run, "--workers", "2", "-o", "par_{frame}.png"], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=240)
+    assert par.returncode == 0, par.stderr
+    for k in range(4):
+        assert (tmp_path / f"par_{k}.png").read_bytes() == (tmp_path / f"ser_{k}.png").read_bytes()

@@ -31,12 +31,31 @@ def slab_depth(shape, itemsize: int, max_bytes: int = SLAB_BYTES) -> int:
     return max(1, min(int(shape[0]), max_bytes // slice_bytes))
 
 
+def dask_scheduler() -> str | None:
+    """The dask scheduler a slab is computed with: the default, except inside a task on a Dask
+    distributed worker, where it is the calling thread ("synchronous").
+
+    A plain ``compute()`` inside a worker's task goes to the cluster and waits for a free worker
+    thread; when every thread is rendering (``vkvol batch --workers 2`` on an OME-Zarr, whose
+    levels are dask arrays), none ever frees and the batch hangs. A slab read needs no cluster.
+    """
+    try:
+        from distributed import get_worker  # distributed: the "cluster" extra, absent elsewhere
+    except ImportError:
+        return None
+    try:
+        get_worker()
+    except ValueError:  # not inside a worker's task
+        return None
+    return "synchronous"
+
+
 def read_slab(data, z0: int, z1: int) -> np.ndarray:
     """``data[z0:z1]`` as a numpy array (a view of an in-memory or mapped array; read from a
     zarr array, computed from a dask one)."""
     part = data[z0:z1]
     if hasattr(part, "compute"):  # dask
-        part = part.compute()
+        part = part.compute(scheduler=dask_scheduler())
     return np.asarray(part)
 
 
