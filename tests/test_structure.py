@@ -280,7 +280,7 @@ def wings():
 
 
 def test_every_module_belongs_to_a_wing(wings):
-    assert {"gpu", "render", "cli", "face"} <= set(wings)
+    assert {"gpu", "rendering", "cli", "face"} <= set(wings)
     assert unplaced_modules(PKG, wings) == []
 
 

@@ -146,7 +146,7 @@ def format_features() -> dict:
 
 
 def fetch_rates(size: int, repeat: int) -> dict:
-    from vkvol.render import probes as renderer_module
+    from vkvol.rendering import probes as renderer_module
     from vkvol.gpu import image
     image.FORMATS["bc5"] = (VK_FORMAT_BC5_UNORM_BLOCK, 1, np.uint8, 1)
     image.FORMATS["bc7"] = (VK_FORMAT_BC7_UNORM_BLOCK, 1, np.uint8, 1)

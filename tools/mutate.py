@@ -2,7 +2,7 @@
 """Mutation trial of the shaders: which plausible one-line GLSL bugs do the tests catch?
 
     python tools/mutate.py                                  # every mutation, the default tests
-    python tools/mutate.py --tests tests/render/test_pinned.py     # other test files or node ids
+    python tools/mutate.py --tests tests/rendering/test_pinned.py     # other test files or node ids
     python tools/mutate.py --only opacity-pow-inverse       # some mutations (repeatable)
     python tools/mutate.py --list                           # the mutations and whether each applies
     python tools/mutate.py --fail-on-survivor               # exit 1 when a mutation survives
@@ -43,7 +43,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 
-DEFAULT_TESTS = ("tests/render/test_pinned.py", "tests/render/test_render.py", "tests/render/test_shading.py", "tests/lighting/test_envlight.py")
+DEFAULT_TESTS = ("tests/rendering/test_pinned.py", "tests/rendering/test_render.py", "tests/rendering/test_shading.py", "tests/lighting/test_envlight.py")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -17,20 +17,23 @@ from .sources.phantoms import phantom
 from .classify.channels import Channel
 from .classify.classification import Classification
 from .classify.labels import Label, LabelTable
-from .render.renderer import Renderer
-from .render.result import RenderResult, save
+from .rendering.renderer import Renderer
+from .rendering.result import RenderResult, save
 from .scene.objects import Camera, Iso, Light, Plane, Shading
 from .scene.volumes import Scene, SceneVolume
 from .scene.framing import default_camera
 from .scene.settings import Environment, RenderSettings
 from .classify.transfer import TransferFunction
+from .sources.formats import load as load_file
 from .sources.volume import Volume
+from . import compat
+
+compat.install()  # the 0.1 module paths (vkvol.renderer, vkvol.layout, ...) for one release
 
 
 def load(path, **kwargs) -> Volume:
     """Read a volume file (see :mod:`vkvol.sources.formats`)."""
-    from .sources.formats import load as _load
-    return _load(path, **kwargs)
+    return load_file(path, **kwargs)
 
 
 def render(volume, **kwargs) -> RenderResult:
@@ -42,8 +45,11 @@ def render(volume, **kwargs) -> RenderResult:
 def __getattr__(name):
     # The viewer needs rendercanvas (the ``view`` extra): imported only when asked for.
     if name == "Viewer":
-        from .viewer import Viewer
+        from .viewer import Viewer  # rendercanvas: the "view" extra
         return Viewer
+    old = compat.old_module(name)  # a 0.1 module path: vkvol.diagnostics.blank_reasons(...)
+    if old is not None:
+        return old
     raise AttributeError(f"module 'vkvol' has no attribute {name!r}")
 
 

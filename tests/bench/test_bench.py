@@ -10,7 +10,7 @@ import pytest
 
 from vkvol.bench import harness as bench
 from vkvol.cli import main as cli
-from vkvol.render.probes import PROBE_FORMATS
+from vkvol.rendering.probes import PROBE_FORMATS
 from vkvol.bench.harness import QUICK, SCHEMA, angular_error_deg, image_error, parse_scenes, run_benchmark, theoretical_fetches
 from vkvol.bench.plot import draw_label, label_height, sheet_size
 from vkvol.contract.modes import GRADIENTS as GRADIENT_MODES

@@ -442,7 +442,7 @@ def test_channel_brick_ranges_are_the_reference_per_channel():
     brick with a one-voxel apron) channel by channel, on a volume whose sides are not multiples
     of the brick size."""
     from vkvol.classify.channels import brick_ranges
-    from vkvol.render.reference import brick_ranges as reference
+    from vkvol.rendering.reference import brick_ranges as reference
     rng = np.random.default_rng(2)
     data = rng.random((19, 11, 26, 3)).astype(np.float32)
     got = brick_ranges(data)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from vkvol.contract import layout
-from vkvol.render import reference
+from vkvol.rendering import reference
 from vkvol.classify.skipping import decode_ordered, ordered_init
 
 gpu = pytest.importorskip("vkvol.gpu")

@@ -28,7 +28,7 @@ from vkvol.errors import VkvolError
 pytest.importorskip("ome_zarr", reason="ome-zarr not installed (pip install 'vkvol[scale]')")
 
 from vkvol.sources.formats.omezarr import is_omezarr, read_multiscale  # noqa: E402
-from vkvol.render.progressive import render_progressive  # noqa: E402
+from vkvol.rendering.progressive import render_progressive  # noqa: E402
 from vkvol.sources.multiscale import Level, Multiscale, parse_size  # noqa: E402
 
 SPACING0 = (0.5, 0.75, 1.0)  # x, y, z
@@ -237,7 +237,7 @@ def test_a_2gib_omezarr_renders_within_a_1gib_budget(tmp_path):
     code = f"""
 import json, resource, vkvol
 from vkvol.sources.formats.omezarr import read_multiscale
-from vkvol.render.progressive import render_progressive
+from vkvol.rendering.progressive import render_progressive
 ms = read_multiscale({str(path)!r})
 with vkvol.Renderer() as r:
     results = list(render_progressive(r, ms, size=(64, 64), level=0, memory_budget="1GiB"))

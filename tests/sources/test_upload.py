@@ -13,7 +13,7 @@ import pytest
 
 import vkvol
 from vkvol.contract import layout
-from vkvol.render import reference
+from vkvol.rendering import reference
 from vkvol.util import slabs
 from vkvol.sources import upload
 from vkvol.classify.skipping import decode_ordered
@@ -298,7 +298,7 @@ def test_bricks_of_a_memmap_are_uploaded_in_lockstep(renderer, tmp_path, monkeyp
     lockstep: at each step every brick of a row reads the same source slices, and the mapping's
     pages are let go once per step (not once per brick and slab); the render is bit for bit the
     one the same bricks give when each is uploaded on its own."""
-    from vkvol.render import resident as rmod
+    from vkvol.rendering import resident as rmod
     z, y, x = np.meshgrid(*(np.linspace(-1, 1, n) for n in (24, 12, 40)), indexing="ij")
     data = (np.clip(1 - (x * x + y * y + z * z), 0, 1) * 250).astype(np.uint8)
     path = tmp_path / "b.npy"

@@ -13,7 +13,7 @@ import pytest
 from tool_modules import load_tool
 
 ROOT = Path(__file__).resolve().parents[2]
-SLAB_TEST = "tests/render/test_pinned.py::test_slab_alpha_counts_the_samples_at_any_step[0.1-0.3]"
+SLAB_TEST = "tests/rendering/test_pinned.py::test_slab_alpha_counts_the_samples_at_any_step[0.1-0.3]"
 
 
 @pytest.fixture(scope="module")

@@ -30,7 +30,7 @@ from ..config.arguments import load_volume, make_camera, render_settings
 from ..distributed.chunked import render_chunked
 from ..distributed.cluster import local_client, register, render_many
 from ..distributed.jobs import Session, normalize, scene_args, turntable
-from ..render.renderer import Renderer
+from ..rendering.renderer import Renderer
 from ..sources.volume import Volume
 from ..util.atomic import write_text
 

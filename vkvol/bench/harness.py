@@ -26,8 +26,8 @@ from ..contract.modes import gradient as gradient_info
 from ..errors import VkvolError
 from ..lighting.envmap import CubeMap, builtin_environment
 from ..lighting.irradiance import irradiance_cube
-from ..render.probes import PROBE_FORMATS
-from ..render.renderer import Renderer
+from ..rendering.probes import PROBE_FORMATS
+from ..rendering.renderer import Renderer
 from ..scene.framing import default_camera
 from ..scene.objects import Iso, Light, Shading
 from ..scene.settings import Environment

@@ -21,7 +21,7 @@ import numpy as np
 from ..classify.transfer import TransferFunction
 from ..contract import modes
 from ..lighting.envload import load_environment
-from ..render.renderer import Renderer
+from ..rendering.renderer import Renderer
 from ..scene.framing import default_camera
 from ..scene.objects import Light, Shading
 from ..scene.settings import Environment

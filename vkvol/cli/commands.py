@@ -23,11 +23,11 @@ from ..config.schema import scene_fields
 from ..errors import VkvolError
 from ..config.entries import check_entries, describe_entries
 from ..frame.scene import check_settings
-from ..render.renderer import Renderer
+from ..rendering.renderer import Renderer
 from ..sources import formats
 from ..sources.formats import describe, describe_formats
 from ..sources.formats.omezarr import is_omezarr, read_multiscale
-from ..util import video
+from . import video
 from ..version import __version__
 
 
@@ -73,7 +73,7 @@ def render_command(args, fields: dict, given: set) -> int:
 
         def draw(r, camera):
             return r.render(volume, camera, settings)
-    else:  # several volumes (vkvol.render.multivolume): the camera frames the union of their boxes
+    else:  # several volumes (vkvol.rendering.multivolume): the camera frames the union of their boxes
         volume = load_scene(args)
         settings = render_settings(args, volume.volumes[0].volume, aov=bool(aov_keys))
         check_settings(settings)

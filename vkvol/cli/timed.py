@@ -14,8 +14,8 @@ import time
 from pathlib import Path
 
 from ..bench.ttfp import LAUNCH
-from ..render import executors, programs, renderer
-from ..util import video
+from ..rendering import executors, programs, renderer
+from . import video
 from . import commands  # noqa: F401  (what `render` imports: timed as import_vkvol)
 from . import main as cli
 

@@ -260,7 +260,7 @@ def apply_scene(args, fields: dict, given: set) -> None:
     if not args.scene:
         return
     from_file = scenefile.load(args.scene, fields, is_path=is_path)
-    # A scene's volumes list (vkvol.render.multivolume); a volume named on the command line replaces it.
+    # A scene's volumes list (vkvol.rendering.multivolume); a volume named on the command line replaces it.
     volumes = from_file.pop("volumes", None)
     if "volume" not in given:
         args.volumes = volumes

@@ -534,7 +534,7 @@ SPEC.update({
 
 # Constants of light_volume.comp alone; every other one belongs to raycast.comp (tests/contract/test_layout.py).
 LIGHT_SWEEP_ONLY_SPEC = ("TF_OPACITY",)
-# Constants of multivolume.comp alone (it also reads some of raycast.comp's: tests/render/test_multivolume.py).
+# Constants of multivolume.comp alone (it also reads some of raycast.comp's: tests/rendering/test_multivolume.py).
 MULTIVOLUME_ONLY_SPEC = ("MV_COUNT", "MV_LIT", "MV_SKIP")
 # The lean ray casters: raycast.comp's SPIR-V with some constants frozen into plain constants and
 # the code they switch off removed (tools/compile_shaders.py). lavapipe translates a whole module

@@ -1,11 +1,11 @@
 """Data-parallel, sort-last rendering on Dask distributed: a dask array's chunks are the bricks.
 
 Each chunk, with ghost voxels from its neighbours (``dask.array.overlap``, no padding on the
-volume's faces: a brick's layout, :func:`vkvol.render.bricked.Placement.around`), is rendered where the
+volume's faces: a brick's layout, :func:`vkvol.rendering.bricked.Placement.around`), is rendered where the
 scheduler keeps it, on that worker's persistent Renderer, through the segment API
 (:meth:`vkvol.Renderer.render_segment`): the ray segments inside the chunk's interior, from an
 empty ray, to premultiplied RGBA. The client composites the partial images front to back in
-:func:`vkvol.render.bricked.visibility_order` (:func:`vkvol.render.compositing.composite_segments`).
+:func:`vkvol.rendering.bricked.visibility_order` (:func:`vkvol.rendering.compositing.composite_segments`).
 
 The result equals the one-image render with ``ert=1`` (no early ray termination: a segment
 cannot know what lies in front of it); a render with ERT differs by at most the transmittance it
@@ -19,8 +19,8 @@ import numpy as np
 
 from ..config.arguments import make_camera, render_settings
 from ..errors import VkvolError
-from ..render import bricked, compositing
-from ..render.result import RenderResult
+from ..rendering import bricked, compositing
+from ..rendering.result import RenderResult
 from .cluster import register, require_distributed, worker_session
 from .jobs import normalize, scene_args
 
@@ -65,7 +65,7 @@ def render_chunked(client, data, scene=None, *, camera=None, retries: int = 2, r
     client : distributed.Client
     data : dask.array.Array, shape (nz, ny, nx)
         The volume, indexed [z, y, x]; its chunks (at least the ghost width on every axis, see
-        :func:`vkvol.render.bricked.ghost_voxels`) are the bricks. Persist it first
+        :func:`vkvol.rendering.bricked.ghost_voxels`) are the bricks. Persist it first
         (``client.persist``) so each chunk lives on one worker between frames.
     scene : dict or list of dict, optional
         Scene keys as :func:`render_many` takes them, without ``volume``; ``spacing`` and

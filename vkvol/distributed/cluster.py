@@ -10,7 +10,7 @@ import uuid
 from tqdm import tqdm
 
 from ..errors import VkvolError
-from ..render.result import save
+from ..rendering.result import save
 from ..util.imageio import check_output_path
 from .jobs import Session, normalize
 

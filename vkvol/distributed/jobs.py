@@ -28,7 +28,7 @@ from ..config.parser import build_parser, scene_fields
 from ..config.scenefile import convert_value, merge, to_json
 from ..config.schema import FieldError
 from ..errors import VkvolError
-from ..render.renderer import Renderer
+from ..rendering.renderer import Renderer
 from ..sources.formats.omezarr import is_omezarr, read_multiscale
 from ..version import __version__
 

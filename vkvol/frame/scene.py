@@ -1,6 +1,6 @@
 """The frame of a multi-volume scene (docs/multivolume.md), pure numpy: a :class:`SceneFrame`
 holds the MultiVolumeParams record, the specialization constants, each volume's TF rows and the
-dispatch that ``glsl/multivolume.comp`` runs (:class:`vkvol.render.multivolume.MultiVolumeFrames`
+dispatch that ``glsl/multivolume.comp`` runs (:class:`vkvol.rendering.multivolume.MultiVolumeFrames`
 runs it); :func:`check_settings` refuses, in one line, what such a scene does not take."""
 
 from __future__ import annotations

@@ -63,7 +63,7 @@ class Environment:
     direction that environment +y maps to (fixed in the world: turning the camera does not turn
     the sky); ``rotate`` turns the environment about it (degrees; positive angles turn it
     clockwise seen from above: with up +z, ``rotate=90`` moves what environment +x shows from
-    world +x to world -y; tests/render/test_pinned.py pins the sense); ``blur`` in [0, 1] picks a
+    world +x to world -y; tests/rendering/test_pinned.py pins the sense); ``blur`` in [0, 1] picks a
     reflection mip level; ``emission=True`` is the classic fragment program's form: the
     diffuse term is ``kd * E / pi`` without the TF colour (and the specular ``ks * L(r)`` as
     always), added to the lit colour, instead of ``kd * Md * E / pi``. ``irradiance`` picks how

@@ -9,7 +9,7 @@ translucent volumes interpenetrate and the order they are listed in does not mat
 
 The frame of such a scene is packed by :mod:`vkvol.frame.scene`, a scene file's ``volumes``
 list read by :mod:`vkvol.config.entries`, and the frame run by
-:class:`vkvol.render.multivolume.MultiVolumeFrames`.
+:class:`vkvol.rendering.multivolume.MultiVolumeFrames`.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Multiresolution volumes: the levels of a pyramid (an OME-Zarr image), which one to render for a
 camera and a device-memory budget (progressive refinement, coarse first and then the chosen
-level, is :func:`vkvol.render.progressive.render_progressive`).
+level, is :func:`vkvol.rendering.progressive.render_progressive`).
 
 Level choice (``level="auto"``): the level whose voxel footprint best matches the pixel
 footprint, i.e. the smallest ``|log2(voxel / pixel)|`` (ties to the finer level), where

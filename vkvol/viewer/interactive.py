@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import VkvolError
-from ..render.renderer import Renderer
-from ..render.result import save
+from ..rendering.renderer import Renderer
+from ..rendering.result import save
 from ..scene.objects import Camera
 from ..util.imageio import check_output_path, encode_png
 from ..version import __version__

@@ -17,7 +17,7 @@ import statistics
 import sys
 import time
 
-from ..render.renderer import Renderer
+from ..rendering.renderer import Renderer
 from .interactive import Viewer
 
 

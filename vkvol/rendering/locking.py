@@ -8,7 +8,7 @@ from ..errors import DeviceError, VkvolError
 
 
 def serialized(method=None, *, needs_open: bool = True):
-    """Run a public :class:`~vkvol.render.renderer.Renderer` method under the renderer's ``lock``,
+    """Run a public :class:`~vkvol.rendering.renderer.Renderer` method under the renderer's ``lock``,
     one call at a time, and give Vulkan errors one line (a :class:`DeviceError`); when the device
     is lost, the renderer closes (everything on the device is gone) and says so."""
     if method is None:

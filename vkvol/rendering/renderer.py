@@ -5,9 +5,9 @@ resident on the GPU across renders (keyed by the Volume object), pipelines are c
 combination of specialization constants. A frame is packed as data by
 :func:`vkvol.frame.pack.pack_frame` and run here pass by pass; :meth:`Renderer.render` only binds,
 dispatches and reads back. The Renderer is a facade over its parts (each its own object, none of
-which imports this module): :mod:`~vkvol.render.programs`, :mod:`~vkvol.render.resident`,
-:mod:`~vkvol.render.outputs`, :mod:`~vkvol.render.executors`, :mod:`~vkvol.render.light_executors`,
-:mod:`~vkvol.render.segments`, :mod:`~vkvol.render.progressive` and :mod:`~vkvol.render.probes`.
+which imports this module): :mod:`~vkvol.rendering.programs`, :mod:`~vkvol.rendering.resident`,
+:mod:`~vkvol.rendering.outputs`, :mod:`~vkvol.rendering.executors`, :mod:`~vkvol.rendering.light_executors`,
+:mod:`~vkvol.rendering.segments`, :mod:`~vkvol.rendering.progressive` and :mod:`~vkvol.rendering.probes`.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ class Renderer:
         ``half`` stores float volumes as R16F: half the memory, and about 10 % slower on
         lavapipe, which filters 16-bit formats more slowly than R32F.
 
-    Compiled pipelines persist in a VkPipelineCache file (see :func:`vkvol.render.programs.pipeline_cache_dir`;
+    Compiled pipelines persist in a VkPipelineCache file (see :func:`vkvol.rendering.programs.pipeline_cache_dir`;
     ``VKVOL_PIPELINE_CACHE=0`` turns it off), written by :meth:`close`.
     Use as a context manager, or call :meth:`close`.
 
@@ -115,7 +115,7 @@ class Renderer:
         self.segments = Segments(d, self.programs, self.resident, self.outputs, self.executors, self.passes)
         self.tracer = Tracer(d, self.programs, self.outputs, self.executors, self.passes)
         self.probes = Probes(d, self.programs, self.resident, self.executors, self.outputs)
-        self._multivolume = None  # multi-volume frames' resources (vkvol.render.multivolume), made on first use
+        self._multivolume = None  # multi-volume frames' resources (vkvol.rendering.multivolume), made on first use
 
     @property
     def light_volume_sweeps(self) -> int:
@@ -166,7 +166,7 @@ class Renderer:
         wall0 = time.perf_counter()
         settings = self.settings(settings, size, options)
         brick_size = self.resident.brick_size(volume, settings)
-        if brick_size is not None:  # several 3D images, one dispatch per brick (vkvol.render.bricked)
+        if brick_size is not None:  # several 3D images, one dispatch per brick (vkvol.rendering.bricked)
             result = self.segments.render_bricked(volume, camera or default_camera(volume), settings, brick_size)
             result.wall_ms = (time.perf_counter() - wall0) * 1e3
             return result
@@ -242,18 +242,18 @@ class Renderer:
         The rays are the whole volume's (same box, clipping, sample grid and jitter), and only
         the samples inside the brick's interior are taken, from an empty ray, with no early ray
         termination. Composite the segments of all bricks front to back with
-        :func:`vkvol.render.compositing.composite_segments`, in :func:`vkvol.render.bricked.visibility_order`.
+        :func:`vkvol.rendering.compositing.composite_segments`, in :func:`vkvol.rendering.bricked.visibility_order`.
 
         Parameters
         ----------
         volume : Volume or array_like
             The brick's array with its ghost voxels, indexed [z, y, x], of shape
-            ``placement.shape[::-1]``; or the Volume :func:`vkvol.render.bricked.brick_volume` made of it
+            ``placement.shape[::-1]``; or the Volume :func:`vkvol.rendering.bricked.brick_volume` made of it
             (keep that to keep the brick resident between frames).
-        placement : vkvol.render.bricked.Placement
+        placement : vkvol.rendering.bricked.Placement
             Where the array and its interior lie in the whole volume; ghosts of at least
-            :func:`vkvol.render.bricked.ghost_voxels` (settings) on every inner face.
-        whole : vkvol.render.bricked.WholeVolume
+            :func:`vkvol.rendering.bricked.ghost_voxels` (settings) on every inner face.
+        whole : vkvol.rendering.bricked.WholeVolume
             The whole volume's geometry, value range and dtype.
         camera, settings, size, **options
             As :meth:`render` (default camera: the whole volume's orbit camera). Shadows, ambient
@@ -261,7 +261,7 @@ class Renderer:
 
         Returns
         -------
-        vkvol.render.compositing.Segment
+        vkvol.rendering.compositing.Segment
             ``rgba`` premultiplied (h, w, 4); ``state`` (the projections' running value); the
             AOVs of the brick's first surface when ``aov``.
         """

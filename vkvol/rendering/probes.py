@@ -17,7 +17,7 @@ PROBE_FORMATS = ("r8", "r16", "r16f", "r32f", "rgba8", "rgba16f")
 
 
 class Probes:
-    """The oracle and the probe on one :class:`~vkvol.render.device.Device`, through the
+    """The oracle and the probe on one :class:`~vkvol.rendering.device.Device`, through the
     renderer's resident volumes, classification passes and dummies."""
 
     def __init__(self, device, programs, resident, executors, outputs):

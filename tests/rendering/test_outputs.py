@@ -1,6 +1,6 @@
 """Every file vkvol writes goes through vkvol.util.atomic: one permission (0666 less the umask) and no
 temporary left behind by a failure. Covers images (vkvol.util.imageio), bench reports and plots
-(vkvol.bench.report, vkvol.bench.plot) and frame/video outputs (vkvol.util.video), without a device:
+(vkvol.bench.report, vkvol.bench.plot) and frame/video outputs (vkvol.cli.video), without a device:
 frames are plain arrays."""
 
 import json
@@ -18,7 +18,7 @@ from vkvol.util import atomic
 from vkvol.bench.report import write_json, write_markdown
 from vkvol.errors import VkvolError
 from vkvol.util.imageio import check_output_path, display_pixels, write_image
-from vkvol.util.video import ImageFrames, VideoFile, oiio_writes_gif, open_output
+from vkvol.cli.video import ImageFrames, VideoFile, oiio_writes_gif, open_output
 
 
 def _has(module: str) -> bool:

@@ -1,4 +1,4 @@
-"""Bricked and segmented rendering (vkvol.render.bricked, docs/scaling.md): raycast.comp with
+"""Bricked and segmented rendering (vkvol.rendering.bricked, docs/scaling.md): raycast.comp with
 SEGMENT dispatched once per brick, chained front to back through a composited prefix (one
 frame of a volume beyond one 3D image), or each brick from an empty ray (the segment API of
 sort-last rendering)."""
@@ -94,7 +94,7 @@ class _Accumulated:
 
 
 class Segments:
-    """Bricked frames and segments on one :class:`~vkvol.render.device.Device`, through the
+    """Bricked frames and segments on one :class:`~vkvol.rendering.device.Device`, through the
     renderer's other parts; keeps the prefix image a chained frame uploads."""
 
     def __init__(self, device, programs, resident, outputs, executors, passes):
@@ -127,7 +127,7 @@ class Segments:
         d = self.device
         bricked.check_settings(settings)
         if not isinstance(placement, bricked.Placement) or not isinstance(whole, bricked.WholeVolume):
-            raise VkvolError("render_segment needs a vkvol.render.bricked.Placement and a vkvol.render.bricked.WholeVolume")
+            raise VkvolError("render_segment needs a vkvol.rendering.bricked.Placement and a vkvol.rendering.bricked.WholeVolume")
         if not isinstance(volume, Volume):
             volume = bricked.brick_volume(volume, placement, whole)
         elif tuple(volume.dims) != tuple(placement.shape):

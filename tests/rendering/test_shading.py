@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import vkvol
-from vkvol.render import reference
+from vkvol.rendering import reference
 from vkvol.contract.modes import GRADIENTS as GRADIENT_MODES
 from vkvol.scene.framing import default_camera
 from vkvol.classify.transfer import TransferFunction

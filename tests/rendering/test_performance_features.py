@@ -12,7 +12,7 @@ import vkvol
 from vkvol import Camera, Iso, TransferFunction
 from vkvol.contract import layout
 from vkvol.frame import pack as passes
-from vkvol.render.programs import pipeline_cache_dir
+from vkvol.rendering.programs import pipeline_cache_dir
 from vkvol.scene.framing import default_camera
 from vkvol.classify.skipping import empty_radius, event_intervals
 from vkvol.scene.screen import screen_rect

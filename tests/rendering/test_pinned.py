@@ -3,7 +3,7 @@ correction at steps that are not powers of two, off-axis Blinn and Phong highlig
 environment's blur, rotation, emission and default up, and the perspective field of view.
 
 Every expected value here is built in this file from numpy and the formula in the docstring, not
-from vkvol.render.reference, vkvol.lighting.envmap or vkvol.util.math3d, which share camera, TF, light and cube-map code
+from vkvol.rendering.reference, vkvol.lighting.envmap or vkvol.util.math3d, which share camera, TF, light and cube-map code
 with the renderer. tools/mutate.py checks that these tests fail for plausible one-line shader bugs.
 Validation layer on.
 """

@@ -34,7 +34,7 @@ class Passes:
 
 
 class Executors:
-    """The classification passes on one :class:`~vkvol.render.device.Device`, and what they keep
+    """The classification passes on one :class:`~vkvol.rendering.device.Device`, and what they keep
     between frames: the TF image (re-uploaded only when its rows change), the 2D TF, label and
     channel-TF images, and the BRICKS grid of the volume being rendered (one device-local
     buffer, grown when a grid needs more room and rewritten when the TF, iso values, window or

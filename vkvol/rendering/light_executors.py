@@ -18,9 +18,9 @@ from ..scene.settings import Environment
 
 
 class LightExecutors:
-    """The lighting passes on one :class:`~vkvol.render.device.Device`, and what they keep while
+    """The lighting passes on one :class:`~vkvol.rendering.device.Device`, and what they keep while
     their inputs hold. ``tf_images`` is the part whose ``tf_image`` the light sweeps read
-    (:class:`~vkvol.render.executors.Executors`)."""
+    (:class:`~vkvol.rendering.executors.Executors`)."""
 
     def __init__(self, device, programs, tf_images):
         gpu, ctx = device.gpu, device.ctx

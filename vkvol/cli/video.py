@@ -16,8 +16,9 @@ import numpy as np
 import OpenImageIO as oiio
 
 from ..errors import VkvolError
-from .atomic import PendingFile, check_writable
-from .imageio import check_output_path, display_pixels
+from ..rendering.result import save
+from ..util.atomic import PendingFile, check_writable
+from ..util.imageio import check_output_path, display_pixels
 
 VIDEO_EXTENSIONS = (".mp4", ".gif")
 # A frame-number pattern in an output file name: %d, %3d or %03d.
@@ -48,8 +49,6 @@ class ImageFrames:
         return self.output % k if self.numbered else self.output
 
     def add(self, result, metadata: dict) -> None:
-        # TEMPORARY face import (vkvol.save): util must not import it; see the issue-22 report
-        from .. import save
         path = self.path(len(self.written))
         aov = {k: v for k, v in result.aov.items() if k in self.aov_keys and k != "A"} if self.aov_keys else None
         save(path, result, aov=aov, metadata=metadata)

@@ -1,4 +1,4 @@
-"""What every part of a :class:`~vkvol.render.renderer.Renderer` speaks to the GPU through."""
+"""What every part of a :class:`~vkvol.rendering.renderer.Renderer` speaks to the GPU through."""
 
 from __future__ import annotations
 

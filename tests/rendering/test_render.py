@@ -1,4 +1,4 @@
-"""The ray caster against independent answers: the numpy reference (vkvol.render.reference) on tiny
+"""The ray caster against independent answers: the numpy reference (vkvol.rendering.reference) on tiny
 scenes, and closed forms (slab opacity, MIP = column max). All renders run with validation on."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import vkvol
-from vkvol.render import reference
+from vkvol.rendering import reference
 from vkvol.scene.framing import default_camera
 from vkvol.scene.objects import Camera
 from vkvol.classify.transfer import TransferFunction

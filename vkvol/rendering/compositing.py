@@ -1,7 +1,7 @@
 """Compositing ray segments of bricks front to back (plain numpy): sort-last rendering.
 
 Each brick's segment image comes from :meth:`vkvol.Renderer.render_segment` (a
-:class:`Segment`); given in visibility order (:func:`vkvol.render.bricked.visibility_order`), the
+:class:`Segment`); given in visibility order (:func:`vkvol.rendering.bricked.visibility_order`), the
 segments combine into the whole volume's image: premultiplied "over" for DVR and iso, the
 running max / min / sum of the windowed value for MIP, MinIP and average, classified at the end.
 docs/scaling.md, "Bricked volumes".

@@ -11,7 +11,7 @@ This module plans bricks (:func:`plan`, :func:`ghost_voxels`), orders them front
 (:func:`visibility_order`) and describes one brick for the segment API
 (:class:`Placement`, :class:`WholeVolume`, :func:`brick_volume`); the renderer runs them
 (:meth:`vkvol.Renderer.render_segment`, and :meth:`vkvol.Renderer.render` for bricked volumes),
-:mod:`vkvol.render.compositing` composites independent segments. docs/scaling.md, "Bricked volumes".
+:mod:`vkvol.rendering.compositing` composites independent segments. docs/scaling.md, "Bricked volumes".
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ def ghost_voxels(settings) -> int:
     neighbours: 1); iso crossings refine between the sample before and one after (up to 2 steps
     back: REFINE_EXACT widens the bracket a step each way), and the hit is then shaded with the
     stencil. A read at x blends voxels floor(x) and floor(x) + 1, so each side needs
-    ceil(r + 0.5) voxels beyond the interior (tests/render/test_bricked.py: one fewer shows for
+    ceil(r + 0.5) voxels beyond the interior (tests/rendering/test_bricked.py: one fewer shows for
     central4), and one more keeps float rounding inside.
     """
     h = float(settings.shading.gradient_step)

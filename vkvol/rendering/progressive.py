@@ -15,7 +15,7 @@ from .result import RenderResult
 
 class Tracer:
     """The path tracer's dispatches (pathtrace.comp with the RAYCAST bindings) on one
-    :class:`~vkvol.render.device.Device`, through the renderer's other parts."""
+    :class:`~vkvol.rendering.device.Device`, through the renderer's other parts."""
 
     def __init__(self, device, programs, outputs, executors, passes):
         self.device, self.programs, self.outputs = device, programs, outputs

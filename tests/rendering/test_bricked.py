@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import vkvol
-from vkvol.render import bricked, compositing
+from vkvol.rendering import bricked, compositing
 from vkvol.contract import modes
 from vkvol.errors import VkvolError
 from vkvol.scene.framing import default_camera
