@@ -306,6 +306,15 @@ def test_the_tree_stays_small():
     assert long_functions(PKG) == []
 
 
+def test_tests_mirror_the_wings(wings):
+    """tests/<wing>/ per wing (plus tests/tools/ for the scripts); no test file loose at the top
+    but this one."""
+    folders = {p.name for p in (ROOT / "tests").iterdir() if p.is_dir() and not p.name.startswith((".", "_"))}
+    assert folders - {"tools"} <= set(wings), folders - set(wings)
+    loose = sorted(p.name for p in (ROOT / "tests").glob("test_*.py"))
+    assert loose == ["test_structure.py"]
+
+
 def _imports_of(path: Path) -> set[str]:
     tree = ast.parse(path.read_text(), filename=str(path))
     out = set()

@@ -17,7 +17,7 @@ import pytest
 import vkvol
 from vkvol.cli import main as cli, commands
 from vkvol.config import parser
-from vkvol.util import video
+from vkvol.cli import video
 from vkvol.config import scenefile
 from vkvol.classify.classification import auto_window
 from vkvol.util.imageio import read_image, read_metadata

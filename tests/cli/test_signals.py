@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from vkvol.util import video
+from vkvol.cli import video
 from vkvol.cli.main import Terminated, _catch_termination, _restore_handlers
 
 

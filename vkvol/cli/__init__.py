@@ -1,2 +1,3 @@
-"""Floor 12, cli: the command line. ``main`` (the parser of every subcommand, signals), the
-command bodies (render, info, batch) and video output. Nothing in vkvol imports it."""
+"""cli: the command line. ``main`` (dispatch to the command bodies, signals), the command bodies
+(render, info, batch), frame-sequence and video output, and the first-pixel bench's timed child.
+The parser itself is :mod:`vkvol.config.parser`. Nothing in vkvol imports this wing."""

@@ -12,7 +12,6 @@ import traceback
 from ..bench.harness import bench_command
 from ..config.parser import build_parser, given_options, join_signed_values, parse, scene_fields
 from ..errors import VkvolError, one_line
-from ..viewer.command import view_command
 from . import commands
 
 
@@ -29,6 +28,9 @@ def main(argv=None) -> int:
         if args.command == "render":
             code = commands.render_command(args, scene_fields(), given_options(argv))
         elif args.command == "view":
+            # rendercanvas and glfw (the "view" extra): the viewer loads only for `vkvol view`, as
+            # vkvol.Viewer does, so the other commands neither need the extra nor wait for it
+            from ..viewer.command import view_command
             code = view_command(args, scene_fields(), given_options(argv))
         elif args.command == "batch":
             code = commands.batch_command(args)

@@ -1,2 +1,2 @@
-"""Floor 4, sources: where samples come from. ``Volume`` and its upload plan, phantoms, multiscale
+"""sources: where samples come from. ``Volume`` and its upload plan, phantoms, multiscale
 pyramids and every file reader (``sources.formats``). Plain numpy."""
