@@ -199,7 +199,7 @@ def test_video_without_imageio_says_how_to_install_it(monkeypatch, tmp_path):
 @pytest.mark.parametrize("name, words", [
     ("x.jpg", "cannot write image {t}/x.jpg: unknown extension '.jpg'; use .png, .exr, .tif/.tiff"),
     ("missing/x.png", "cannot write image {t}/missing/x.png: directory {t}/missing does not exist"),
-    ("folder", "cannot write image {t}/folder: unknown extension"),
+    ("folder", "cannot write image {t}/folder: it is a directory"),     # issue 25: not "unknown extension ''"
     ("folder.png", "cannot write image {t}/folder.png: it is a directory"),
 ])
 def test_check_output_path_messages(tmp_path, name, words):

@@ -130,10 +130,13 @@ def test_raw_little_is_memory_mapped(tmp_path):
 def test_raw_errors(tmp_path):
     """Wrong size names both byte counts; missing shape/dtype and bad dtype/shape/endian are explained."""
     ramp(np.uint16).tofile(tmp_path / "v.raw")
-    with pytest.raises(VkvolError, match=r"v\.raw.*840 bytes.*420 bytes"):
+    with pytest.raises(VkvolError, match=r"v\.raw.*840 bytes.*420 bytes") as info:
         load(tmp_path / "v.raw", shape=(NX, NY, 2 * NZ), dtype="uint16")
-    with pytest.raises(VkvolError, match="shape"):
+    # issue 25: a headerless file has no header to disagree with; the flag takes X,Y,Z
+    assert "the header and the file disagree" not in str(info.value) and "--shape X,Y,Z" in str(info.value)
+    with pytest.raises(VkvolError, match="shape") as info:
         load(tmp_path / "v.raw", dtype="uint16")
+    assert "--shape X,Y,Z " in str(info.value)
     with pytest.raises(VkvolError, match="dtype"):
         load(tmp_path / "v.raw", shape=(NX, NY, NZ), dtype="pixels")
     with pytest.raises(VkvolError, match="three positive"):

@@ -128,11 +128,12 @@ def check_writable(path, what: str = "", extensions=None, hint: str = "") -> Pat
     """
     path = Path(path)
     label = f"{what} {path}" if what else str(path)
+    # A folder first: `-o adir` names a folder the user has, not a file of an unknown kind.
+    if path.is_dir():
+        raise VkvolError(f"cannot write {label}: it is a directory; give a file name")
     if extensions is not None and path.suffix.lower() not in extensions:
         raise VkvolError(f"cannot write {label}: unknown extension {path.suffix!r}"
                          + (f"; use {hint}" if hint else ""))
-    if path.is_dir():
-        raise VkvolError(f"cannot write {label}: it is a directory; give a file name")
     if not path.parent.is_dir():
         raise VkvolError(f"cannot write {label}: directory {path.parent} does not exist; create it first")
     if not os.access(path.parent, os.W_OK):

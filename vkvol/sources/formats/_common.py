@@ -46,14 +46,18 @@ def require(module: str, package: str, what: str, extra: str):
         raise VkvolError(f"reading {what} needs {package}: pip install 'vkvol[{extra}]'") from None
 
 
-def check_size(path, expected: int, actual: int, what: str = "data", exact: bool = True) -> None:
+HEADER_MISMATCH = "the header and the file disagree (truncated or wrong shape/type)"
+
+
+def check_size(path, expected: int, actual: int, what: str = "data", exact: bool = True,
+               mismatch: str = HEADER_MISMATCH) -> None:
     """Refuse before reading when the bytes on disk cannot be the data the header describes.
 
-    ``exact=False`` accepts trailing bytes, for formats that allow padding after the data.
+    ``exact=False`` accepts trailing bytes, for formats that allow padding after the data;
+    ``mismatch`` says what disagrees (a headerless file has no header: the caller's shape does).
     """
     if actual < expected or (exact and actual != expected):
-        raise fail(path, f"{what} should be {expected} bytes but the file holds {actual} bytes; "
-                         "the header and the file disagree (truncated or wrong shape/type)")
+        raise fail(path, f"{what} should be {expected} bytes but the file holds {actual} bytes; {mismatch}")
 
 
 def axis_aligned(path, data: np.ndarray, axes, origin) -> Loaded:

@@ -14,7 +14,7 @@ def read(path, shape, dtype, endian: str) -> Loaded:
     """
     if shape is None or dtype is None:
         raise fail(path, "raw data needs shape=(X, Y, Z) and dtype (e.g. 'uint16'); "
-                         "on the command line --shape X Y Z --dtype uint16")
+                         "on the command line --shape X,Y,Z --dtype uint16")
     try:
         dims = tuple(int(n) for n in shape)
     except (TypeError, ValueError):
@@ -29,5 +29,6 @@ def read(path, shape, dtype, endian: str) -> Loaded:
         raise fail(path, f"dtype {dtype!r} is not a plain integer or float type")
     kind = kind.newbyteorder("<" if endian == "little" else ">")
     expected = dims[0] * dims[1] * dims[2] * kind.itemsize
-    check_size(path, expected, path.stat().st_size, f"shape {dims} of {kind.name}")
+    check_size(path, expected, path.stat().st_size, f"shape {dims} of {kind.name}",
+               mismatch="the shape and dtype given do not describe this headerless file (check --shape X,Y,Z and --dtype)")
     return Loaded(np.memmap(path, dtype=kind, mode="r", shape=dims[::-1]))
