@@ -96,6 +96,23 @@ def test_info_lists_device_and_limits():
     assert lines["max 3D image"] == f"{dim3d} per axis" and "vkvol" in lines
 
 
+def test_info_describes_a_phantom_as_render_takes_it():
+    """``vkvol info phantom:NAME[:SIZE]`` describes the volume ``vkvol render`` would draw (issue 25:
+    it said "no such file"): the phantom's own name, dims and value range; a wrong name is one line."""
+    import numpy as np
+
+    import vkvol
+    proc = run("info", "phantom:sphere:16")
+    assert proc.returncode == 0, proc.stderr
+    lines = {line.split(":", 1)[0].strip(): line.split(":", 1)[1].strip() for line in proc.stdout.splitlines()
+             if ":" in line}
+    vol = vkvol.phantom("sphere", 16)
+    assert lines["volume"] == vol.name and lines["dims"].startswith("16 x 16 x 16 voxels")
+    lo, hi = (float(np.min(vol.data)), float(np.max(vol.data)))
+    assert lines["values"] == f"float32, {lo:g} .. {hi:g}"
+    assert_one_line_error(run("info", "phantom:nope"), "unknown phantom 'nope'")
+
+
 def _npy(tmp_path, arr, name="v.npy"):
     p = tmp_path / name
     np.save(p, arr)

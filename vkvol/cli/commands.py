@@ -15,6 +15,7 @@ from ..classify.labels import LabelTable, label_counts
 from ..config import scenefile
 from ..config.arguments import (
     AOV_NAMES, DEFAULT_AZIMUTH, apply_scene, effective_scene, is_path, load_scene, load_volume, make_camera,
+    phantom_of,
     render_settings, scene_entries, warn_if_blank,
 )
 from ..config.scenefile import check_writable, to_json
@@ -120,6 +121,8 @@ def _version(dist: str) -> str:
 def describe_volume_file(path) -> str:
     """What ``vkvol info FILE`` prints of a volume file; for an OME-Zarr multiscale image its
     levels (dims, spacing, bytes), and the rest read from the coarsest level only."""
+    if str(path).startswith("phantom:"):  # as `vkvol render` takes them (issue 25)
+        return describe(phantom_of(str(path)))
     if not is_omezarr(path):
         return describe(path)
     ms = read_multiscale(path)

@@ -51,6 +51,21 @@ DEFAULT_HEAD_ZOOM = 1.35
 DEFAULT_AZIMUTH = 60.0
 
 
+def phantom_of(spec: str) -> Volume:
+    """The volume of ``phantom:NAME[:SIZE]`` (``vkvol render`` and ``vkvol info`` take it)."""
+    parts = spec.split(":")
+    name = parts[1] if len(parts) > 1 else "head"
+    if name not in PHANTOM_NAMES:
+        raise VkvolError(f"unknown phantom {name!r}; choose one of {', '.join(PHANTOM_NAMES)}")
+    size = None
+    if len(parts) > 2:
+        try:
+            size = int(parts[2])
+        except ValueError:
+            raise VkvolError(f"phantom size must be an integer, got {parts[2]!r}") from None
+    return phantom(name, size)
+
+
 def load_volume(args) -> Volume:
     """The VOLUME argument: a file, ``phantom:NAME[:SIZE]``, or the default head."""
     spec = args.volume
@@ -58,17 +73,7 @@ def load_volume(args) -> Volume:
         if getattr(args, "level", None) is not None or getattr(args, "memory_budget", None) is not None:
             raise VkvolError("--level and --memory-budget choose a level of an OME-Zarr multiscale image; "
                              f"{spec or 'the default head'} is not one")
-        parts = (spec or "phantom:head").split(":")
-        name = parts[1] if len(parts) > 1 else "head"
-        if name not in PHANTOM_NAMES:
-            raise VkvolError(f"unknown phantom {name!r}; choose one of {', '.join(PHANTOM_NAMES)}")
-        size = None
-        if len(parts) > 2:
-            try:
-                size = int(parts[2])
-            except ValueError:
-                raise VkvolError(f"phantom size must be an integer, got {parts[2]!r}") from None
-        vol = phantom(name, size)
+        vol = phantom_of(spec or "phantom:head")
         if args.spacing or args.origin:
             vol = Volume(vol.data, spacing=args.spacing or vol.spacing, origin=args.origin or vol.origin,
                          name=vol.name, analytic=None, channel_axis=vol.channel_axis)
