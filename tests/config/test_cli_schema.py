@@ -266,3 +266,13 @@ def test_a_scene_written_by_the_previous_version_loads(tmp_path):
     got = scenefile.load(tmp_path / "old.json", schema.scene_fields())
     assert got["size"] == (20, 16) and got["range"] == (0.0, 1.0) and got["azimuth"] == -33.0
     assert got["two_sided"] is False and got["light"] == ["headlight:0.5"] and "spacing" not in got
+
+
+def test_path_tracing_flags_have_their_own_help_group():
+    """--spp, --bounces, --albedo and --env-sampling belong to --mode pathtrace, not to the
+    shadows (issue 25): ``vkvol render --help`` lists them under "path tracing"."""
+    from vkvol.config.parser import build_parser
+    sub = next(a for a in build_parser()._actions if a.dest == "command").choices["render"]
+    groups = {g.title: {o for a in g._group_actions for o in a.option_strings} for g in sub._action_groups}
+    assert {"--spp", "--bounces", "--albedo", "--env-sampling"} <= groups["path tracing"]
+    assert not {"--spp", "--bounces", "--albedo", "--env-sampling"} & groups["shadows"]

@@ -432,16 +432,17 @@ RENDER_FIELDS: tuple[Field, ...] = (
           range=Range(0, STEP_RANGE[1], lo_open=True), metavar="VOXELS", group="shadows"),
     Field("ao_samples", "int", f"ambient occlusion directions, 1 to {MAX_AO_SAMPLES} (default 8)", default=8,
           range=Range(1, MAX_AO_SAMPLES), metavar="N", group="shadows"),
+    # path tracing (--mode pathtrace): its own group in --help, not the shadows'
     Field("spp", "int", "--mode pathtrace: samples per pixel (default 64)", default=64, range=Range(1, MAX_SPP),
-          metavar="N", group="shadows"),
+          metavar="N", group="path tracing"),
     Field("bounces", "int", "--mode pathtrace: scattering events after the first a path may have (default 8)",
-          default=8, range=Range(0, MAX_BOUNCES), metavar="N", group="shadows"),
+          default=8, range=Range(0, MAX_BOUNCES), metavar="N", group="path tracing"),
     _vec3("albedo", "--mode pathtrace: single-scattering albedo, 0..1 each (default: the TF colour)",
-          metavar="R,G,B", range=UNIT, group="shadows"),
+          metavar="R,G,B", range=UNIT, group="path tracing"),
     Field("env_sampling", "str", "--mode pathtrace with --env: mis: environment light sampled by its luminance "
           "at every collision too, combined with escaping paths by multiple importance sampling; phase: only "
           "phase-sampled paths that leave the volume (default mis)", default="mis", choices=ENV_SAMPLING,
-          group="shadows"),
+          group="path tracing"),
 
     # environment
     Field("env", "str", "environment: sky, studio, white, a lat-long/cross image or a folder of faces",
