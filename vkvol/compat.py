@@ -274,8 +274,7 @@ MOVED: dict[str, dict[str, tuple[str, ...]]] = {
     },
 }
 
-# Old modules whose path is a package of 0.2 (vkvol.scene, vkvol.bench, vkvol.cli): the package
-# itself answers the old names.
+# old module -> {name: new module}: the lookup MOVED is written for.
 _HOMES = {old: {name: new for new, names in table.items() for name in names} for old, table in MOVED.items()}
 
 
@@ -331,8 +330,9 @@ def _package_getattr(package: str):
 
 
 def install() -> None:
-    """Put the finder last on sys.meta_path (once) and let 0.2 packages that were 0.1 modules
-    answer their old names."""
+    """Put the finder last on sys.meta_path (once) and let the 0.2 packages whose path was a 0.1
+    module (vkvol.scene, vkvol.bench, vkvol.cli: the finder never sees them, the package is
+    found first) answer their old names."""
     if not any(isinstance(f, OldPathFinder) for f in sys.meta_path):
         sys.meta_path.append(OldPathFinder())
     for package in ("vkvol.scene", "vkvol.bench", "vkvol.cli"):
